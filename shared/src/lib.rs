@@ -1,0 +1,10 @@
+//! Ignition's library: the booster model, the two-phase trajectory optimizer
+//! and the ignition-point reachability engine.
+
+pub mod aero_data;
+pub mod booster;
+pub mod env;
+pub mod model;
+pub mod scalar;
+pub mod tables;
+pub mod trajectory;

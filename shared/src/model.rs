@@ -1,0 +1,158 @@
+//! What the transcription and the SCP need from a vehicle model. The booster
+//! and the 3-DoF lander implement it; nothing in `optim` knows which it has.
+
+use crate::scalar::Real;
+
+/// The two phases of every trajectory: unpowered (tau < 1/2) and powered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Phase {
+    Aero,
+    Powered,
+}
+
+/// Sizes of a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Dims {
+    /// Physical state.
+    pub nx: usize,
+    /// Control.
+    pub nu: usize,
+    /// CTCS augmented states (one per continuous-time constraint).
+    pub nc: usize,
+}
+
+/// A variable of one node's (x, u).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Var {
+    X(usize),
+    U(usize),
+}
+
+/// An affine expression in one node's physical (unscaled) variables.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Affine {
+    pub terms: Vec<(Var, f64)>,
+    pub constant: f64,
+}
+
+impl Affine {
+    pub fn var(v: Var, coeff: f64) -> Self {
+        Self {
+            terms: vec![(v, coeff)],
+            constant: 0.0,
+        }
+    }
+    pub fn constant(c: f64) -> Self {
+        Self {
+            terms: vec![],
+            constant: c,
+        }
+    }
+    pub fn plus(mut self, v: Var, coeff: f64) -> Self {
+        self.terms.push((v, coeff));
+        self
+    }
+    pub fn offset(mut self, c: f64) -> Self {
+        self.constant += c;
+        self
+    }
+    /// Value at (x, u).
+    pub fn eval(&self, x: &[f64], u: &[f64]) -> f64 {
+        self.constant
+            + self
+                .terms
+                .iter()
+                .map(|(v, c)| {
+                    c * match v {
+                        Var::X(i) => x[*i],
+                        Var::U(i) => u[*i],
+                    }
+                })
+                .sum::<f64>()
+    }
+}
+
+/// A convex constraint on one node. Its sparsity (the variables named, in
+/// order) must not depend on the reference point, because the conic problem's
+/// structure is built once; only coefficient values may change.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NodalConstraint {
+    /// expr >= 0
+    NonNeg(&'static str, Affine),
+    /// || v || <= t
+    Soc(&'static str, Affine, Vec<Affine>),
+}
+
+impl NodalConstraint {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::NonNeg(n, _) | Self::Soc(n, _, _) => n,
+        }
+    }
+    /// Violation at (x, u): positive when the constraint is broken.
+    pub fn violation(&self, x: &[f64], u: &[f64]) -> f64 {
+        match self {
+            Self::NonNeg(_, a) => -a.eval(x, u),
+            Self::Soc(_, t, v) => {
+                let n = v.iter().map(|a| a.eval(x, u).powi(2)).sum::<f64>().sqrt();
+                n - t.eval(x, u)
+            }
+        }
+    }
+}
+
+/// A vehicle model for two-phase multiple-shooting SCP.
+pub trait Model: Sync + Send {
+    fn dims(&self) -> Dims;
+
+    /// Physical-time rates: dx/dt and the CTCS integrands (physical time),
+    /// for the phase the segment lies in.
+    fn rates<S: Real>(&self, x: &[S], u: &[S], phase: Phase, dx: &mut [S], ctcs: &mut [S]);
+
+    /// Typical magnitude of each state and control: the transcription works
+    /// in x / scale.
+    fn state_scale(&self) -> Vec<f64>;
+    fn control_scale(&self) -> Vec<f64>;
+    /// Typical magnitude of the dilations tau_a, tau_p, s.
+    fn dilation_scale(&self) -> f64;
+
+    /// Whether control `j` is a decision at `node` (of `nodes`); an inactive
+    /// control is fixed at zero.
+    fn control_active(&self, j: usize, node: usize, nodes: usize) -> bool;
+
+    /// Convex constraints at `node`, possibly linearized about (x_ref, u_ref).
+    fn nodal_constraints(
+        &self,
+        node: usize,
+        nodes: usize,
+        x_ref: &[f64],
+        u_ref: &[f64],
+    ) -> Vec<NodalConstraint>;
+
+    /// Fixed initial state.
+    fn initial_state(&self) -> Vec<f64>;
+    /// Terminal conditions (state index, value), enforced softly (exact L1).
+    fn terminal_conditions(&self) -> Vec<(usize, f64)>;
+    /// Index of the mass in the state (fuel = m(0) - m(1)).
+    fn mass_index(&self) -> usize;
+    /// Indices of the position in the state (the ignition point is r(1/2)).
+    fn position_indices(&self) -> [usize; 3];
+    /// Bounds on (tau_a, tau_p), s.
+    fn dilation_bounds(&self) -> [(f64, f64); 2];
+    /// Names of the CTCS constraints, in augmented-state order.
+    fn ctcs_names(&self) -> Vec<&'static str>;
+}
+
+/// The phase of segment `k` of `nodes - 1`.
+pub fn segment_phase(k: usize, nodes: usize) -> Phase {
+    if 2 * k < nodes - 1 {
+        Phase::Aero
+    } else {
+        Phase::Powered
+    }
+}
+
+/// Node index of tau = 1/2 (the ignition node).
+pub fn ignition_node(nodes: usize) -> usize {
+    (nodes - 1) / 2
+}

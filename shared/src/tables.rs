@@ -1,0 +1,294 @@
+//! Gridded lookup tables: parsing of long-format CSV into rectangular grids,
+//! and clamped multilinear interpolation generic over [`Real`].
+
+use crate::scalar::Real;
+use std::collections::BTreeMap;
+
+/// Why a table could not be loaded.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum TableError {
+    #[error("table `{table}`: {reason}")]
+    Invalid { table: String, reason: String },
+}
+
+fn invalid(table: &str, reason: impl Into<String>) -> TableError {
+    TableError::Invalid {
+        table: table.to_string(),
+        reason: reason.into(),
+    }
+}
+
+/// A rectangular grid of `D` axes with any number of value columns, stored
+/// row-major (last axis fastest).
+#[derive(Debug, Clone)]
+pub struct GridTable<const D: usize> {
+    pub name: String,
+    pub axis_names: [String; D],
+    pub axes: [Vec<f64>; D],
+    pub column_names: Vec<String>,
+    /// `values[c][flat]`.
+    pub values: Vec<Vec<f64>>,
+}
+
+/// Where `x` falls on `axis`: the lower cell index and the (clamped) fraction.
+#[inline]
+fn locate<S: Real>(axis: &[f64], x: S) -> (usize, S) {
+    let n = axis.len();
+    if n == 1 {
+        return (0, S::cst(0.0));
+    }
+    let xv = x.val();
+    if !(xv > axis[0]) {
+        // Also catches NaN: clamps to the first cell.
+        return (0, S::cst(0.0));
+    }
+    if xv >= axis[n - 1] {
+        return (n - 2, S::cst(1.0));
+    }
+    // partition_point: first index with axis[i] > xv.
+    let i = axis.partition_point(|&a| a <= xv) - 1;
+    let i = i.min(n - 2);
+    let t = (x - axis[i]) / (axis[i + 1] - axis[i]);
+    (i, t)
+}
+
+impl<const D: usize> GridTable<D> {
+    /// Parses a long-format CSV: one row per grid point, `axis_names` columns
+    /// give the coordinates, `column_names` the values. `nan_ok` names the
+    /// value columns in which NaN is allowed.
+    pub fn from_csv(
+        name: &str,
+        text: &str,
+        axis_names: [&str; D],
+        column_names: &[&str],
+        nan_ok: &[&str],
+    ) -> Result<Self, TableError> {
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let headers = reader
+            .headers()
+            .map_err(|e| invalid(name, format!("unreadable header: {e}")))?
+            .clone();
+        let find = |col: &str| -> Result<usize, TableError> {
+            headers
+                .iter()
+                .position(|h| h == col)
+                .ok_or_else(|| invalid(name, format!("missing column `{col}`")))
+        };
+        let axis_idx: Vec<usize> = axis_names.iter().map(|a| find(a)).collect::<Result<_, _>>()?;
+        let col_idx: Vec<usize> = column_names
+            .iter()
+            .map(|c| find(c))
+            .collect::<Result<_, _>>()?;
+
+        let mut rows: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        for (line, rec) in reader.records().enumerate() {
+            let rec = rec.map_err(|e| invalid(name, format!("row {}: {e}", line + 2)))?;
+            let parse = |i: usize, col: &str, allow_nan: bool| -> Result<f64, TableError> {
+                let s = rec.get(i).unwrap_or("");
+                let v: f64 = s.parse().map_err(|_| {
+                    invalid(name, format!("row {}, column `{col}`: `{s}` is not a number", line + 2))
+                })?;
+                if v.is_nan() && !allow_nan {
+                    return Err(invalid(
+                        name,
+                        format!("row {}, column `{col}`: NaN where none is allowed", line + 2),
+                    ));
+                }
+                if v.is_infinite() {
+                    return Err(invalid(
+                        name,
+                        format!("row {}, column `{col}`: infinite value", line + 2),
+                    ));
+                }
+                Ok(v)
+            };
+            let coords = axis_idx
+                .iter()
+                .zip(axis_names.iter())
+                .map(|(&i, c)| parse(i, c, false))
+                .collect::<Result<Vec<_>, _>>()?;
+            let vals = col_idx
+                .iter()
+                .zip(column_names.iter())
+                .map(|(&i, c)| parse(i, c, nan_ok.contains(c)))
+                .collect::<Result<Vec<_>, _>>()?;
+            rows.push((coords, vals));
+        }
+        if rows.is_empty() {
+            return Err(invalid(name, "no data rows"));
+        }
+        // Axes: the distinct coordinate values, sorted.
+        let mut axes: [Vec<f64>; D] = std::array::from_fn(|_| Vec::new());
+        for (d, axis) in axes.iter_mut().enumerate() {
+            let mut v: Vec<f64> = rows.iter().map(|r| r.0[d]).collect();
+            v.sort_by(|a, b| a.total_cmp(b));
+            v.dedup();
+            *axis = v;
+        }
+        let total: usize = axes.iter().map(|a| a.len()).product();
+        if total != rows.len() {
+            return Err(invalid(
+                name,
+                format!(
+                    "grid is not rectangular: {} rows but the axes ({}) span {} points",
+                    rows.len(),
+                    axes.iter()
+                        .zip(axis_names.iter())
+                        .map(|(a, n)| format!("{n}: {}", a.len()))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    total
+                ),
+            ));
+        }
+        let mut values = vec![vec![f64::NAN; total]; column_names.len()];
+        let mut seen = vec![false; total];
+        let index: Vec<BTreeMap<u64, usize>> = axes
+            .iter()
+            .map(|a| a.iter().enumerate().map(|(i, v)| (v.to_bits(), i)).collect())
+            .collect();
+        for (coords, vals) in &rows {
+            let mut flat = 0;
+            for d in 0..D {
+                flat = flat * axes[d].len() + index[d][&coords[d].to_bits()];
+            }
+            if seen[flat] {
+                return Err(invalid(
+                    name,
+                    format!("grid point {coords:?} appears twice: axis values must be strictly increasing and the grid rectangular"),
+                ));
+            }
+            seen[flat] = true;
+            for (c, v) in vals.iter().enumerate() {
+                values[c][flat] = *v;
+            }
+        }
+        let t = Self {
+            name: name.to_string(),
+            axis_names: axis_names.map(|s| s.to_string()),
+            axes,
+            column_names: column_names.iter().map(|s| s.to_string()).collect(),
+            values,
+        };
+        t.validate()?;
+        Ok(t)
+    }
+
+    /// Checks the invariants interpolation relies on.
+    pub fn validate(&self) -> Result<(), TableError> {
+        for (axis, an) in self.axes.iter().zip(self.axis_names.iter()) {
+            if axis.is_empty() {
+                return Err(invalid(&self.name, format!("axis `{an}` is empty")));
+            }
+            for w in axis.windows(2) {
+                if !(w[1] > w[0]) {
+                    return Err(invalid(
+                        &self.name,
+                        format!(
+                            "axis `{an}` is not strictly increasing ({} then {})",
+                            w[0], w[1]
+                        ),
+                    ));
+                }
+            }
+        }
+        let total: usize = self.axes.iter().map(|a| a.len()).product();
+        for (c, v) in self.column_names.iter().zip(self.values.iter()) {
+            if v.len() != total {
+                return Err(invalid(&self.name, format!("column `{c}` has {} values, grid needs {total}", v.len())));
+            }
+        }
+        Ok(())
+    }
+
+    /// Index of a value column by name.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.column_names.iter().position(|c| c == name)
+    }
+
+    /// Clamped multilinear interpolation of several columns at once (they
+    /// share the cell search and weights).
+    pub fn interp<S: Real, const C: usize>(&self, at: [S; D], cols: [usize; C]) -> [S; C] {
+        let mut cell = [0usize; D];
+        let mut frac = [S::cst(0.0); D];
+        for d in 0..D {
+            let (i, t) = locate(&self.axes[d], at[d]);
+            cell[d] = i;
+            frac[d] = t;
+        }
+        let mut out = [S::cst(0.0); C];
+        // Sum over the 2^D corners of the cell.
+        for corner in 0..(1usize << D) {
+            let mut w = S::cst(1.0);
+            let mut flat = 0usize;
+            let mut skip = false;
+            for d in 0..D {
+                let bit = (corner >> (D - 1 - d)) & 1;
+                let n = self.axes[d].len();
+                let idx = cell[d] + bit;
+                if idx >= n {
+                    // Single-point axis: only the lower corner exists.
+                    skip = true;
+                    break;
+                }
+                w = if bit == 1 { w * frac[d] } else { w * (S::cst(1.0) - frac[d]) };
+                flat = flat * n + idx;
+            }
+            if skip {
+                continue;
+            }
+            for (o, &c) in out.iter_mut().zip(cols.iter()) {
+                *o += w * self.values[c][flat];
+            }
+        }
+        out
+    }
+}
+
+/// A one-axis table.
+pub type Table1 = GridTable<1>;
+/// A two-axis table.
+pub type Table2 = GridTable<2>;
+/// A three-axis table.
+pub type Table3 = GridTable<3>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_is_exact_on_bilinear_data() {
+        let mut csv = String::from("x,y,f\n");
+        for x in [0.0, 1.0, 3.0] {
+            for y in [-1.0, 2.0] {
+                csv += &format!("{x},{y},{}\n", 2.0 * x - y + 0.5 * x * y);
+            }
+        }
+        let t = Table2::from_csv("t", &csv, ["x", "y"], &["f"], &[]).unwrap();
+        for (x, y) in [(0.5, 0.0), (2.0, 1.5), (2.9, -0.9)] {
+            let [f] = t.interp([x, y], [0]);
+            assert!((f - (2.0 * x - y + 0.5 * x * y)).abs() < 1e-12);
+        }
+        // Clamped outside.
+        let [f] = t.interp([5.0, 2.0], [0]);
+        assert!((f - (6.0 - 2.0 + 3.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rejects_non_rectangular_and_missing_and_nan() {
+        let csv = "x,y,f\n0,0,1\n0,1,2\n1,0,3\n";
+        let e = Table2::from_csv("t", csv, ["x", "y"], &["f"], &[]).unwrap_err();
+        assert!(e.to_string().contains("not rectangular"), "{e}");
+        let e = Table2::from_csv("t", csv, ["x", "y"], &["g"], &[]).unwrap_err();
+        assert!(e.to_string().contains("missing column `g`"), "{e}");
+        let csv = "x,f\n0,1\n1,NaN\n";
+        let e = Table1::from_csv("t", csv, ["x"], &["f"], &[]).unwrap_err();
+        assert!(e.to_string().contains("NaN"), "{e}");
+        assert!(Table1::from_csv("t", csv, ["x"], &["f"], &["f"]).is_ok());
+        let csv = "x,f\n0,1\n0,2\n";
+        let e = Table1::from_csv("t", csv, ["x"], &["f"], &[]).unwrap_err();
+        assert!(e.to_string().contains("twice"), "{e}");
+    }
+}
