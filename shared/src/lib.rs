@@ -8,3 +8,4 @@ pub mod model;
 pub mod scalar;
 pub mod tables;
 pub mod trajectory;
+pub mod wire;

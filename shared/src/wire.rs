@@ -1,0 +1,105 @@
+//! Values that cross process boundaries: reachability tasks and their
+//! results, shipped from the server to workers and back, and run in-process
+//! by the local engine. Each is self-contained (the scenario travels by
+//! content hash beside it).
+
+use crate::trajectory::Trajectory;
+use serde::{Deserialize, Serialize};
+
+/// What an optimization minimizes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum Objective {
+    /// m(0) - m(1).
+    MinFuel,
+    /// (tau_a + tau_p) / 2.
+    MinTime,
+    /// fuel_weight * fuel (kg) + time_weight * flight time (s).
+    Weighted { fuel_weight: f64, time_weight: f64 },
+}
+
+/// The optimization problem one task solves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum TaskSpec {
+    /// P1 from the zero-control guess: the first point of the set.
+    Initial { objective: Objective },
+    /// The paper's P2: maximize mu with r(1/2) = origin + mu * direction.
+    Ray { origin: [f64; 3], direction: [f64; 3] },
+    /// Support variant: maximize direction . r(1/2).
+    Support { direction: [f64; 3] },
+}
+
+/// One unit of reachability work.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExpansionTask {
+    pub spec: TaskSpec,
+    /// Certificate of the hull point the task starts from (none for Initial).
+    pub warm_start: Option<Trajectory>,
+    /// Id of that hull point, for the expansion-route record.
+    pub warm_point: Option<u64>,
+}
+
+/// How a task ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Feasible, verified by re-integration: the point joins the hull.
+    Accepted,
+    /// SCP hit its iteration budget.
+    NotConverged,
+    /// Converged, but a dynamics defect exceeds the acceptance bound.
+    DefectTooLarge,
+    /// Re-integrated landing farther from the pad than the tolerance.
+    LandingMiss,
+    /// Solver failure, non-finite values.
+    NumericalFailure,
+}
+
+impl Outcome {
+    pub const ALL: [Outcome; 5] = [
+        Outcome::Accepted,
+        Outcome::NotConverged,
+        Outcome::DefectTooLarge,
+        Outcome::LandingMiss,
+        Outcome::NumericalFailure,
+    ];
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Outcome::Accepted => "accepted",
+            Outcome::NotConverged => "not_converged",
+            Outcome::DefectTooLarge => "defect_too_large",
+            Outcome::LandingMiss => "landing_miss",
+            Outcome::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+/// Numbers about one solve.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct SolveStats {
+    pub scp_iterations: usize,
+    pub wall_s: f64,
+    /// Largest dynamics defect, in scaled units.
+    pub max_defect_scaled: f64,
+    /// Distance from the pad of the re-integrated landing, m.
+    pub landing_miss_m: Option<f64>,
+    /// Speed at the end of the re-integrated trajectory, m/s.
+    pub final_speed_m_s: Option<f64>,
+    /// Objective value of the converged solution.
+    pub objective: Option<f64>,
+}
+
+/// What a worker posts back.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskResult {
+    pub outcome: Outcome,
+    /// r(1/2) of the solution (present for every outcome that produced one).
+    pub ignition_point: Option<[f64; 3]>,
+    /// The certificate (present when accepted).
+    pub trajectory: Option<Trajectory>,
+    /// direction . r(1/2) for Support tasks (what the facet sampler records).
+    pub support_value: Option<f64>,
+    pub stats: SolveStats,
+    pub message: Option<String>,
+}
