@@ -131,7 +131,11 @@ impl AeroData {
             "control_eff.csv",
             control_eff,
             ["mach"],
-            &[&format!("{p}_lin"), &format!("{p}_const"), &format!("{p}_scale")],
+            &[
+                &format!("{p}_lin"),
+                &format!("{p}_const"),
+                &format!("{p}_scale"),
+            ],
             &[],
         )?;
         let fin_limits = Table3::from_csv(

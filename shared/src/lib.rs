@@ -4,7 +4,9 @@
 pub mod aero_data;
 pub mod booster;
 pub mod env;
+pub mod integrate;
 pub mod model;
+pub mod optim;
 pub mod scalar;
 pub mod tables;
 pub mod trajectory;

@@ -68,12 +68,23 @@ impl Trajectory {
     }
 
     /// Checks shape and finiteness against the expected state and control sizes.
-    pub fn validate(&self, nx: usize, n_thrust: usize, n_fins: usize) -> Result<(), TrajectoryError> {
+    pub fn validate(
+        &self,
+        nx: usize,
+        n_thrust: usize,
+        n_fins: usize,
+    ) -> Result<(), TrajectoryError> {
         if self.format != FORMAT {
-            return Err(bad("format", format!("`{}` is not `{FORMAT}`", self.format)));
+            return Err(bad(
+                "format",
+                format!("`{}` is not `{FORMAT}`", self.format),
+            ));
         }
         if self.nodes < 3 || self.nodes % 2 == 0 {
-            return Err(bad("nodes", format!("{} must be odd and at least 3", self.nodes)));
+            return Err(bad(
+                "nodes",
+                format!("{} must be odd and at least 3", self.nodes),
+            ));
         }
         for (name, v) in [("tau_a", self.tau_a), ("tau_p", self.tau_p)] {
             if !(v.is_finite() && v > 0.0) {
@@ -81,7 +92,10 @@ impl Trajectory {
             }
         }
         if self.x0.len() != nx {
-            return Err(bad("x0", format!("has {} entries, the model's state has {nx}", self.x0.len())));
+            return Err(bad(
+                "x0",
+                format!("has {} entries, the model's state has {nx}", self.x0.len()),
+            ));
         }
         let rows = [
             ("states", &self.states, nx),
@@ -90,11 +104,17 @@ impl Trajectory {
         ];
         for (name, m, w) in rows {
             if m.len() != self.nodes {
-                return Err(bad(name, format!("has {} rows, `nodes` is {}", m.len(), self.nodes)));
+                return Err(bad(
+                    name,
+                    format!("has {} rows, `nodes` is {}", m.len(), self.nodes),
+                ));
             }
             for (k, row) in m.iter().enumerate() {
                 if row.len() != w {
-                    return Err(bad(name, format!("row {k} has {} entries, expected {w}", row.len())));
+                    return Err(bad(
+                        name,
+                        format!("row {k} has {} entries, expected {w}", row.len()),
+                    ));
                 }
                 if let Some(v) = row.iter().find(|v| !v.is_finite()) {
                     return Err(bad(name, format!("row {k} holds the non-finite value {v}")));

@@ -25,7 +25,10 @@ pub enum TaskSpec {
     /// P1 from the zero-control guess: the first point of the set.
     Initial { objective: Objective },
     /// The paper's P2: maximize mu with r(1/2) = origin + mu * direction.
-    Ray { origin: [f64; 3], direction: [f64; 3] },
+    Ray {
+        origin: [f64; 3],
+        direction: [f64; 3],
+    },
     /// Support variant: maximize direction . r(1/2).
     Support { direction: [f64; 3] },
 }

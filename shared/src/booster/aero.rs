@@ -143,7 +143,8 @@ pub fn fin_aero<S: Real>(
     let v2 = speed * speed;
     let l1 = u_fin[0] * v2 * s;
     let l2 = u_fin[1] * v2 * s;
-    let d = k_lin * ((alpha2_deg * DEG2RAD).cos() * l1 * l1 + (alpha1_deg * DEG2RAD).cos() * l2 * l2)
+    let d = k_lin
+        * ((alpha2_deg * DEG2RAD).cos() * l1 * l1 + (alpha1_deg * DEG2RAD).cos() * l2 * l2)
         + k_const * (l1 * l1 + l2 * l2);
     let k = rho_r * 1000.0;
     let force = scale(k, sub(add(scale(l1, e1), scale(l2, e2)), scale(d, vhat)));

@@ -126,7 +126,9 @@ impl Booster {
             Vehicle::kerbin_booster(),
             Limits::default(),
             CtcsScales::default(),
-            [19_516.0, 500.0, 2500.0, 15_000.0, 0.0, -150.0, -350.0, theta1, 0.0, 0.0, 0.0],
+            [
+                19_516.0, 500.0, 2500.0, 15_000.0, 0.0, -150.0, -350.0, theta1, 0.0, 0.0, 0.0,
+            ],
             [0.0; 10],
             [(2.0, 400.0), (2.0, 400.0)],
             Scales::default(),
@@ -176,7 +178,8 @@ impl Booster {
             Phase::Aero => S::cst(-1.0),
         };
         let g_alpha = (fc.speed / l.v_small_m_s).tanh() * fc.alpha_deg - l.alpha_max_deg;
-        let g_omega = norm2(x[ix::OMEGA], x[ix::OMEGA + 1]) * RAD2DEG - self.vehicle.omega_max_deg_s;
+        let g_omega =
+            norm2(x[ix::OMEGA], x[ix::OMEGA + 1]) * RAD2DEG - self.vehicle.omega_max_deg_s;
         let g_q = fc.q_pa - l.q_max_pa;
         let g_qa = fc.q_pa * fc.alpha_deg - l.q_alpha_max_pa_deg;
         let g_fin = if fc.speed.val() >= l.fin_box_min_speed_m_s {
@@ -290,8 +293,14 @@ impl Model for Booster {
             Phase::Powered => sq(S::cst(l.throttle_min) - throttle, c.throttle_min),
             Phase::Aero => zero,
         };
-        ctcs[1] = sq((speed / l.v_small_m_s).tanh() * alpha_deg - l.alpha_max_deg, c.alpha);
-        ctcs[2] = sq(norm2(omega[0], omega[1]) * RAD2DEG - veh.omega_max_deg_s, c.omega);
+        ctcs[1] = sq(
+            (speed / l.v_small_m_s).tanh() * alpha_deg - l.alpha_max_deg,
+            c.alpha,
+        );
+        ctcs[2] = sq(
+            norm2(omega[0], omega[1]) * RAD2DEG - veh.omega_max_deg_s,
+            c.omega,
+        );
         let q = air.density * speed * speed * 0.5;
         ctcs[3] = sq(q - l.q_max_pa, c.q);
         ctcs[4] = sq(q * alpha_deg - l.q_alpha_max_pa_deg, c.q_alpha);
