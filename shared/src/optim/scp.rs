@@ -256,7 +256,12 @@ impl<'a, M: Model> Problem<'a, M> {
                     terms.push((var, coeff));
                     constant -= coeff * z_ref[var];
                 }
-                if r < nx {
+                if r < nx && std::env::var("HARDPOS").is_ok() && self.pos_idx.contains(&r) {
+                    let mut t: Vec<(usize, f64)> = vec![(l.x(k + 1, r), 1.0)];
+                    t.extend(terms.iter().map(|&(v, c)| (v, -c)));
+                    rows.zero(t, -constant);
+                    rows.zero(vec![(l.defect_slack(k, r), 1.0)], 0.0);
+                } else if r < nx {
                     // s - d >= 0 and s + d >= 0, d = x_{k+1} - lin_end.
                     let slack = l.defect_slack(k, r);
                     let mut minus: Vec<(usize, f64)> = vec![(slack, 1.0), (l.x(k + 1, r), -1.0)];
@@ -272,15 +277,23 @@ impl<'a, M: Model> Problem<'a, M> {
                     rows.zero(t, -constant);
                 }
             }
-            let _ = it;
         }
-        // Terminal conditions (soft, L1).
+        // Terminal conditions. They are linear in the last node's state, so
+        // their linearization error is zero: enforced exactly by default, the
+        // dynamics' virtual controls absorbing any infeasibility (the driving
+        // penalty is then w_m, the same weight as the linearization error, so
+        // steps are not throttled by a w_n / w_m ratio). Optionally soft (L1).
         for (n, &(i, v)) in self.terminal.iter().enumerate() {
             let xi = l.x(l.nodes - 1, i);
             let t = l.terminal_slack(n);
             let c = v / l.x_scale[i];
-            rows.nonneg(vec![(t, 1.0), (xi, -1.0)], c);
-            rows.nonneg(vec![(t, 1.0), (xi, 1.0)], -c);
+            if self.settings.soft_terminal {
+                rows.nonneg(vec![(t, 1.0), (xi, -1.0)], c);
+                rows.nonneg(vec![(t, 1.0), (xi, 1.0)], -c);
+            } else {
+                rows.zero(vec![(xi, 1.0)], -c);
+                rows.zero(vec![(t, 1.0)], 0.0);
+            }
         }
         // P2 point constraint (soft): |(I - dd')(r - origin)| <= p.
         if let Goal::Ray { origin, direction } = self.goal {
@@ -414,9 +427,11 @@ pub fn solve<M: Model>(
         let rows = problem.rows(&reference, &z_ref, &lin);
         let mut p_diag = vec![0.0; l.n_vars()];
         let mut q = q_base.clone();
+        let state_trust: f64 = std::env::var("STATE_TRUST").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
         for v in 0..l.n_trajectory() {
-            p_diag[v] = trust;
-            q[v] -= trust * z_ref[v];
+            let w = if v < l.nodes * (d.nx + d.nu) && (v % (d.nx + d.nu)) < d.nx { trust * state_trust } else { trust };
+            p_diag[v] = w;
+            q[v] -= w * z_ref[v];
         }
         for k in 0..l.segments() {
             for j in 0..d.nc {

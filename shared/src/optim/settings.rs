@@ -30,6 +30,9 @@ pub struct ScpSettings {
     pub max_iterations: usize,
     pub trust_weight_min: f64,
     pub trust_weight_max: f64,
+    /// Terminal conditions as an L1 penalty (w_terminal) instead of exact
+    /// constraints.
+    pub soft_terminal: bool,
 }
 
 impl Default for ScpSettings {
@@ -51,6 +54,7 @@ impl Default for ScpSettings {
             max_iterations: 100,
             trust_weight_min: 1e-3,
             trust_weight_max: 1e8,
+            soft_terminal: false,
         }
     }
 }
