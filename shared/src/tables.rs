@@ -127,8 +127,36 @@ impl<const D: usize> GridTable<D> {
             v.dedup();
             *axis = v;
         }
-        let total: usize = axes.iter().map(|a| a.len()).product();
-        if total != rows.len() {
+        let index: Vec<BTreeMap<u64, usize>> = axes
+            .iter()
+            .map(|a| a.iter().enumerate().map(|(i, v)| (v.to_bits(), i)).collect())
+            .collect();
+        // u128: with garbage input the axes' product can exceed usize before
+        // the rectangularity check rejects it.
+        let flat_of = |coords: &[f64]| -> u128 {
+            let mut flat = 0u128;
+            for d in 0..D {
+                flat = flat * axes[d].len() as u128 + index[d][&coords[d].to_bits()] as u128;
+            }
+            flat
+        };
+        // Duplicates first: a repeated grid point also breaks the row count,
+        // and "appears twice" is the message that tells the user what to fix.
+        let mut seen: BTreeMap<u128, usize> = BTreeMap::new();
+        for (k, (coords, _)) in rows.iter().enumerate() {
+            if let Some(prev) = seen.insert(flat_of(coords), k) {
+                return Err(invalid(
+                    name,
+                    format!(
+                        "grid point {coords:?} appears twice (rows {} and {}): axis values must be strictly increasing and the grid rectangular",
+                        prev + 2,
+                        k + 2
+                    ),
+                ));
+            }
+        }
+        let total: u128 = axes.iter().map(|a| a.len() as u128).product();
+        if total != rows.len() as u128 {
             return Err(invalid(
                 name,
                 format!(
@@ -143,24 +171,10 @@ impl<const D: usize> GridTable<D> {
                 ),
             ));
         }
+        let total = rows.len();
         let mut values = vec![vec![f64::NAN; total]; column_names.len()];
-        let mut seen = vec![false; total];
-        let index: Vec<BTreeMap<u64, usize>> = axes
-            .iter()
-            .map(|a| a.iter().enumerate().map(|(i, v)| (v.to_bits(), i)).collect())
-            .collect();
         for (coords, vals) in &rows {
-            let mut flat = 0;
-            for d in 0..D {
-                flat = flat * axes[d].len() + index[d][&coords[d].to_bits()];
-            }
-            if seen[flat] {
-                return Err(invalid(
-                    name,
-                    format!("grid point {coords:?} appears twice: axis values must be strictly increasing and the grid rectangular"),
-                ));
-            }
-            seen[flat] = true;
+            let flat = flat_of(coords) as usize;
             for (c, v) in vals.iter().enumerate() {
                 values[c][flat] = *v;
             }
@@ -267,12 +281,12 @@ mod tests {
             }
         }
         let t = Table2::from_csv("t", &csv, ["x", "y"], &["f"], &[]).unwrap();
-        for (x, y) in [(0.5, 0.0), (2.0, 1.5), (2.9, -0.9)] {
+        for (x, y) in [(0.5f64, 0.0f64), (2.0, 1.5), (2.9, -0.9)] {
             let [f] = t.interp([x, y], [0]);
             assert!((f - (2.0 * x - y + 0.5 * x * y)).abs() < 1e-12);
         }
         // Clamped outside.
-        let [f] = t.interp([5.0, 2.0], [0]);
+        let [f] = t.interp([5.0f64, 2.0], [0]);
         assert!((f - (6.0 - 2.0 + 3.0)).abs() < 1e-12);
     }
 
