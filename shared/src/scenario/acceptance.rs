@@ -1,0 +1,35 @@
+//! When a reachability subproblem's solution is accepted as a certified
+//! ignition point (spec section 5, step 3).
+
+use super::check::Checker;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Acceptance {
+    /// Largest allowed dynamics defect, in the transcription's scaled units.
+    pub max_defect_scaled: f64,
+    /// Largest allowed miss of the pad when the optimized controls are
+    /// re-integrated from the initial state, m.
+    pub landing_tolerance_m: f64,
+    /// Relative tolerance of that verification integration.
+    pub verify_rtol: f64,
+}
+
+impl Default for Acceptance {
+    fn default() -> Self {
+        Self {
+            max_defect_scaled: 1e-3,
+            landing_tolerance_m: 20.0,
+            verify_rtol: 1e-9,
+        }
+    }
+}
+
+impl Acceptance {
+    pub(crate) fn check(&self, c: &mut Checker) {
+        c.positive("acceptance.max_defect_scaled", self.max_defect_scaled);
+        c.positive("acceptance.landing_tolerance_m", self.landing_tolerance_m);
+        c.open("acceptance.verify_rtol", self.verify_rtol, 0.0, 1.0, "");
+    }
+}

@@ -1,0 +1,136 @@
+//! Settings of the sequential convex programming (prox-linear, penalized
+//! trust region) of spec section 4.1; defaults are the paper's values.
+
+use serde::{Deserialize, Serialize};
+
+/// SCP and transcription settings. Every field may be omitted from a scenario
+/// file; a missing one takes the paper's value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizerSettings {
+    /// Number of uniform nodes in normalized time (odd, so that tau = 1/2 is a node).
+    pub nodes: usize,
+    /// Fixed RK4 substeps per shooting segment.
+    pub steps_per_segment: usize,
+    /// Initial proximal (trust-region) weight r.
+    pub trust_weight_init: f64,
+    /// Factor alpha by which r grows after a rejected or poor step.
+    pub trust_grow: f64,
+    /// Factor beta by which r shrinks after a very good step.
+    pub trust_shrink: f64,
+    /// Ratio below which a step is rejected.
+    pub rho0: f64,
+    /// Ratio below which an accepted step still grows r.
+    pub rho1: f64,
+    /// Ratio above which r shrinks.
+    pub rho2: f64,
+    /// Penalty w_m on the L1 norm of the dynamics defects (virtual control).
+    pub w_defect: f64,
+    /// Penalty w_n on the L1 norm of the terminal defect.
+    pub w_terminal: f64,
+    /// Penalty w_l on the squared CTCS end values.
+    pub w_ctcs: f64,
+    /// Penalty on the slack of the reachability problem's point constraint.
+    pub w_point: f64,
+    /// Step-size convergence tolerance of the initialization solves (scaled units).
+    pub tol: f64,
+    /// Step-size convergence tolerance inside reachability (scaled units).
+    pub tol_reach: f64,
+    /// Iteration cap of the initialization solves.
+    pub max_iterations: usize,
+    /// Iteration cap of each reachability subproblem.
+    pub reach_max_iterations: usize,
+    /// Floor of the proximal weight.
+    pub trust_weight_min: f64,
+    /// Ceiling of the proximal weight (beyond it the SCP has stalled).
+    pub trust_weight_max: f64,
+}
+
+impl Default for OptimizerSettings {
+    fn default() -> Self {
+        Self {
+            nodes: 41,
+            steps_per_segment: 8,
+            trust_weight_init: 8.0,
+            trust_grow: 2.0,
+            trust_shrink: 2.0,
+            rho0: 0.0,
+            rho1: 0.25,
+            rho2: 0.7,
+            w_defect: 1000.0,
+            w_terminal: 50.0,
+            w_ctcs: 100.0,
+            w_point: 1000.0,
+            tol: 1e-5,
+            tol_reach: 1e-3,
+            max_iterations: 100,
+            reach_max_iterations: 60,
+            trust_weight_min: 1e-3,
+            trust_weight_max: 1e8,
+        }
+    }
+}
+
+impl OptimizerSettings {
+    pub(crate) fn check(&self, c: &mut super::check::Checker) {
+        let p = "optimizer";
+        if self.nodes < 5 || self.nodes % 2 == 0 {
+            c.fail(
+                &format!("{p}.nodes"),
+                self.nodes,
+                "must be odd and at least 5 (tau = 1/2 must be a node)",
+            );
+        }
+        c.at_least(&format!("{p}.steps_per_segment"), self.steps_per_segment, 1);
+        c.at_least(&format!("{p}.max_iterations"), self.max_iterations, 1);
+        c.at_least(&format!("{p}.reach_max_iterations"), self.reach_max_iterations, 1);
+        for (k, v) in [
+            ("trust_weight_init", self.trust_weight_init),
+            ("w_defect", self.w_defect),
+            ("w_terminal", self.w_terminal),
+            ("w_ctcs", self.w_ctcs),
+            ("w_point", self.w_point),
+            ("tol", self.tol),
+            ("tol_reach", self.tol_reach),
+            ("trust_weight_min", self.trust_weight_min),
+            ("trust_weight_max", self.trust_weight_max),
+        ] {
+            c.positive(&format!("{p}.{k}"), v);
+        }
+        for (k, v) in [("trust_grow", self.trust_grow), ("trust_shrink", self.trust_shrink)] {
+            if c.finite(&format!("{p}.{k}"), v) && !(v > 1.0) {
+                c.fail(&format!("{p}.{k}"), v, "must be greater than 1");
+            }
+        }
+        let (r0, r1, r2) = (self.rho0, self.rho1, self.rho2);
+        let ok0 = c.finite(&format!("{p}.rho0"), r0);
+        let ok1 = c.finite(&format!("{p}.rho1"), r1);
+        let ok2 = c.finite(&format!("{p}.rho2"), r2);
+        if ok0 && ok1 && r0 > r1 {
+            c.fail(&format!("{p}.rho0"), r0, &format!("must not exceed rho1 = {r1}"));
+        }
+        if ok1 && ok2 && r1 > r2 {
+            c.fail(&format!("{p}.rho1"), r1, &format!("must not exceed rho2 = {r2}"));
+        }
+        if ok2 && !(r2 < 1.0) {
+            c.fail(&format!("{p}.rho2"), r2, "must be below 1");
+        }
+        let (lo, init, hi) = (self.trust_weight_min, self.trust_weight_init, self.trust_weight_max);
+        if lo > 0.0 && init > 0.0 && hi > 0.0 && lo.is_finite() && init.is_finite() && hi.is_finite() {
+            if init < lo {
+                c.fail(
+                    &format!("{p}.trust_weight_init"),
+                    init,
+                    &format!("must not be below trust_weight_min = {lo}"),
+                );
+            }
+            if init > hi {
+                c.fail(
+                    &format!("{p}.trust_weight_init"),
+                    init,
+                    &format!("must not exceed trust_weight_max = {hi}"),
+                );
+            }
+        }
+    }
+}
