@@ -40,7 +40,7 @@ pub struct AeroData {
 }
 
 /// Where the tables come from.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableSource {
     /// Directory holding `aero_ref.csv`, `body_fit.csv`, `control_eff.csv`,
@@ -54,6 +54,16 @@ pub struct TableSource {
 
 fn default_fin_plane() -> u8 {
     1
+}
+
+// Not derived: a derived default would give fin_plane = 0, which `load` rejects.
+impl Default for TableSource {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            fin_plane: default_fin_plane(),
+        }
+    }
 }
 
 impl AeroData {
