@@ -5,7 +5,7 @@ pub mod aero_data;
 pub mod booster;
 pub mod env;
 pub mod model;
-pub mod scenario;
 pub mod scalar;
+pub mod scenario;
 pub mod tables;
 pub mod trajectory;

@@ -94,7 +94,10 @@ fn readme_relations_hold_in_body_fit() {
             assert_eq!(r.lift, 0.0, "{r:?}");
             assert_eq!(r.trq, 0.0, "{r:?}");
             assert!(r.lift_raw.is_nan() && r.trq_raw.is_nan(), "{r:?}");
-            assert!((r.drag - r.drag_raw / v2).abs() <= 1e-9 * r.drag.abs(), "{r:?}");
+            assert!(
+                (r.drag - r.drag_raw / v2).abs() <= 1e-9 * r.drag.abs(),
+                "{r:?}"
+            );
         }
     }
     assert_eq!(zero_rows, 11);
@@ -186,7 +189,11 @@ fn body_forces_equal_the_raw_measurements_at_every_grid_point() {
         // And nearly so for a rotated attitude (rounding of R only).
         let (v, tail, v_b) = flow([0.7, -0.3], 0.0, r.refvel);
         let b = body_aero(&data, r.mach, 1.0, v, tail, v_b);
-        assert!(b.lift.iter().chain(b.moment_b.iter()).all(|x| x.is_finite()));
+        assert!(b
+            .lift
+            .iter()
+            .chain(b.moment_b.iter())
+            .all(|x| x.is_finite()));
         assert!(norm(b.lift) < 1e-6 && norm(b.moment_b) < 1e-6);
     }
 }
@@ -207,7 +214,9 @@ fn csc_folded_lift_tracks_the_raw_table() {
         let a = a0 + (a1 - a0) * k as f64 / n as f64;
         let [cl] = data.body.interp([0.9, a], [col::LIFT]);
         let folded = cl * speed * speed * a.to_radians().sin();
-        let j = raw.partition_point(|r| r.aoa_deg <= a).clamp(1, raw.len() - 1);
+        let j = raw
+            .partition_point(|r| r.aoa_deg <= a)
+            .clamp(1, raw.len() - 1);
         let (lo, hi) = (raw[j - 1], raw[j]);
         let f = (a - lo.aoa_deg) / (hi.aoa_deg - lo.aoa_deg);
         let linear = lo.lift_raw + f * (hi.lift_raw - lo.lift_raw);
@@ -217,7 +226,10 @@ fn csc_folded_lift_tracks_the_raw_table() {
             at = a;
         }
     }
-    println!("csc-folded vs raw-linear lift at Mach 0.9: max deviation {:.3}% at {at:.2} deg", 100.0 * worst);
+    println!(
+        "csc-folded vs raw-linear lift at Mach 0.9: max deviation {:.3}% at {at:.2} deg",
+        100.0 * worst
+    );
     assert!(worst < 0.02, "max deviation {worst} at {at} deg");
 }
 
@@ -267,8 +279,14 @@ fn isa_matches_iso_2533() {
             ("p", p, pf, p_iso),
             ("rho", rho, rhof, rho_iso),
         ] {
-            assert!(four_digits(model, quoted), "h {h}: {name} {model} vs ISO {quoted}");
-            assert!(four_digits(formula, quoted), "h {h}: {name} formula {formula} vs ISO {quoted}");
+            assert!(
+                four_digits(model, quoted),
+                "h {h}: {name} {model} vs ISO {quoted}"
+            );
+            assert!(
+                four_digits(formula, quoted),
+                "h {h}: {name} formula {formula} vs ISO {quoted}"
+            );
             let e = rel(model, formula);
             worst = worst.max(e);
             assert!(e < 1e-5, "h {h}: {name} {model} vs formula {formula}");
@@ -342,7 +360,10 @@ fn energy_is_conserved_without_aerodynamics_thrust_or_rotation() {
     // grows from 9.3 to 10.6 m/s^2 along the path, which passes the surface
     // of a point-mass planet).
     let drop = model.x0[3] - 350.0 * 60.0 - x[3];
-    assert!((drop - 0.5 * 9.81 * 3600.0).abs() < 0.1 * drop, "drop {drop}");
+    assert!(
+        (drop - 0.5 * 9.81 * 3600.0).abs() < 0.1 * drop,
+        "drop {drop}"
+    );
     assert_eq!(x[ix::M], model.x0[ix::M]);
 }
 
@@ -358,12 +379,21 @@ fn awkward_states() -> Vec<(&'static str, [f64; 11])> {
     };
     vec![
         ("alpha = 0 (reference start)", x0),
-        ("|v| = 1e-3 m/s", with_v([0.0, -0.6e-3, -0.8e-3], [x0[7], 0.0])),
-        ("|v| = 1e-3 m/s off the tail", with_v([0.6e-3, 0.0, 0.8e-3], [0.2, -0.1])),
+        (
+            "|v| = 1e-3 m/s",
+            with_v([0.0, -0.6e-3, -0.8e-3], [x0[7], 0.0]),
+        ),
+        (
+            "|v| = 1e-3 m/s off the tail",
+            with_v([0.6e-3, 0.0, 0.8e-3], [0.2, -0.1]),
+        ),
         ("|v| = 0", with_v([0.0; 3], [x0[7], 0.0])),
         ("|v| = 0 upright", with_v([0.0; 3], [0.0, 0.0])),
         ("vertical descent", with_v([0.0, 0.0, -300.0], [0.0, 0.0])),
-        ("vertical descent, tilted", with_v([0.0, 0.0, -300.0], [0.3, 0.0])),
+        (
+            "vertical descent, tilted",
+            with_v([0.0, 0.0, -300.0], [0.3, 0.0]),
+        ),
         ("at the pad at rest", {
             let mut x = with_v([0.0; 3], [0.0, 0.0]);
             x[1..4].copy_from_slice(&[0.0; 3]);
@@ -389,8 +419,14 @@ fn rates_are_finite_at_awkward_states_in_f64() {
                 let mut dx = [f64::NAN; 11];
                 let mut c = [f64::NAN; 6];
                 model.rates(&x, &u, phase, &mut dx, &mut c);
-                assert!(dx.iter().all(|v| v.is_finite()), "{name} {u:?} {phase:?}: {dx:?}");
-                assert!(c.iter().all(|v| v.is_finite() && *v >= 0.0), "{name}: {c:?}");
+                assert!(
+                    dx.iter().all(|v| v.is_finite()),
+                    "{name} {u:?} {phase:?}: {dx:?}"
+                );
+                assert!(
+                    c.iter().all(|v| v.is_finite() && *v >= 0.0),
+                    "{name}: {c:?}"
+                );
                 let g = model.path_constraints(&x, &u, phase);
                 assert!(g.iter().all(|v| v.is_finite()), "{name}: {g:?}");
             }
@@ -404,12 +440,22 @@ fn seeded(values: &[f64], first: usize) -> Vec<D22> {
     values
         .iter()
         .enumerate()
-        .map(|(i, &v)| D22::new(v, Derivative::derivative_generic(Const::<22>, U1, first + i)))
+        .map(|(i, &v)| {
+            D22::new(
+                v,
+                Derivative::derivative_generic(Const::<22>, U1, first + i),
+            )
+        })
         .collect()
 }
 
 fn dual_finite(d: &D22) -> bool {
-    d.re.is_finite() && d.eps.clone().unwrap_generic(Const::<22>, U1).iter().all(|e| e.is_finite())
+    d.re.is_finite()
+        && d.eps
+            .clone()
+            .unwrap_generic(Const::<22>, U1)
+            .iter()
+            .all(|e| e.is_finite())
 }
 
 #[test]

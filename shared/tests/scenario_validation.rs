@@ -73,101 +73,451 @@ fn field_errors(text: &str) -> Vec<FieldError> {
 /// Exactly one field error, on `field`, showing `value`.
 fn expect_one(text: &str, field: &str, value: &str) {
     let errs = field_errors(text);
-    assert_eq!(errs.len(), 1, "{field}: expected exactly one error, got {errs:#?}");
+    assert_eq!(
+        errs.len(),
+        1,
+        "{field}: expected exactly one error, got {errs:#?}"
+    );
     let e = &errs[0];
     assert_eq!(e.field, field, "{e:?}");
-    assert!(e.value.contains(value), "{field}: value `{}` lacks `{value}`", e.value);
+    assert!(
+        e.value.contains(value),
+        "{field}: value `{}` lacks `{value}`",
+        e.value
+    );
     assert!(!e.reason.trim().is_empty(), "{field}: empty reason");
 }
 
 // (section, key, bad value, reported field, shown value)
 const BOOSTER_FAULTS: &[(&str, &str, &str, &str, &str)] = &[
     ("", "name", "\"  \"", "name", "\"  \""),
-    ("planet", "mu_m3_s2", "-3.5316e12", "planet.mu_m3_s2", "-3531600000000"),
+    (
+        "planet",
+        "mu_m3_s2",
+        "-3.5316e12",
+        "planet.mu_m3_s2",
+        "-3531600000000",
+    ),
     ("planet", "radius_m", "0.0", "planet.radius_m", "0.0"),
-    ("planet", "rotation_period_s", "0.0", "planet.rotation_period_s", "0.0"),
-    ("planet", "pad_latitude_deg", "95.0", "planet.pad_latitude_deg", "95.0"),
+    (
+        "planet",
+        "rotation_period_s",
+        "0.0",
+        "planet.rotation_period_s",
+        "0.0",
+    ),
+    (
+        "planet",
+        "pad_latitude_deg",
+        "95.0",
+        "planet.pad_latitude_deg",
+        "95.0",
+    ),
     ("tables", "fin_plane", "3", "tables.fin_plane", "3"),
     ("vehicle", "m_dry_kg", "-1.0", "vehicle.m_dry_kg", "-1.0"),
-    ("vehicle", "m_wet_kg", "9000.0", "vehicle.m_wet_kg", "9000.0"),
-    ("vehicle", "m_wet_kg", "10088.0", "vehicle.m_wet_kg", "10088.0"),
-    ("vehicle", "j_dry_kgm2", "[440000.0, 0.0, 4000.0]", "vehicle.j_dry_kgm2", "0.0"),
-    ("vehicle", "j_wet_kgm2", "[560000.0, 560000.0, -1.0]", "vehicle.j_wet_kgm2", "-1.0"),
+    (
+        "vehicle",
+        "m_wet_kg",
+        "9000.0",
+        "vehicle.m_wet_kg",
+        "9000.0",
+    ),
+    (
+        "vehicle",
+        "m_wet_kg",
+        "10088.0",
+        "vehicle.m_wet_kg",
+        "10088.0",
+    ),
+    (
+        "vehicle",
+        "j_dry_kgm2",
+        "[440000.0, 0.0, 4000.0]",
+        "vehicle.j_dry_kgm2",
+        "0.0",
+    ),
+    (
+        "vehicle",
+        "j_wet_kgm2",
+        "[560000.0, 560000.0, -1.0]",
+        "vehicle.j_wet_kgm2",
+        "-1.0",
+    ),
     ("vehicle", "isp_s", "0.0", "vehicle.isp_s", "0.0"),
-    ("vehicle", "thrust_max_n", "-936000.0", "vehicle.thrust_max_n", "-936000.0"),
-    ("vehicle", "r_engine_m", "[0.0, nan, -4.1]", "vehicle.r_engine_m", "NaN"),
-    ("vehicle", "r_fin_m", "[0.0, 0.0, inf]", "vehicle.r_fin_m", "inf"),
-    ("vehicle", "gimbal_max_deg", "0.0", "vehicle.gimbal_max_deg", "0.0"),
-    ("vehicle", "gimbal_max_deg", "90.0", "vehicle.gimbal_max_deg", "90.0"),
-    ("vehicle", "omega_max_deg_s", "0.0", "vehicle.omega_max_deg_s", "0.0"),
-    ("vehicle", "c_damp_per_s", "-10.0", "vehicle.c_damp_per_s", "-10.0"),
-    ("limits", "glideslope_deg", "90.0", "limits.glideslope_deg", "90.0"),
-    ("limits", "glideslope_deg", "0.0", "limits.glideslope_deg", "0.0"),
-    ("limits", "alpha_max_deg", "0.0", "limits.alpha_max_deg", "0.0"),
-    ("limits", "v_small_m_s", "-100.0", "limits.v_small_m_s", "-100.0"),
+    (
+        "vehicle",
+        "thrust_max_n",
+        "-936000.0",
+        "vehicle.thrust_max_n",
+        "-936000.0",
+    ),
+    (
+        "vehicle",
+        "r_engine_m",
+        "[0.0, nan, -4.1]",
+        "vehicle.r_engine_m",
+        "NaN",
+    ),
+    (
+        "vehicle",
+        "r_fin_m",
+        "[0.0, 0.0, inf]",
+        "vehicle.r_fin_m",
+        "inf",
+    ),
+    (
+        "vehicle",
+        "gimbal_max_deg",
+        "0.0",
+        "vehicle.gimbal_max_deg",
+        "0.0",
+    ),
+    (
+        "vehicle",
+        "gimbal_max_deg",
+        "90.0",
+        "vehicle.gimbal_max_deg",
+        "90.0",
+    ),
+    (
+        "vehicle",
+        "omega_max_deg_s",
+        "0.0",
+        "vehicle.omega_max_deg_s",
+        "0.0",
+    ),
+    (
+        "vehicle",
+        "c_damp_per_s",
+        "-10.0",
+        "vehicle.c_damp_per_s",
+        "-10.0",
+    ),
+    (
+        "limits",
+        "glideslope_deg",
+        "90.0",
+        "limits.glideslope_deg",
+        "90.0",
+    ),
+    (
+        "limits",
+        "glideslope_deg",
+        "0.0",
+        "limits.glideslope_deg",
+        "0.0",
+    ),
+    (
+        "limits",
+        "alpha_max_deg",
+        "0.0",
+        "limits.alpha_max_deg",
+        "0.0",
+    ),
+    (
+        "limits",
+        "v_small_m_s",
+        "-100.0",
+        "limits.v_small_m_s",
+        "-100.0",
+    ),
     ("limits", "q_max_pa", "0.0", "limits.q_max_pa", "0.0"),
-    ("limits", "q_alpha_max_pa_deg", "-1.0", "limits.q_alpha_max_pa_deg", "-1.0"),
-    ("limits", "throttle_min", "1.2", "limits.throttle_min", "1.2"),
-    ("limits", "throttle_min", "-0.1", "limits.throttle_min", "-0.1"),
-    ("limits", "throttle_max", "1.5", "limits.throttle_max", "1.5"),
-    ("limits", "throttle_max", "0.0", "limits.throttle_max", "0.0"),
+    (
+        "limits",
+        "q_alpha_max_pa_deg",
+        "-1.0",
+        "limits.q_alpha_max_pa_deg",
+        "-1.0",
+    ),
+    (
+        "limits",
+        "throttle_min",
+        "1.2",
+        "limits.throttle_min",
+        "1.2",
+    ),
+    (
+        "limits",
+        "throttle_min",
+        "-0.1",
+        "limits.throttle_min",
+        "-0.1",
+    ),
+    (
+        "limits",
+        "throttle_max",
+        "1.5",
+        "limits.throttle_max",
+        "1.5",
+    ),
+    (
+        "limits",
+        "throttle_max",
+        "0.0",
+        "limits.throttle_max",
+        "0.0",
+    ),
     // A valid ceiling below the floor: the floor is the one out of its range.
-    ("limits", "throttle_max", "0.4", "limits.throttle_min", "0.5"),
-    ("limits", "fin_travel_max", "0.0", "limits.fin_travel_max", "0.0"),
-    ("limits", "fin_box_min_speed_m_s", "-1.0", "limits.fin_box_min_speed_m_s", "-1.0"),
-    ("ctcs", "throttle_min", "-20.0", "ctcs.throttle_min", "-20.0"),
+    (
+        "limits",
+        "throttle_max",
+        "0.4",
+        "limits.throttle_min",
+        "0.5",
+    ),
+    (
+        "limits",
+        "fin_travel_max",
+        "0.0",
+        "limits.fin_travel_max",
+        "0.0",
+    ),
+    (
+        "limits",
+        "fin_box_min_speed_m_s",
+        "-1.0",
+        "limits.fin_box_min_speed_m_s",
+        "-1.0",
+    ),
+    (
+        "ctcs",
+        "throttle_min",
+        "-20.0",
+        "ctcs.throttle_min",
+        "-20.0",
+    ),
     ("ctcs", "alpha", "-1.0", "ctcs.alpha", "-1.0"),
     ("ctcs", "omega", "nan", "ctcs.omega", "NaN"),
     ("ctcs", "q", "-0.0005", "ctcs.q", "-0.0005"),
     ("ctcs", "q_alpha", "-inf", "ctcs.q_alpha", "-inf"),
     ("ctcs", "fin_box", "-10.0", "ctcs.fin_box", "-10.0"),
     ("scaling", "position_m", "0.0", "scaling.position_m", "0.0"),
-    ("scaling", "velocity_m_s", "-1.0", "scaling.velocity_m_s", "-1.0"),
+    (
+        "scaling",
+        "velocity_m_s",
+        "-1.0",
+        "scaling.velocity_m_s",
+        "-1.0",
+    ),
     ("scaling", "mass_kg", "0.0", "scaling.mass_kg", "0.0"),
     ("scaling", "angle_rad", "0.0", "scaling.angle_rad", "0.0"),
     ("scaling", "rate_rad_s", "0.0", "scaling.rate_rad_s", "0.0"),
     ("scaling", "dilation_s", "0.0", "scaling.dilation_s", "0.0"),
-    ("initial", "mass_kg", "19517.0", "initial.mass_kg", "19517.0"),
-    ("initial", "mass_kg", "10000.0", "initial.mass_kg", "10000.0"),
-    ("initial", "position_m", "[500.0, 2500.0, -10.0]", "initial.position_m", "-10.0"),
-    ("initial", "position_m", "[500.0, nan, 15000.0]", "initial.position_m", "NaN"),
-    ("initial", "velocity_m_s", "[0.0, -inf, -350.0]", "initial.velocity_m_s", "-inf"),
-    ("initial", "attitude_rad", "[nan, 0.0]", "initial.attitude_rad", "NaN"),
-    ("initial", "rate_rad_s", "[0.0, inf]", "initial.rate_rad_s", "inf"),
-    ("target", "position_m", "[0.0, 0.0, nan]", "target.position_m", "NaN"),
-    ("target", "velocity_m_s", "[inf, 0.0, 0.0]", "target.velocity_m_s", "inf"),
-    ("target", "attitude_rad", "[0.0, nan]", "target.attitude_rad", "NaN"),
-    ("target", "rate_rad_s", "[nan, 0.0]", "target.rate_rad_s", "NaN"),
+    (
+        "initial",
+        "mass_kg",
+        "19517.0",
+        "initial.mass_kg",
+        "19517.0",
+    ),
+    (
+        "initial",
+        "mass_kg",
+        "10000.0",
+        "initial.mass_kg",
+        "10000.0",
+    ),
+    (
+        "initial",
+        "position_m",
+        "[500.0, 2500.0, -10.0]",
+        "initial.position_m",
+        "-10.0",
+    ),
+    (
+        "initial",
+        "position_m",
+        "[500.0, nan, 15000.0]",
+        "initial.position_m",
+        "NaN",
+    ),
+    (
+        "initial",
+        "velocity_m_s",
+        "[0.0, -inf, -350.0]",
+        "initial.velocity_m_s",
+        "-inf",
+    ),
+    (
+        "initial",
+        "attitude_rad",
+        "[nan, 0.0]",
+        "initial.attitude_rad",
+        "NaN",
+    ),
+    (
+        "initial",
+        "rate_rad_s",
+        "[0.0, inf]",
+        "initial.rate_rad_s",
+        "inf",
+    ),
+    (
+        "target",
+        "position_m",
+        "[0.0, 0.0, nan]",
+        "target.position_m",
+        "NaN",
+    ),
+    (
+        "target",
+        "velocity_m_s",
+        "[inf, 0.0, 0.0]",
+        "target.velocity_m_s",
+        "inf",
+    ),
+    (
+        "target",
+        "attitude_rad",
+        "[0.0, nan]",
+        "target.attitude_rad",
+        "NaN",
+    ),
+    (
+        "target",
+        "rate_rad_s",
+        "[nan, 0.0]",
+        "target.rate_rad_s",
+        "NaN",
+    ),
     ("phases", "tau_min_s", "0.0", "phases.tau_min_s", "0.0"),
     ("phases", "tau_max_s", "1.0", "phases.tau_max_s", "1.0"),
-    ("phases", "tau_a_guess_s", "1.0", "phases.tau_a_guess_s", "1.0"),
-    ("phases", "tau_p_guess_s", "400.0", "phases.tau_p_guess_s", "400.0"),
-    ("phases", "tau_a_guess_s", "nan", "phases.tau_a_guess_s", "NaN"),
+    (
+        "phases",
+        "tau_a_guess_s",
+        "1.0",
+        "phases.tau_a_guess_s",
+        "1.0",
+    ),
+    (
+        "phases",
+        "tau_p_guess_s",
+        "400.0",
+        "phases.tau_p_guess_s",
+        "400.0",
+    ),
+    (
+        "phases",
+        "tau_a_guess_s",
+        "nan",
+        "phases.tau_a_guess_s",
+        "NaN",
+    ),
     ("optimizer", "nodes", "40", "optimizer.nodes", "40"),
     ("optimizer", "nodes", "3", "optimizer.nodes", "3"),
-    ("optimizer", "steps_per_segment", "0", "optimizer.steps_per_segment", "0"),
-    ("optimizer", "trust_weight_init", "0.0", "optimizer.trust_weight_init", "0.0"),
-    ("optimizer", "trust_weight_init", "1e9", "optimizer.trust_weight_init", "1000000000"),
-    ("optimizer", "trust_weight_init", "1e-4", "optimizer.trust_weight_init", "0.0001"),
-    ("optimizer", "trust_grow", "1.0", "optimizer.trust_grow", "1.0"),
-    ("optimizer", "trust_shrink", "0.5", "optimizer.trust_shrink", "0.5"),
+    (
+        "optimizer",
+        "steps_per_segment",
+        "0",
+        "optimizer.steps_per_segment",
+        "0",
+    ),
+    (
+        "optimizer",
+        "trust_weight_init",
+        "0.0",
+        "optimizer.trust_weight_init",
+        "0.0",
+    ),
+    (
+        "optimizer",
+        "trust_weight_init",
+        "1e9",
+        "optimizer.trust_weight_init",
+        "1000000000",
+    ),
+    (
+        "optimizer",
+        "trust_weight_init",
+        "1e-4",
+        "optimizer.trust_weight_init",
+        "0.0001",
+    ),
+    (
+        "optimizer",
+        "trust_grow",
+        "1.0",
+        "optimizer.trust_grow",
+        "1.0",
+    ),
+    (
+        "optimizer",
+        "trust_shrink",
+        "0.5",
+        "optimizer.trust_shrink",
+        "0.5",
+    ),
     ("optimizer", "rho0", "0.3", "optimizer.rho0", "0.3"),
     ("optimizer", "rho1", "0.8", "optimizer.rho1", "0.8"),
     ("optimizer", "rho2", "1.0", "optimizer.rho2", "1.0"),
     ("optimizer", "rho2", "inf", "optimizer.rho2", "inf"),
     ("optimizer", "w_defect", "0.0", "optimizer.w_defect", "0.0"),
-    ("optimizer", "w_terminal", "-50.0", "optimizer.w_terminal", "-50.0"),
+    (
+        "optimizer",
+        "w_terminal",
+        "-50.0",
+        "optimizer.w_terminal",
+        "-50.0",
+    ),
     ("optimizer", "w_ctcs", "0.0", "optimizer.w_ctcs", "0.0"),
     ("optimizer", "w_point", "nan", "optimizer.w_point", "NaN"),
     ("optimizer", "tol", "0.0", "optimizer.tol", "0.0"),
-    ("optimizer", "tol_reach", "-1e-3", "optimizer.tol_reach", "-0.001"),
-    ("optimizer", "max_iterations", "0", "optimizer.max_iterations", "0"),
-    ("optimizer", "reach_max_iterations", "0", "optimizer.reach_max_iterations", "0"),
-    ("optimizer", "trust_weight_min", "0.0", "optimizer.trust_weight_min", "0.0"),
-    ("optimizer", "trust_weight_max", "inf", "optimizer.trust_weight_max", "inf"),
-    ("acceptance", "max_defect_scaled", "0.0", "acceptance.max_defect_scaled", "0.0"),
-    ("acceptance", "landing_tolerance_m", "-20.0", "acceptance.landing_tolerance_m", "-20.0"),
-    ("acceptance", "verify_rtol", "0.0", "acceptance.verify_rtol", "0.0"),
+    (
+        "optimizer",
+        "tol_reach",
+        "-1e-3",
+        "optimizer.tol_reach",
+        "-0.001",
+    ),
+    (
+        "optimizer",
+        "max_iterations",
+        "0",
+        "optimizer.max_iterations",
+        "0",
+    ),
+    (
+        "optimizer",
+        "reach_max_iterations",
+        "0",
+        "optimizer.reach_max_iterations",
+        "0",
+    ),
+    (
+        "optimizer",
+        "trust_weight_min",
+        "0.0",
+        "optimizer.trust_weight_min",
+        "0.0",
+    ),
+    (
+        "optimizer",
+        "trust_weight_max",
+        "inf",
+        "optimizer.trust_weight_max",
+        "inf",
+    ),
+    (
+        "acceptance",
+        "max_defect_scaled",
+        "0.0",
+        "acceptance.max_defect_scaled",
+        "0.0",
+    ),
+    (
+        "acceptance",
+        "landing_tolerance_m",
+        "-20.0",
+        "acceptance.landing_tolerance_m",
+        "-20.0",
+    ),
+    (
+        "acceptance",
+        "verify_rtol",
+        "0.0",
+        "acceptance.verify_rtol",
+        "0.0",
+    ),
 ];
 
 #[test]
@@ -187,20 +537,60 @@ const LANDER_FAULTS: &[(&str, &str, &str, &str)] = &[
     ("thrust_min_n", "0.0", "thrust_min_n", "0.0"),
     ("thrust_min_n", "36000.0", "thrust_min_n", "36000.0"),
     ("thrust_max_n", "-1.0", "thrust_max_n", "-1.0"),
-    ("divert_accel_max_m_s2", "0.0", "divert_accel_max_m_s2", "0.0"),
+    (
+        "divert_accel_max_m_s2",
+        "0.0",
+        "divert_accel_max_m_s2",
+        "0.0",
+    ),
     ("glideslope_deg", "90.0", "glideslope_deg", "90.0"),
     ("glideslope_deg", "inf", "glideslope_deg", "inf"),
     ("initial.mass_kg", "2100.0", "initial.mass_kg", "2100.0"),
     ("initial.mass_kg", "1400.0", "initial.mass_kg", "1400.0"),
-    ("initial.position_m", "[400.0, -300.0, -1.0]", "initial.position_m", "-1.0"),
-    ("initial.position_m", "[400.0, -300.0, 0.0]", "initial.position_m", "0.0"),
-    ("initial.velocity_m_s", "[nan, 20.0, -60.0]", "initial.velocity_m_s", "NaN"),
-    ("target.position_m", "[inf, 0.0, 0.0]", "target.position_m", "inf"),
-    ("target.velocity_m_s", "[0.0, nan, 0.0]", "target.velocity_m_s", "NaN"),
+    (
+        "initial.position_m",
+        "[400.0, -300.0, -1.0]",
+        "initial.position_m",
+        "-1.0",
+    ),
+    (
+        "initial.position_m",
+        "[400.0, -300.0, 0.0]",
+        "initial.position_m",
+        "0.0",
+    ),
+    (
+        "initial.velocity_m_s",
+        "[nan, 20.0, -60.0]",
+        "initial.velocity_m_s",
+        "NaN",
+    ),
+    (
+        "target.position_m",
+        "[inf, 0.0, 0.0]",
+        "target.position_m",
+        "inf",
+    ),
+    (
+        "target.velocity_m_s",
+        "[0.0, nan, 0.0]",
+        "target.velocity_m_s",
+        "NaN",
+    ),
     ("phases.tau_min_s", "-1.0", "phases.tau_min_s", "-1.0"),
-    ("phases.tau_a_guess_s", "120.0", "phases.tau_a_guess_s", "120.0"),
+    (
+        "phases.tau_a_guess_s",
+        "120.0",
+        "phases.tau_a_guess_s",
+        "120.0",
+    ),
     ("optimizer.nodes", "6", "optimizer.nodes", "6"),
-    ("acceptance.verify_rtol", "1.0", "acceptance.verify_rtol", "1.0"),
+    (
+        "acceptance.verify_rtol",
+        "1.0",
+        "acceptance.verify_rtol",
+        "1.0",
+    ),
     ("scaling.position_m", "0.0", "scaling.position_m", "0.0"),
     ("scaling.dilation_s", "-10.0", "scaling.dilation_s", "-10.0"),
 ];
@@ -239,7 +629,10 @@ fn three_faults_are_all_listed() {
     let errs = field_errors(&t);
     let mut fields: Vec<&str> = errs.iter().map(|e| e.field.as_str()).collect();
     fields.sort();
-    assert_eq!(fields, ["initial.position_m", "optimizer.nodes", "vehicle.isp_s"]);
+    assert_eq!(
+        fields,
+        ["initial.position_m", "optimizer.nodes", "vehicle.isp_s"]
+    );
 
     let t = set(lander_text(), "", "isp_s", "nan");
     let t = set(&t, "", "thrust_min_n", "40000.0");
@@ -275,10 +668,18 @@ fn initial_attitude_given_exactly_once() {
         panic!("booster expected")
     };
     let th = b.initial.attitude_rad().unwrap();
-    assert!((th[0] - (-(150.0f64 / 350.0).atan())).abs() < 1e-15, "{th:?}");
+    assert!(
+        (th[0] - (-(150.0f64 / 350.0).atan())).abs() < 1e-15,
+        "{th:?}"
+    );
     assert!(th[1].abs() < 1e-15);
     // For a velocity off both axes, the model itself sees alpha = 0.
-    let oblique = set(&by_rule, "initial", "velocity_m_s", "[40.0, -150.0, -350.0]");
+    let oblique = set(
+        &by_rule,
+        "initial",
+        "velocity_m_s",
+        "[40.0, -150.0, -350.0]",
+    );
     let Scenario::Booster(b) = Scenario::from_toml_str(&oblique, None).unwrap() else {
         panic!("booster expected")
     };
@@ -336,7 +737,10 @@ fn unknown_keys_and_wrong_types_are_parse_errors_with_position_and_key() {
     assert_eq!(key.as_deref(), Some("wind"), "{msg}");
     assert!(msg.contains("wind"), "{msg}");
 
-    let t = booster_text().replace("name = \"kerbin-rtls\"", "name = \"kerbin-rtls\"\nversion = 2");
+    let t = booster_text().replace(
+        "name = \"kerbin-rtls\"",
+        "name = \"kerbin-rtls\"\nversion = 2",
+    );
     let (_, _, key, _) = parse_error(&t);
     assert_eq!(key.as_deref(), Some("version"));
 
@@ -394,17 +798,23 @@ fn non_finite_values_are_rejected() {
         assert_eq!(errs[0].field, "vehicle.thrust_max_n");
         assert!(errs[0].reason.contains("finite"), "{:?}", errs[0]);
         let errs = field_errors(&set(lander_text(), "", "thrust_max_n", v));
-        assert!(errs.iter().any(|e| e.field == "thrust_max_n" && e.reason.contains("finite")));
+        assert!(errs
+            .iter()
+            .any(|e| e.field == "thrust_max_n" && e.reason.contains("finite")));
     }
 }
 
 #[test]
 fn garbage_never_panics() {
     let mut rng = ChaCha8Rng::seed_from_u64(2533);
-    let alphabet: Vec<char> = "[]={}\"'#.,-+0123456789eE naif\n\tabc_xyz\u{e9}\u{1F680}".chars().collect();
+    let alphabet: Vec<char> = "[]={}\"'#.,-+0123456789eE naif\n\tabc_xyz\u{e9}\u{1F680}"
+        .chars()
+        .collect();
     for _ in 0..300 {
         let n = rng.random_range(0..200);
-        let s: String = (0..n).map(|_| alphabet[rng.random_range(0..alphabet.len())]).collect();
+        let s: String = (0..n)
+            .map(|_| alphabet[rng.random_range(0..alphabet.len())])
+            .collect();
         assert!(Scenario::from_toml_str(&s, None).is_err());
         if let Ok(v) = serde_json::from_str::<serde_json::Value>(&s) {
             let _ = Scenario::from_json_value(&v);
@@ -467,7 +877,12 @@ fn toml_and_json_round_trips_and_content_hash() {
         assert_eq!(h.len(), 32);
         assert!(h.chars().all(|c| c.is_ascii_hexdigit()));
         // Layout does not matter; content does.
-        assert_eq!(Scenario::from_toml_str(&toml_text, None).unwrap().content_hash(), h);
+        assert_eq!(
+            Scenario::from_toml_str(&toml_text, None)
+                .unwrap()
+                .content_hash(),
+            h
+        );
         let mut reordered = json.as_object().unwrap().clone();
         let keys: Vec<String> = reordered.keys().cloned().collect();
         let mut rebuilt = serde_json::Map::new();
@@ -478,7 +893,10 @@ fn toml_and_json_round_trips_and_content_hash() {
         assert_eq!(r.content_hash(), h);
         let mut changed = json.clone();
         changed["optimizer"]["nodes"] = serde_json::json!(43);
-        assert_ne!(Scenario::from_json_value(&changed).unwrap().content_hash(), h);
+        assert_ne!(
+            Scenario::from_json_value(&changed).unwrap().content_hash(),
+            h
+        );
     }
     assert_ne!(
         Scenario::bundled("kerbin-rtls").unwrap().content_hash(),
@@ -512,7 +930,9 @@ fn omitted_sections_take_the_spec_defaults() {
         "acceptance",
     ] {
         let start = t.find(&format!("[{section}]")).unwrap();
-        let end = t[start + 1..].find("\n[").map_or(t.len(), |i| start + 2 + i);
+        let end = t[start + 1..]
+            .find("\n[")
+            .map_or(t.len(), |i| start + 2 + i);
         t.replace_range(start..end, "");
     }
     let minimal = Scenario::from_toml_str(&t, None).unwrap();
@@ -569,7 +989,10 @@ fn reference_file_holds_the_spec_values() {
         [20.0, 1.0, 0.1, 5e-4, 1e-6, 10.0]
     );
     let s = &b.scaling;
-    assert_eq!((s.position_m, s.velocity_m_s, s.dilation_s), (1e4, 100.0, 10.0));
+    assert_eq!(
+        (s.position_m, s.velocity_m_s, s.dilation_s),
+        (1e4, 100.0, 10.0)
+    );
     // Reference initial and terminal state.
     let x0 = b.x0().unwrap();
     let expect = [
@@ -588,7 +1011,10 @@ fn reference_file_holds_the_spec_values() {
     assert_eq!(x0, expect);
     assert_eq!(b.target_state(), [0.0; 10]);
     // Section 4 and 4.1 settings.
-    assert_eq!((b.phases.tau_a_guess_s, b.phases.tau_p_guess_s), (40.0, 40.0));
+    assert_eq!(
+        (b.phases.tau_a_guess_s, b.phases.tau_p_guess_s),
+        (40.0, 40.0)
+    );
     assert!(!b.phases.fixed);
     let o = &b.optimizer;
     assert_eq!(o.nodes, 41);
@@ -632,7 +1058,10 @@ fn fixed_phases_pin_the_dilation_bounds() {
     let Scenario::Booster(b) = Scenario::from_toml_str(&t, None).unwrap() else {
         panic!()
     };
-    assert_eq!(b.build().unwrap().dilation_bounds(), [(40.0, 40.0), (40.0, 40.0)]);
+    assert_eq!(
+        b.build().unwrap().dilation_bounds(),
+        [(40.0, 40.0), (40.0, 40.0)]
+    );
     let t = set(booster_text(), "atmosphere", "model", "\"isa\"");
     let Scenario::Booster(b) = Scenario::from_toml_str(&t, None).unwrap() else {
         panic!()
@@ -653,7 +1082,10 @@ fn lander_file_values_and_feasibility_certificate() {
     assert_eq!(l.initial.position_m, [400.0, -300.0, 1500.0]);
     assert_eq!(l.initial.velocity_m_s, [-10.0, 20.0, -60.0]);
     assert!(l.phases.fixed);
-    assert_eq!((l.phases.tau_a_guess_s, l.phases.tau_p_guess_s), (40.0, 40.0));
+    assert_eq!(
+        (l.phases.tau_a_guess_s, l.phases.tau_p_guess_s),
+        (40.0, 40.0)
+    );
     let g = l.gravity_m_s2;
     let w = l.m_wet_kg * 9.81;
     assert!(l.thrust_max_n / w > 1.5 && l.thrust_max_n / w < 2.5);
@@ -668,7 +1100,11 @@ fn lander_file_values_and_feasibility_certificate() {
     });
     let divert: [f64; 3] = std::array::from_fn(|i| b[i] - g[i]);
     let norm = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    assert!(norm(divert) <= l.divert_accel_max_m_s2, "divert {}", norm(divert));
+    assert!(
+        norm(divert) <= l.divert_accel_max_m_s2,
+        "divert {}",
+        norm(divert)
+    );
     // Glide stays above the ground (z is a parabola; check densely).
     for k in 0..=1000 {
         let t = t1 * k as f64 / 1000.0;
@@ -687,7 +1123,10 @@ fn lander_file_values_and_feasibility_certificate() {
     let m_end = l.initial.mass_kg * (-un * t2 / ve).exp();
     assert!(m_end > l.m_dry_kg, "final mass {m_end}");
     let (thr_hi, thr_lo) = (l.initial.mass_kg * un, m_end * un);
-    assert!(thr_hi <= l.thrust_max_n && thr_lo >= l.thrust_min_n, "{thr_lo}..{thr_hi} N");
+    assert!(
+        thr_hi <= l.thrust_max_n && thr_lo >= l.thrust_min_n,
+        "{thr_lo}..{thr_hi} N"
+    );
     // Straight line to the pad: the glideslope angle is that of r_i.
     let slope = ri[0].hypot(ri[1]).atan2(ri[2]).to_degrees();
     assert!(slope < l.glideslope_deg && ri[2] > 0.0, "slope {slope} deg");
@@ -724,7 +1163,11 @@ fn write_tables(dir: &Path, file: &str, edit: impl Fn(&str) -> String) -> PathBu
     let veh = dir.join("veh");
     std::fs::create_dir_all(&veh).unwrap();
     for (name, text) in kerbin_csv() {
-        let text = if name == file { edit(text) } else { text.to_string() };
+        let text = if name == file {
+            edit(text)
+        } else {
+            text.to_string()
+        };
         std::fs::write(veh.join(name), text).unwrap();
     }
     veh
@@ -757,7 +1200,10 @@ fn external_tables_load_relative_to_the_scenario_file() {
     let Scenario::Booster(b) = Scenario::load(&file).unwrap() else {
         panic!()
     };
-    assert_eq!(b.tables.dir.as_deref().map(Path::new), Some(tmp.0.join("veh").as_path()));
+    assert_eq!(
+        b.tables.dir.as_deref().map(Path::new),
+        Some(tmp.0.join("veh").as_path())
+    );
     let model = b.build().unwrap();
     let embedded = Booster::kerbin_reference();
     assert_eq!(model.data.body.values, embedded.data.body.values);
@@ -815,7 +1261,10 @@ fn broken_table_directories_give_clear_errors() {
     let veh = write_tables(&tmp.0, "", |t| t.to_string());
     std::fs::remove_file(veh.join("control_lims.csv")).unwrap();
     let msg = table_error(&with_dir("veh"), Some(&tmp.0));
-    assert!(msg.contains("control_lims.csv") && msg.contains("cannot read"), "{msg}");
+    assert!(
+        msg.contains("control_lims.csv") && msg.contains("cannot read"),
+        "{msg}"
+    );
     // Not a number at all.
     check(
         "aero_ref.csv",

@@ -138,7 +138,9 @@ impl BoosterScenario {
         let r = i.position_m;
         let v = i.velocity_m_s;
         let w = i.rate_rad_s;
-        Some([i.mass_kg, r[0], r[1], r[2], v[0], v[1], v[2], th[0], th[1], w[0], w[1]])
+        Some([
+            i.mass_kg, r[0], r[1], r[2], v[0], v[1], v[2], th[0], th[1], w[0], w[1],
+        ])
     }
 
     /// The terminal target (r, v, theta, omega).
@@ -220,21 +222,31 @@ impl BoosterScenario {
         c.positive("planet.mu_m3_s2", p.mu_m3_s2);
         let radius_ok = c.positive("planet.radius_m", p.radius_m);
         c.positive("planet.rotation_period_s", p.rotation_period_s);
-        c.closed("planet.pad_latitude_deg", p.pad_latitude_deg, -90.0, 90.0, " deg");
+        c.closed(
+            "planet.pad_latitude_deg",
+            p.pad_latitude_deg,
+            -90.0,
+            90.0,
+            " deg",
+        );
 
         if !matches!(self.tables.fin_plane, 1 | 2) {
             c.fail("tables.fin_plane", self.tables.fin_plane, "must be 1 or 2");
         }
         if let Some(dir) = &self.tables.dir {
             if dir.trim().is_empty() {
-                c.fail("tables.dir", dir, "must name a directory (omit it for the embedded tables)");
+                c.fail(
+                    "tables.dir",
+                    dir,
+                    "must name a directory (omit it for the embedded tables)",
+                );
             }
         }
 
         let v = &self.vehicle;
         let dry_ok = c.positive("vehicle.m_dry_kg", v.m_dry_kg);
         let wet_ok = c.positive("vehicle.m_wet_kg", v.m_wet_kg);
-        if dry_ok && wet_ok && !(v.m_wet_kg > v.m_dry_kg) {
+        if dry_ok && wet_ok && v.m_wet_kg <= v.m_dry_kg {
             c.fail(
                 "vehicle.m_wet_kg",
                 v.m_wet_kg,
@@ -247,7 +259,13 @@ impl BoosterScenario {
         c.positive("vehicle.thrust_max_n", v.thrust_max_n);
         c.finite_all("vehicle.r_engine_m", &v.r_engine_m);
         c.finite_all("vehicle.r_fin_m", &v.r_fin_m);
-        c.open("vehicle.gimbal_max_deg", v.gimbal_max_deg, 0.0, 90.0, " deg");
+        c.open(
+            "vehicle.gimbal_max_deg",
+            v.gimbal_max_deg,
+            0.0,
+            90.0,
+            " deg",
+        );
         c.positive("vehicle.omega_max_deg_s", v.omega_max_deg_s);
         c.non_negative("vehicle.c_damp_per_s", v.c_damp_per_s);
 
@@ -259,7 +277,13 @@ impl BoosterScenario {
         c.positive("limits.q_alpha_max_pa_deg", l.q_alpha_max_pa_deg);
         let tmax_ok = c.open_closed("limits.throttle_max", l.throttle_max, 0.0, 1.0, "");
         if tmax_ok {
-            c.closed("limits.throttle_min", l.throttle_min, 0.0, l.throttle_max, " (0 to throttle_max)");
+            c.closed(
+                "limits.throttle_min",
+                l.throttle_min,
+                0.0,
+                l.throttle_max,
+                " (0 to throttle_max)",
+            );
         } else {
             c.closed("limits.throttle_min", l.throttle_min, 0.0, 1.0, "");
         }
@@ -302,7 +326,7 @@ impl BoosterScenario {
         }
         if c.finite_all("initial.position_m", &i.position_m) && radius_ok {
             let h = p.altitude(i.position_m);
-            if !(h > 0.0) {
+            if h <= 0.0 {
                 c.fail(
                     "initial.position_m",
                     i.position_m,

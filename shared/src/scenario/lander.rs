@@ -118,7 +118,7 @@ impl LanderScenario {
         c.positive("isp_s", self.isp_s);
         let tmin_ok = c.positive("thrust_min_n", self.thrust_min_n);
         let tmax_ok = c.positive("thrust_max_n", self.thrust_max_n);
-        if tmin_ok && tmax_ok && !(self.thrust_min_n < self.thrust_max_n) {
+        if tmin_ok && tmax_ok && self.thrust_min_n >= self.thrust_max_n {
             c.fail(
                 "thrust_min_n",
                 self.thrust_min_n,
@@ -141,7 +141,7 @@ impl LanderScenario {
                 " kg (m_dry_kg to m_wet_kg)",
             );
         }
-        if c.finite_all("initial.position_m", &i.position_m) && !(i.position_m[2] > 0.0) {
+        if c.finite_all("initial.position_m", &i.position_m) && i.position_m[2] <= 0.0 {
             c.fail(
                 "initial.position_m",
                 i.position_m,

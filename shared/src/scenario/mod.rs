@@ -37,6 +37,9 @@ pub const MODEL_BOOSTER: &str = "booster";
 pub const MODEL_LANDER: &str = "lander3dof";
 
 /// A validated scenario of either model.
+// Unboxed: a program holds a handful of scenarios, and plain variants keep
+// pattern matching simple for every caller.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "model")]
 pub enum Scenario {
@@ -80,7 +83,11 @@ impl Scenario {
             }
             _ => {
                 let (line, column) = line_column(text, model.span().start);
-                return Err(bad_model(Some(line), Some(column), &format!("{:?}", model.get_ref())));
+                return Err(bad_model(
+                    Some(line),
+                    Some(column),
+                    &format!("{:?}", model.get_ref()),
+                ));
             }
         };
         scenario.resolve_paths(base_dir);
@@ -111,7 +118,9 @@ impl Scenario {
             });
         };
         let mut body = obj.clone();
-        let model = body.remove("model").ok_or_else(|| missing_model(None, None))?;
+        let model = body
+            .remove("model")
+            .ok_or_else(|| missing_model(None, None))?;
         let json_err = |e: serde_json::Error| ScenarioError::Parse {
             line: None,
             column: None,
@@ -291,7 +300,9 @@ fn key_path_at(text: &str, offset: usize) -> Option<String> {
     let offset = offset.min(text.len());
     let before = text.get(..offset)?;
     let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line_end = text[line_start..].find('\n').map_or(text.len(), |i| line_start + i);
+    let line_end = text[line_start..]
+        .find('\n')
+        .map_or(text.len(), |i| line_start + i);
     let line = text[line_start..line_end].trim();
     let header = |l: &str| -> Option<String> {
         let l = l.trim();

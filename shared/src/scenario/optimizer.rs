@@ -74,7 +74,7 @@ impl Default for OptimizerSettings {
 impl OptimizerSettings {
     pub(crate) fn check(&self, c: &mut super::check::Checker) {
         let p = "optimizer";
-        if self.nodes < 5 || self.nodes % 2 == 0 {
+        if self.nodes < 5 || self.nodes % 2 != 1 {
             c.fail(
                 &format!("{p}.nodes"),
                 self.nodes,
@@ -83,7 +83,11 @@ impl OptimizerSettings {
         }
         c.at_least(&format!("{p}.steps_per_segment"), self.steps_per_segment, 1);
         c.at_least(&format!("{p}.max_iterations"), self.max_iterations, 1);
-        c.at_least(&format!("{p}.reach_max_iterations"), self.reach_max_iterations, 1);
+        c.at_least(
+            &format!("{p}.reach_max_iterations"),
+            self.reach_max_iterations,
+            1,
+        );
         for (k, v) in [
             ("trust_weight_init", self.trust_weight_init),
             ("w_defect", self.w_defect),
@@ -97,8 +101,11 @@ impl OptimizerSettings {
         ] {
             c.positive(&format!("{p}.{k}"), v);
         }
-        for (k, v) in [("trust_grow", self.trust_grow), ("trust_shrink", self.trust_shrink)] {
-            if c.finite(&format!("{p}.{k}"), v) && !(v > 1.0) {
+        for (k, v) in [
+            ("trust_grow", self.trust_grow),
+            ("trust_shrink", self.trust_shrink),
+        ] {
+            if c.finite(&format!("{p}.{k}"), v) && v <= 1.0 {
                 c.fail(&format!("{p}.{k}"), v, "must be greater than 1");
             }
         }
@@ -107,16 +114,34 @@ impl OptimizerSettings {
         let ok1 = c.finite(&format!("{p}.rho1"), r1);
         let ok2 = c.finite(&format!("{p}.rho2"), r2);
         if ok0 && ok1 && r0 > r1 {
-            c.fail(&format!("{p}.rho0"), r0, &format!("must not exceed rho1 = {r1}"));
+            c.fail(
+                &format!("{p}.rho0"),
+                r0,
+                &format!("must not exceed rho1 = {r1}"),
+            );
         }
         if ok1 && ok2 && r1 > r2 {
-            c.fail(&format!("{p}.rho1"), r1, &format!("must not exceed rho2 = {r2}"));
+            c.fail(
+                &format!("{p}.rho1"),
+                r1,
+                &format!("must not exceed rho2 = {r2}"),
+            );
         }
-        if ok2 && !(r2 < 1.0) {
+        if ok2 && r2 >= 1.0 {
             c.fail(&format!("{p}.rho2"), r2, "must be below 1");
         }
-        let (lo, init, hi) = (self.trust_weight_min, self.trust_weight_init, self.trust_weight_max);
-        if lo > 0.0 && init > 0.0 && hi > 0.0 && lo.is_finite() && init.is_finite() && hi.is_finite() {
+        let (lo, init, hi) = (
+            self.trust_weight_min,
+            self.trust_weight_init,
+            self.trust_weight_max,
+        );
+        if lo > 0.0
+            && init > 0.0
+            && hi > 0.0
+            && lo.is_finite()
+            && init.is_finite()
+            && hi.is_finite()
+        {
             if init < lo {
                 c.fail(
                     &format!("{p}.trust_weight_init"),

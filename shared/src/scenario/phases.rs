@@ -48,7 +48,7 @@ impl Phases {
     pub(crate) fn check(&self, c: &mut Checker) {
         let lo_ok = c.positive("phases.tau_min_s", self.tau_min_s);
         let hi_ok = c.finite("phases.tau_max_s", self.tau_max_s);
-        if lo_ok && hi_ok && !(self.tau_max_s > self.tau_min_s) {
+        if lo_ok && hi_ok && self.tau_max_s <= self.tau_min_s {
             c.fail(
                 "phases.tau_max_s",
                 self.tau_max_s,
@@ -56,9 +56,13 @@ impl Phases {
             );
             return;
         }
-        for (k, v) in [("tau_a_guess_s", self.tau_a_guess_s), ("tau_p_guess_s", self.tau_p_guess_s)] {
+        for (k, v) in [
+            ("tau_a_guess_s", self.tau_a_guess_s),
+            ("tau_p_guess_s", self.tau_p_guess_s),
+        ] {
             let field = format!("phases.{k}");
-            if c.finite(&field, v) && lo_ok && hi_ok && !(v > self.tau_min_s && v < self.tau_max_s) {
+            if c.finite(&field, v) && lo_ok && hi_ok && !(v > self.tau_min_s && v < self.tau_max_s)
+            {
                 c.fail(
                     &field,
                     v,
