@@ -484,3 +484,37 @@ fn rates_and_derivatives_are_finite_at_awkward_states_in_dual_numbers() {
         }
     }
 }
+
+/// Spec 3.1's sign check: with thrust off and fins neutral, the restoring
+/// body moment keeps the reference booster falling tail first at small
+/// alpha (the wrong sign tumbles it within about 20 s).
+#[test]
+fn free_fall_weathervanes_tail_first() {
+    let model = Booster::kerbin_reference();
+    let u = [0.0; 5];
+    let f = |x: &[f64; 11]| -> [f64; 11] {
+        let mut dx = [0.0; 11];
+        let mut c = [0.0; 6];
+        model.rates(x, &u, Phase::Aero, &mut dx, &mut c);
+        dx
+    };
+    // Start 5 deg off the velocity so that the moment has work to do.
+    let mut x = model.x0;
+    x[ix::THETA] += 5f64.to_radians();
+    let alpha0 = model.flight_condition(&x).alpha_deg;
+    let dt = 1e-3;
+    let mut worst = 0.0f64;
+    for _ in 0..20_000 {
+        let k1 = f(&x);
+        let k2 = f(&std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]));
+        let k3 = f(&std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]));
+        let k4 = f(&std::array::from_fn(|i| x[i] + dt * k3[i]));
+        x = std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        worst = worst.max(model.flight_condition(&x).alpha_deg);
+    }
+    let alpha_end = model.flight_condition(&x).alpha_deg;
+    println!("weathervane: alpha {alpha0:.2} deg at start, at most {worst:.2}, {alpha_end:.3} after 20 s");
+    assert!(x.iter().all(|v| v.is_finite()));
+    assert!(worst < 10.0, "alpha reached {worst} deg");
+    assert!(alpha_end < alpha0, "alpha {alpha_end} deg after 20 s");
+}
