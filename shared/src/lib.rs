@@ -8,6 +8,7 @@ pub mod integrate;
 pub mod model;
 pub mod optim;
 pub mod scalar;
+pub mod scenario;
 pub mod tables;
 pub mod trajectory;
 pub mod wire;
