@@ -3,6 +3,7 @@
 
 pub mod aero_data;
 pub mod booster;
+pub mod lander;
 pub mod env;
 pub mod model;
 pub mod scalar;
