@@ -3,8 +3,8 @@
 
 pub mod aero_data;
 pub mod booster;
-pub mod lander;
 pub mod env;
+pub mod lander;
 pub mod model;
 pub mod scalar;
 pub mod tables;

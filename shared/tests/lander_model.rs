@@ -31,9 +31,9 @@ fn jacobian_dual(l: &Lander, z: &[f64; NZ], phase: Phase) -> [[f64; NZ]; NOUT] {
     l.rates(&zd[..ix::NX], &zd[ix::NX..], phase, &mut dx, &mut c);
     let mut jac = [[0.0; NZ]; NOUT];
     for (row, y) in dx.iter().chain(c.iter()).enumerate() {
-        let g = y.eps.clone().unwrap_generic(nalgebra::Const::<NZ>, nalgebra::U1);
-        for j in 0..NZ {
-            jac[row][j] = g[j];
+        let g = y.eps.unwrap_generic(nalgebra::Const::<NZ>, nalgebra::U1);
+        for (j, gj) in g.iter().enumerate() {
+            jac[row][j] = *gj;
         }
     }
     jac
@@ -66,7 +66,9 @@ fn random_point(l: &Lander, rng: &mut ChaCha8Rng) -> [f64; NZ] {
 fn rates_match_central_finite_differences() {
     let l = Lander::example();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let typical: [f64; NZ] = [1e3, 1e3, 1e3, 1e3, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1e4, 1e4, 1e4];
+    let typical: [f64; NZ] = [
+        1e3, 1e3, 1e3, 1e3, 10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1e4, 1e4, 1e4,
+    ];
     let mut worst = 0.0f64;
     for _ in 0..20 {
         let z = random_point(&l, &mut rng);
@@ -118,7 +120,8 @@ fn rates_have_the_stated_closed_form() {
         assert_eq!(aero[ix::M], 0.0);
         assert_eq!(aero[ix::NX], 0.0);
         assert!((pow[ix::M] + tn / (G0 * p.isp_s)).abs() <= 1e-12 * tn);
-        let hinge = ((p.thrust_min_n - tn).max(0.0) * CTCS_THRUST_MIN_SCALE / p.thrust_max_n).powi(2);
+        let hinge =
+            ((p.thrust_min_n - tn).max(0.0) * CTCS_THRUST_MIN_SCALE / p.thrust_max_n).powi(2);
         assert!((pow[ix::NX] - hinge).abs() <= 1e-12 * hinge.max(1.0));
         for i in 0..3 {
             assert_eq!(aero[ix::R + i], z[ix::V + i]);

@@ -18,16 +18,19 @@
 //!
 //! The set of ignition points r(1/2) from which a landing is feasible is the
 //! projection of a convex set, so its support function is one conic problem
-//! per direction ([`SupportProblem`]).
+//! per direction ([`SupportProblem`]). Its maximizers are tight except, for a
+//! few directions, at one isolated node where the glideslope becomes active
+//! (a state-constraint contact point; in the example 3 of 100 directions, up
+//! to 5% slack at that node). By the relaxation theorem the relaxed set is the
+//! closure of the continuous-time reachable set, so the support is an upper
+//! bound for every landing and is attained wherever the maximizer is tight.
 
 use super::{ix, Lander, LanderParams, LanderParamsError};
 use crate::env::G0;
 use crate::model::{Model, Phase};
 use crate::scalar::DEG2RAD;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 /// Weight of the fuel tiebreak in the support objective, per unit log-mass
 /// and per unit |d| in position-scale units. Without it the thrust slack is
@@ -45,6 +48,13 @@ pub enum LcvxError {
     Intervals(usize),
     #[error("direction = {0:?}: must be finite and nonzero")]
     Direction([f64; 3]),
+    #[error(
+        "nodes = {nodes}: the SCP grid must have an odd node count whose half-interval count divides intervals_per_phase = {intervals_per_phase}"
+    )]
+    Nodes {
+        nodes: usize,
+        intervals_per_phase: usize,
+    },
     #[error("no feasible landing: Clarabel reports {0}")]
     Infeasible(String),
     #[error("Clarabel did not solve the problem: {0}")]
@@ -86,7 +96,9 @@ pub struct LcvxSolution {
     pub ignition_position_m: [f64; 3],
     pub ignition_velocity_m_s: [f64; 3],
     pub trajectory: LcvxTrajectory,
+    /// Clarabel's own solve time and interior-point iterations.
     pub solve_time_s: f64,
+    pub iterations: u32,
 }
 
 /// The support function of the reachable ignition set in one direction.
@@ -103,11 +115,16 @@ pub struct SupportSolution {
     /// Fuel of the maximizing trajectory.
     pub fuel_kg: f64,
     pub trajectory: LcvxTrajectory,
+    /// Clarabel's own solve time and interior-point iterations.
     pub solve_time_s: f64,
+    pub iterations: u32,
 }
 
 /// The minimum-fuel landing of `params` with fixed phase durations.
-pub fn min_fuel(params: &LanderParams, intervals_per_phase: usize) -> Result<LcvxSolution, LcvxError> {
+pub fn min_fuel(
+    params: &LanderParams,
+    intervals_per_phase: usize,
+) -> Result<LcvxSolution, LcvxError> {
     let mut prob = Problem::new(params, intervals_per_phase, Objective::MinFuel)?;
     let x = prob.solve()?;
     let trajectory = prob.trajectory(&x);
@@ -117,6 +134,7 @@ pub fn min_fuel(params: &LanderParams, intervals_per_phase: usize) -> Result<Lcv
         ignition_position_m: ign.position_m,
         ignition_velocity_m_s: ign.velocity_m_s,
         solve_time_s: prob.solver.solution.solve_time,
+        iterations: prob.solver.solution.iterations,
         trajectory,
     })
 }
@@ -140,7 +158,11 @@ pub struct SupportProblem {
 impl SupportProblem {
     pub fn new(params: &LanderParams, intervals_per_phase: usize) -> Result<Self, LcvxError> {
         Ok(Self {
-            prob: Problem::new(params, intervals_per_phase, Objective::Support([0.0, 0.0, 1.0]))?,
+            prob: Problem::new(
+                params,
+                intervals_per_phase,
+                Objective::Support([0.0, 0.0, 1.0]),
+            )?,
         })
     }
 
@@ -164,6 +186,7 @@ impl SupportProblem {
             gap_bound_m: self.prob.units.l * FUEL_TIEBREAK * dn * self.prob.zeta_range(),
             fuel_kg: self.prob.fuel_kg(&x),
             solve_time_s: self.prob.solver.solution.solve_time,
+            iterations: self.prob.solver.solution.iterations,
             trajectory,
         })
     }
@@ -200,7 +223,10 @@ impl LcvxTrajectory {
         let mut x = [0.0; ix::NX];
         x.copy_from_slice(&lander.initial_state());
         let mut out = vec![x];
-        for (phase, dur) in [(Phase::Aero, self.phase_durations_s[0]), (Phase::Powered, self.phase_durations_s[1])] {
+        for (phase, dur) in [
+            (Phase::Aero, self.phase_durations_s[0]),
+            (Phase::Powered, self.phase_durations_s[1]),
+        ] {
             let h = dur / (k * n) as f64;
             for j in 0..k {
                 for step in 0..n {
@@ -220,6 +246,46 @@ impl LcvxTrajectory {
         out
     }
 
+    /// States and controls at the nodes of an SCP grid of `nodes` nodes
+    /// (uniform in tau, ignition at node (nodes-1)/2), in the Lander's layout;
+    /// the controls follow [`Model::control_active`](crate::model::Model):
+    /// divert acceleration up to the ignition node, thrust from it on.
+    #[allow(clippy::type_complexity)]
+    pub fn at_nodes(
+        &self,
+        nodes: usize,
+    ) -> Result<(Vec<[f64; ix::NX]>, Vec<[f64; ix::NU]>), LcvxError> {
+        let k = self.intervals_per_phase;
+        let bad = LcvxError::Nodes {
+            nodes,
+            intervals_per_phase: k,
+        };
+        if nodes < 3 || nodes.is_multiple_of(2) || !k.is_multiple_of((nodes - 1) / 2) {
+            return Err(bad);
+        }
+        let half = (nodes - 1) / 2;
+        let stride = k / half;
+        let mut xs = Vec::with_capacity(nodes);
+        let mut us = Vec::with_capacity(nodes);
+        for n in 0..nodes {
+            let s = &self.samples[n * stride];
+            let mut x = [0.0; ix::NX];
+            x[ix::M] = s.mass_kg;
+            x[ix::R..ix::R + 3].copy_from_slice(&s.position_m);
+            x[ix::V..ix::V + 3].copy_from_slice(&s.velocity_m_s);
+            let mut u = [0.0; ix::NU];
+            if n <= half {
+                u[ix::A..ix::A + 3].copy_from_slice(&s.divert_accel_m_s2);
+            }
+            if n >= half {
+                u[ix::T..ix::T + 3].copy_from_slice(&s.thrust_n);
+            }
+            xs.push(x);
+            us.push(u);
+        }
+        Ok((xs, us))
+    }
+
     /// Largest relative thrust slack (sigma - |u|) / sigma on the powered grid:
     /// zero when the convexification is lossless.
     pub fn max_relative_slack(&self) -> f64 {
@@ -230,7 +296,13 @@ impl LcvxTrajectory {
     }
 }
 
-fn rk4_step(lander: &Lander, phase: Phase, x: &[f64; ix::NX], u: [&[f64; ix::NU]; 3], h: f64) -> [f64; ix::NX] {
+fn rk4_step(
+    lander: &Lander,
+    phase: Phase,
+    x: &[f64; ix::NX],
+    u: [&[f64; ix::NU]; 3],
+    h: f64,
+) -> [f64; ix::NX] {
     let f = |x: &[f64; ix::NX], u: &[f64; ix::NU]| {
         let mut dx = [0.0; ix::NX];
         let mut c = [0.0; 1];
@@ -376,7 +448,8 @@ impl Conic {
         for e in &v {
             self.row(e);
         }
-        self.cones.push(SupportedConeT::SecondOrderConeT(v.len() + 1));
+        self.cones
+            .push(SupportedConeT::SecondOrderConeT(v.len() + 1));
     }
 }
 
@@ -436,16 +509,32 @@ impl Problem {
         let mut c = Conic::default();
         // Boundary conditions.
         for i in 0..3 {
-            c.zero(Lin::new(&[(lay.r(0, i), 1.0)], -p.initial.position_m[i] / l));
-            c.zero(Lin::new(&[(lay.v(0, i), 1.0)], -p.initial.velocity_m_s[i] / v));
-            c.zero(Lin::new(&[(lay.r(2 * k, i), 1.0)], -p.target.position_m[i] / l));
-            c.zero(Lin::new(&[(lay.v(2 * k, i), 1.0)], -p.target.velocity_m_s[i] / v));
+            c.zero(Lin::new(
+                &[(lay.r(0, i), 1.0)],
+                -p.initial.position_m[i] / l,
+            ));
+            c.zero(Lin::new(
+                &[(lay.v(0, i), 1.0)],
+                -p.initial.velocity_m_s[i] / v,
+            ));
+            c.zero(Lin::new(
+                &[(lay.r(2 * k, i), 1.0)],
+                -p.target.position_m[i] / l,
+            ));
+            c.zero(Lin::new(
+                &[(lay.v(2 * k, i), 1.0)],
+                -p.target.velocity_m_s[i] / v,
+            ));
         }
         c.zero(Lin::new(&[(lay.zeta(k), 1.0)], 0.0));
         // Exact double integrator under linearly interpolated acceleration.
         for j in 0..2 * k {
-            let (phase, hh) = if j < k { (Phase::Aero, h[0]) } else { (Phase::Powered, h[1]) };
-            for i in 0..3 {
+            let (phase, hh) = if j < k {
+                (Phase::Aero, h[0])
+            } else {
+                (Phase::Powered, h[1])
+            };
+            for (i, gi) in g.iter().enumerate() {
                 let (c0, c1) = (lay.accel(phase, j, i), lay.accel(phase, j + 1, i));
                 c.zero(Lin::new(
                     &[
@@ -454,7 +543,7 @@ impl Problem {
                         (c0, -hh / 2.0),
                         (c1, -hh / 2.0),
                     ],
-                    -hh * g[i],
+                    -hh * gi,
                 ));
                 c.zero(Lin::new(
                     &[
@@ -464,7 +553,7 @@ impl Problem {
                         (c0, -hh * hh / 3.0),
                         (c1, -hh * hh / 6.0),
                     ],
-                    -hh * hh / 2.0 * g[i],
+                    -hh * hh / 2.0 * gi,
                 ));
             }
             if phase == Phase::Powered {
@@ -485,7 +574,10 @@ impl Problem {
             c.nonneg(Lin::new(&[(lay.zeta(j), 1.0)], -zeta_lo[jj]));
             c.nonneg(Lin::new(&[(lay.zeta(j), -1.0)], zeta_hi[jj]));
         }
-        c.nonneg(Lin::new(&[(lay.zeta(2 * k), 1.0)], -(p.m_dry_kg / m_ign).ln()));
+        c.nonneg(Lin::new(
+            &[(lay.zeta(2 * k), 1.0)],
+            -(p.m_dry_kg / m_ign).ln(),
+        ));
         // Thrust upper bound sigma <= mu_max (1 - (zeta - zeta0)).
         for j in k..=2 * k {
             let z0 = zeta_lo[j - k];
@@ -506,14 +598,18 @@ impl Problem {
         for j in 0..=k {
             c.soc(
                 Lin::new(&[], a_max),
-                (0..3).map(|i| Lin::new(&[(lay.a(j, i), 1.0)], 0.0)).collect(),
+                (0..3)
+                    .map(|i| Lin::new(&[(lay.a(j, i), 1.0)], 0.0))
+                    .collect(),
             );
         }
         for j in k..=2 * k {
             // |u| <= sigma.
             c.soc(
                 Lin::new(&[(lay.sigma(j), 1.0)], 0.0),
-                (0..3).map(|i| Lin::new(&[(lay.u(j, i), 1.0)], 0.0)).collect(),
+                (0..3)
+                    .map(|i| Lin::new(&[(lay.u(j, i), 1.0)], 0.0))
+                    .collect(),
             );
             // sigma >= mu_min (1 - d + d^2/2), d = zeta - zeta0, as
             // d^2 <= y with y = 2 (sigma/mu_min - 1 + d).
@@ -546,7 +642,8 @@ impl Problem {
         let a = CscMatrix::new_from_triplets(c.rows, lay.n, c.ti, c.tj, c.tv);
         let pm = CscMatrix::zeros((lay.n, lay.n));
         let q = cost(&lay, objective);
-        let solver = DefaultSolver::new(&pm, &q, &a, &c.b, &c.cones, quiet_settings())
+        let refine = matches!(objective, Objective::MinFuel);
+        let solver = DefaultSolver::new(&pm, &q, &a, &c.b, &c.cones, quiet_settings(refine))
             .map_err(|e| LcvxError::Solver(e.to_string()))?;
         Ok(Self {
             params: p.clone(),
@@ -600,18 +697,32 @@ impl Problem {
                 } else {
                     p.initial.mass_kg
                 };
-                let vec3 = |f: &dyn Fn(usize) -> usize, s: f64| -> [f64; 3] { std::array::from_fn(|i| x[f(i)] * s) };
+                let vec3 = |f: &dyn Fn(usize) -> usize, s: f64| -> [f64; 3] {
+                    std::array::from_fn(|i| x[f(i)] * s)
+                };
                 let zero = [0.0; 3];
-                let ua = if powered { vec3(&|i| lay.u(j, i), u.acc) } else { zero };
+                let ua = if powered {
+                    vec3(&|i| lay.u(j, i), u.acc)
+                } else {
+                    zero
+                };
                 LcvxSample {
                     t_s,
                     mass_kg,
                     position_m: vec3(&|i| lay.r(j, i), u.l),
                     velocity_m_s: vec3(&|i| lay.v(j, i), u.v),
-                    divert_accel_m_s2: if j <= k { vec3(&|i| lay.a(j, i), u.acc) } else { zero },
+                    divert_accel_m_s2: if j <= k {
+                        vec3(&|i| lay.a(j, i), u.acc)
+                    } else {
+                        zero
+                    },
                     thrust_n: std::array::from_fn(|i| ua[i] * mass_kg),
                     thrust_accel_m_s2: ua,
-                    sigma_m_s2: if powered { x[lay.sigma(j)] * u.acc } else { 0.0 },
+                    sigma_m_s2: if powered {
+                        x[lay.sigma(j)] * u.acc
+                    } else {
+                        0.0
+                    },
                 }
             })
             .collect();
@@ -639,9 +750,13 @@ fn cost(lay: &Layout, objective: Objective) -> Vec<f64> {
     q
 }
 
-fn quiet_settings() -> DefaultSettings<f64> {
+/// Clarabel settings; `refine` enables iterative refinement of the KKT
+/// solves, which costs about 40% of the time and moves the equality residuals
+/// from ~1e-6 m to ~1e-9 m.
+fn quiet_settings(refine: bool) -> DefaultSettings<f64> {
     DefaultSettings {
         verbose: false,
+        iterative_refinement_enable: refine,
         // Presolve would forbid replacing the cost between directions.
         presolve_enable: false,
         input_sparse_dropzeros: false,
@@ -667,7 +782,9 @@ mod tests {
         ));
         let mut bad = p.clone();
         bad.isp_s = -1.0;
-        assert!(matches!(min_fuel(&bad, 20).unwrap_err(), LcvxError::Params(e) if e.field == "isp_s"));
+        assert!(
+            matches!(min_fuel(&bad, 20).unwrap_err(), LcvxError::Params(e) if e.field == "isp_s")
+        );
     }
 
     #[test]
@@ -675,7 +792,25 @@ mod tests {
         // Far beyond what 20 s of glide and 20 s of powered flight can cover.
         let mut p = LanderParams::example();
         p.target.position_m = [20_000.0, 0.0, 0.0];
-        assert!(matches!(min_fuel(&p, 20).unwrap_err(), LcvxError::Infeasible(_)));
+        assert!(matches!(
+            min_fuel(&p, 20).unwrap_err(),
+            LcvxError::Infeasible(_)
+        ));
+    }
+
+    #[test]
+    fn support_problem_can_move_to_a_worker_thread() {
+        fn assert_send<T: Send>() {}
+        assert_send::<SupportProblem>();
+        let p = LanderParams::example();
+        let mut prob = SupportProblem::new(&p, 10).unwrap();
+        let h = std::thread::spawn(move || prob.solve([0.0, 0.0, 1.0]).map(|s| s.support_m))
+            .join()
+            .unwrap()
+            .unwrap();
+        // Falling at 60 m/s with at most 2.19 m/s^2 of net lift, the glide
+        // cannot climb back to its start altitude in 20 s.
+        assert!(h > 0.0 && h < p.initial.position_m[2]);
     }
 
     #[test]

@@ -94,8 +94,8 @@ impl Model for Lander {
             Phase::Powered => {
                 let t = [u[ix::T], u[ix::T + 1], u[ix::T + 2]];
                 let thrust = norm(t);
-                let h = pos(S::cst(p.thrust_min_n) - thrust)
-                    * (CTCS_THRUST_MIN_SCALE / p.thrust_max_n);
+                let h =
+                    pos(S::cst(p.thrust_min_n) - thrust) * (CTCS_THRUST_MIN_SCALE / p.thrust_max_n);
                 (
                     add(g, scale(m.recip(), t)),
                     -(thrust / (G0 * p.isp_s)),
@@ -104,10 +104,8 @@ impl Model for Lander {
             }
         };
         dx[ix::M] = mdot;
-        for i in 0..3 {
-            dx[ix::R + i] = x[ix::V + i];
-            dx[ix::V + i] = acc[i];
-        }
+        dx[ix::R..ix::R + 3].copy_from_slice(&x[ix::V..ix::V + 3]);
+        dx[ix::V..ix::V + 3].copy_from_slice(&acc);
         ctcs[0] = thrust_min;
     }
 
@@ -171,11 +169,7 @@ impl Model for Lander {
             // lies inside it (|T| >= T_hat . T), so the linearization is a
             // convex restriction. All three components are always named so the
             // sparsity does not depend on the reference.
-            let d = self.thrust_min_direction([
-                u_ref[ix::T],
-                u_ref[ix::T + 1],
-                u_ref[ix::T + 2],
-            ]);
+            let d = self.thrust_min_direction([u_ref[ix::T], u_ref[ix::T + 1], u_ref[ix::T + 2]]);
             out.push(NodalConstraint::NonNeg(
                 "thrust_min",
                 Affine::var(Var::U(ix::T), d[0])
@@ -251,8 +245,7 @@ mod tests {
         let nodes = 41;
         for node in [0, 19, 20, 21, 40] {
             let zero = l.nodal_constraints(node, nodes, &x, &[0.0; 6]);
-            let thrusting =
-                l.nodal_constraints(node, nodes, &x, &[1.0, 2.0, 3.0, 5e3, -2e3, 2e4]);
+            let thrusting = l.nodal_constraints(node, nodes, &x, &[1.0, 2.0, 3.0, 5e3, -2e3, 2e4]);
             assert_eq!(zero.len(), thrusting.len());
             for (a, b) in zero.iter().zip(&thrusting) {
                 assert_eq!(a.name(), b.name());
@@ -282,7 +275,14 @@ mod tests {
         let c = cons.iter().find(|c| c.name() == "thrust_min").unwrap();
         // Along the reference direction the half-space boundary is |T| = rho_min.
         let rho = l.params().thrust_min_n;
-        let on = [0.0, 0.0, 0.0, t_ref[0] * rho / n, t_ref[1] * rho / n, t_ref[2] * rho / n];
+        let on = [
+            0.0,
+            0.0,
+            0.0,
+            t_ref[0] * rho / n,
+            t_ref[1] * rho / n,
+            t_ref[2] * rho / n,
+        ];
         assert!(c.violation(&x, &on).abs() < 1e-9 * rho);
         let zero_ref = l.nodal_constraints(30, 41, &x, &[0.0; 6]);
         let c0 = zero_ref.iter().find(|c| c.name() == "thrust_min").unwrap();
@@ -302,9 +302,18 @@ mod tests {
         assert_eq!(names(0), ["dry_mass", "divert_max"]);
         assert_eq!(
             names(20),
-            ["dry_mass", "divert_max", "thrust_max", "thrust_min", "glideslope"]
+            [
+                "dry_mass",
+                "divert_max",
+                "thrust_max",
+                "thrust_min",
+                "glideslope"
+            ]
         );
-        assert_eq!(names(40), ["dry_mass", "thrust_max", "thrust_min", "glideslope"]);
+        assert_eq!(
+            names(40),
+            ["dry_mass", "thrust_max", "thrust_min", "glideslope"]
+        );
         assert!(l.control_active(ix::A, 20, 41) && !l.control_active(ix::A, 21, 41));
         assert!(l.control_active(ix::T, 20, 41) && !l.control_active(ix::T, 19, 41));
     }

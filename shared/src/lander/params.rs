@@ -71,7 +71,11 @@ pub struct LanderParamsError {
     pub reason: &'static str,
 }
 
-fn bad(field: &'static str, value: impl std::fmt::Debug, reason: &'static str) -> LanderParamsError {
+fn bad(
+    field: &'static str,
+    value: impl std::fmt::Debug,
+    reason: &'static str,
+) -> LanderParamsError {
     LanderParamsError {
         field,
         value: format!("{value:?}"),
@@ -138,7 +142,11 @@ impl LanderParams {
         finite3("gravity_m_s2", self.gravity_m_s2)?;
         positive("m_dry_kg", self.m_dry_kg)?;
         if !(self.m_wet_kg.is_finite() && self.m_wet_kg > self.m_dry_kg) {
-            return Err(bad("m_wet_kg", self.m_wet_kg, "must be finite and above m_dry_kg"));
+            return Err(bad(
+                "m_wet_kg",
+                self.m_wet_kg,
+                "must be finite and above m_dry_kg",
+            ));
         }
         let m0 = self.initial.mass_kg;
         if !(m0.is_finite() && m0 > self.m_dry_kg && m0 <= self.m_wet_kg) {
@@ -187,11 +195,19 @@ impl LanderParams {
         if !self.fixed_dilations {
             positive("tau_min_s", self.tau_min_s)?;
             if !(self.tau_max_s.is_finite() && self.tau_max_s >= self.tau_min_s) {
-                return Err(bad("tau_max_s", self.tau_max_s, "must be finite and >= tau_min_s"));
+                return Err(bad(
+                    "tau_max_s",
+                    self.tau_max_s,
+                    "must be finite and >= tau_min_s",
+                ));
             }
             for (field, v) in [("tau_a_s", self.tau_a_s), ("tau_p_s", self.tau_p_s)] {
                 if v < self.tau_min_s || v > self.tau_max_s {
-                    return Err(bad(field, v, "initial guess must lie in [tau_min_s, tau_max_s]"));
+                    return Err(bad(
+                        field,
+                        v,
+                        "initial guess must lie in [tau_min_s, tau_max_s]",
+                    ));
                 }
             }
         }
