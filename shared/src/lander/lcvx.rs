@@ -109,8 +109,9 @@ pub struct SupportSolution {
     pub support_m: f64,
     /// The maximizing ignition point.
     pub point_m: [f64; 3],
-    /// The exact support h(d) satisfies support_m <= h(d) <= support_m +
-    /// gap_bound_m (up to solver tolerance), the cost of the fuel tiebreak.
+    /// The exact support h(d) of this grid's relaxed problem satisfies
+    /// support_m <= h(d) <= support_m + gap_bound_m (up to solver tolerance),
+    /// the cost of the fuel tiebreak.
     pub gap_bound_m: f64,
     /// Fuel of the maximizing trajectory.
     pub fuel_kg: f64,
@@ -166,6 +167,8 @@ impl SupportProblem {
         })
     }
 
+    /// max direction . r(1/2); `direction` need not be a unit vector (the
+    /// support is positively homogeneous) but must be finite and nonzero.
     pub fn solve(&mut self, direction: [f64; 3]) -> Result<SupportSolution, LcvxError> {
         let dn = (direction.iter().map(|c| c * c).sum::<f64>()).sqrt();
         if !(dn.is_finite() && dn > 0.0) {
@@ -287,7 +290,8 @@ impl LcvxTrajectory {
     }
 
     /// Largest relative thrust slack (sigma - |u|) / sigma on the powered grid:
-    /// zero when the convexification is lossless.
+    /// zero when the convexification is lossless (see the module notes for
+    /// the isolated glideslope-contact exception of support maximizers).
     pub fn max_relative_slack(&self) -> f64 {
         self.samples[self.intervals_per_phase..]
             .iter()
