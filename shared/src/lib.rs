@@ -5,6 +5,7 @@ pub mod aero_data;
 pub mod booster;
 pub mod env;
 pub mod model;
+pub mod reach;
 pub mod scalar;
 pub mod tables;
 pub mod trajectory;
