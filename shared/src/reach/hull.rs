@@ -424,6 +424,12 @@ impl Hull {
         }
     }
 
+    /// `(outward unit normal, offset)` of every facet, without building
+    /// [`Facet`]s.
+    pub(crate) fn facet_planes(&self) -> impl Iterator<Item = (Point, f64)> + '_ {
+        self.live_faces().map(|(f, _)| (plane_normal(&self.planes[f]), self.planes[f][3]))
+    }
+
     fn live_faces(&self) -> impl Iterator<Item = (usize, &Face)> {
         self.faces.iter().enumerate().filter(|(_, f)| f.alive)
     }

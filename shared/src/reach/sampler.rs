@@ -1,1 +1,410 @@
-//! placeholder
+//! Which subproblem to solve next to grow the reachable set.
+//!
+//! Two samplers, both seeded and reproducible:
+//!
+//! - [`SamplerKind::Random`] is the paper's: a uniformly random hull vertex as
+//!   origin and a uniformly random unit direction (Marsaglia's method); the
+//!   solver maximizes progress along the ray ([`Expansion::Ray`]). Directions
+//!   that point back into the set from a vertex waste the subproblem.
+//! - [`SamplerKind::Facet`] refines the facet that is furthest from being
+//!   settled, in the spirit of Kamenev's estimate-refinement method: the solver
+//!   maximizes `n · r(1/2)` for the facet's outward normal `n`
+//!   ([`Expansion::Support`]), and the answer is recorded with
+//!   [`Sampler::record_support`].
+//!
+//! Facet ranking. Every recorded support value `s_i` in direction `d_i` says
+//! the set lies in `{x : d_i · x <= s_i}`; their intersection is an outer
+//! estimate `P_out` of the set (an estimate, because the solver only finds
+//! local maxima). For an inner facet with normal `n` and offset `b` the gap is
+//! `h_out(n) - b`, how far the set may still extend beyond the facet.
+//! `h_out` is computed by polar duality around a fixed interior point `c` of
+//! the inner hull: `P_out - c` is the polar of `Q = conv({0} ∪ {d_i / (s_i -
+//! d_i · c)})`, so `h_out(n) = n · c + gauge_Q(n)`, the gauge being the largest
+//! `(m · n) / o` over the facets `m · y <= o` of `Q` (infinite through a facet
+//! with `o = 0`: no record bounds that direction). `Q` is itself an
+//! incremental [`Hull`]. The facet with the largest gap is refined next;
+//! facets with an unbounded gap (never probed near their normal) come first,
+//! largest area first; a facet whose gap is within tolerance of zero is
+//! closed (its support came back equal to its offset) and never chosen. When
+//! every facet is closed the sampler falls back to a random direction.
+//! A record below the support of the inner hull in its direction is raised
+//! to it: a certified point beyond a recorded bound proves the bound was a
+//! local maximum.
+//!
+//! While the hull has fewer than three dimensions the Facet sampler asks for
+//! the directions that can complete it: a random direction for one point, a
+//! random perpendicular and its opposite (twice) for a segment, the plane's
+//! normal both ways for a polygon, then random directions if those came back
+//! flat.
+
+use std::fmt;
+use std::str::FromStr;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::hull::{Hull, HullError, Point};
+use crate::scalar::{dot, norm, sub};
+
+/// How the next expansion direction is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    Random,
+    Facet,
+}
+
+impl SamplerKind {
+    pub const ALL: [SamplerKind; 2] = [SamplerKind::Random, SamplerKind::Facet];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Random => "random",
+            SamplerKind::Facet => "facet",
+        }
+    }
+}
+
+impl fmt::Display for SamplerKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for SamplerKind {
+    type Err = SamplerError;
+
+    fn from_str(s: &str) -> Result<Self, SamplerError> {
+        SamplerKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| SamplerError::UnknownKind { value: s.to_string() })
+    }
+}
+
+/// The subproblem to solve next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Expansion {
+    /// The paper's P2: maximize `mu` with `r(1/2) = origin + mu * direction`,
+    /// warm-started from the trajectory of point `origin_point`.
+    Ray { origin_point: usize, origin: Point, direction: Point },
+    /// Maximize `direction · r(1/2)`, warm-started from point `warm_point`
+    /// (the hull vertex furthest along `direction`); `facet` is the hull facet
+    /// whose outward normal `direction` is, if one was chosen.
+    Support { warm_point: usize, direction: Point, facet: Option<[usize; 3]> },
+}
+
+impl Expansion {
+    /// Index of the point whose certifying trajectory is the warm start.
+    pub fn warm_point(&self) -> usize {
+        match self {
+            Expansion::Ray { origin_point, .. } => *origin_point,
+            Expansion::Support { warm_point, .. } => *warm_point,
+        }
+    }
+
+    /// Unit direction of the subproblem.
+    pub fn direction(&self) -> Point {
+        match self {
+            Expansion::Ray { direction, .. } | Expansion::Support { direction, .. } => *direction,
+        }
+    }
+}
+
+/// A solved support subproblem: the largest `direction · r(1/2)` found.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SupportRecord {
+    /// Unit direction.
+    pub direction: Point,
+    pub value: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SamplerError {
+    #[error("sampler kind {value:?} is unknown; expected \"random\" or \"facet\"")]
+    UnknownKind { value: String },
+    #[error("the hull has no point yet; an expansion starts from a certified point")]
+    EmptyHull,
+    #[error("support record direction {direction:?} {reason}")]
+    BadDirection { direction: Point, reason: &'static str },
+    #[error("support record value {value} must be finite")]
+    BadValue { value: f64 },
+    #[error("outer estimate: {0}")]
+    OuterEstimate(#[from] HullError),
+}
+
+/// Chooses expansions from the current hull; see the module documentation.
+#[derive(Debug, Clone)]
+pub struct Sampler {
+    kind: SamplerKind,
+    seed: u64,
+    rng: ChaCha8Rng,
+    records: Vec<SupportRecord>,
+    outer: OuterEstimate,
+    /// Directions already asked for at the current degenerate dimension.
+    span_probes: (usize, usize),
+    span_direction: Point,
+}
+
+/// Relative tolerance (of the hull's bounding-box diagonal) below which a
+/// facet's gap counts as closed.
+pub const CLOSED_RELATIVE_GAP: f64 = 1e-9;
+
+/// The polar-dual form of the recorded support halfspaces.
+#[derive(Debug, Clone, Default)]
+struct OuterEstimate {
+    center: Option<Point>,
+    /// Per record: the bound used, at least the inner hull's support.
+    bounds: Vec<f64>,
+    dual: Hull,
+    records_used: usize,
+    points_seen: usize,
+}
+
+impl Sampler {
+    pub fn new(kind: SamplerKind, seed: u64) -> Self {
+        Sampler {
+            kind,
+            seed,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            records: Vec::new(),
+            outer: OuterEstimate::default(),
+            span_probes: (usize::MAX, 0),
+            span_direction: [0.0; 3],
+        }
+    }
+
+    pub fn kind(&self) -> SamplerKind {
+        self.kind
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn records(&self) -> &[SupportRecord] {
+        &self.records
+    }
+
+    /// Records the best `direction · x` a support subproblem found (both are
+    /// rescaled so the stored direction is a unit vector).
+    pub fn record_support(&mut self, direction: Point, value: f64) -> Result<(), SamplerError> {
+        if direction.iter().any(|c| !c.is_finite()) {
+            return Err(SamplerError::BadDirection { direction, reason: "must be finite" });
+        }
+        let length = norm(direction);
+        if length == 0.0 {
+            return Err(SamplerError::BadDirection { direction, reason: "must not be zero" });
+        }
+        if !value.is_finite() {
+            return Err(SamplerError::BadValue { value });
+        }
+        self.records.push(SupportRecord { direction: direction.map(|c| c / length), value: value / length });
+        Ok(())
+    }
+
+    /// The next subproblem for `hull` (the hull the sampler follows; it may
+    /// only grow between calls).
+    pub fn next(&mut self, hull: &Hull) -> Result<Expansion, SamplerError> {
+        if hull.points().is_empty() {
+            return Err(SamplerError::EmptyHull);
+        }
+        match self.kind {
+            SamplerKind::Random => {
+                let ids = hull.vertex_ids();
+                let origin_point = ids[self.rng.random_range(0..ids.len())];
+                Ok(Expansion::Ray {
+                    origin_point,
+                    origin: hull.points()[origin_point],
+                    direction: random_unit(&mut self.rng),
+                })
+            }
+            SamplerKind::Facet if hull.dimension() < 3 => Ok(self.complete_span(hull)),
+            SamplerKind::Facet => {
+                self.outer.sync(hull, &self.records)?;
+                let tol = self.closed_tolerance(hull);
+                let mut best: Option<(bool, f64, [usize; 3], Point)> = None;
+                for facet in hull.facets() {
+                    let gap = self.outer.support(facet.normal) - facet.offset;
+                    if gap <= tol {
+                        continue;
+                    }
+                    // Unbounded gaps rank by area, bounded ones by gap.
+                    let key = (gap.is_infinite(), if gap.is_infinite() { facet.area } else { gap });
+                    if best.is_none_or(|(inf, value, _, _)| key > (inf, value)) {
+                        best = Some((key.0, key.1, facet.vertices, facet.normal));
+                    }
+                }
+                let (direction, facet) = match best {
+                    Some((_, _, vertices, normal)) => (normal, Some(vertices)),
+                    None => (random_unit(&mut self.rng), None),
+                };
+                Ok(Expansion::Support { warm_point: warm_point(hull, direction), direction, facet })
+            }
+        }
+    }
+
+    /// Convergence measure reported beside the volume: the largest facet gap
+    /// (see the module documentation) divided by the hull diameter. Infinite
+    /// while the hull is not full-dimensional or some facet's normal is not
+    /// bounded by the records (the Random sampler records nothing by itself).
+    pub fn gap(&mut self, hull: &Hull) -> Result<f64, SamplerError> {
+        if hull.dimension() < 3 {
+            return Ok(f64::INFINITY);
+        }
+        self.outer.sync(hull, &self.records)?;
+        let largest = hull
+            .facet_planes()
+            .map(|(normal, offset)| self.outer.support(normal) - offset)
+            .fold(0.0f64, f64::max);
+        Ok(largest / hull.diameter())
+    }
+
+    fn closed_tolerance(&self, hull: &Hull) -> f64 {
+        let vertices = hull.vertices();
+        let (lo, hi) = vertices.iter().fold(
+            ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+            |(lo, hi), v| ([0, 1, 2].map(|k| lo[k].min(v[k])), [0, 1, 2].map(|k| hi[k].max(v[k]))),
+        );
+        (CLOSED_RELATIVE_GAP * norm(sub(hi, lo))).max(hull.tolerance())
+    }
+
+    fn complete_span(&mut self, hull: &Hull) -> Expansion {
+        let dim = hull.dimension();
+        if self.span_probes.0 != dim {
+            self.span_probes = (dim, 0);
+        }
+        let attempt = self.span_probes.1;
+        self.span_probes.1 += 1;
+        let normals = hull.span_normals();
+        let direction = match dim {
+            1 if attempt < 4 => {
+                if attempt % 2 == 0 {
+                    // A random direction perpendicular to the segment.
+                    let line = crate::scalar::cross(normals[0], normals[1]);
+                    self.span_direction = loop {
+                        let r = random_unit(&mut self.rng);
+                        let perp = sub(r, line.map(|c| c * dot(r, line)));
+                        if norm(perp) > 0.1 {
+                            break perp.map(|c| c / norm(perp));
+                        }
+                    };
+                    self.span_direction
+                } else {
+                    self.span_direction.map(|c| -c)
+                }
+            }
+            2 if attempt < 2 => {
+                let sign = if attempt == 0 { 1.0 } else { -1.0 };
+                normals[0].map(|c| sign * c)
+            }
+            _ => random_unit(&mut self.rng),
+        };
+        Expansion::Support { warm_point: warm_point(hull, direction), direction, facet: None }
+    }
+}
+
+fn warm_point(hull: &Hull, direction: Point) -> usize {
+    hull.support_vertex(direction).map_or(0, |(i, _)| i)
+}
+
+/// Adds the polar point of the halfspace `direction · x <= bound` about
+/// `center` to the dual hull.
+fn insert_dual(dual: &mut Hull, center: Point, direction: Point, bound: f64) -> Result<(), SamplerError> {
+    let t = bound - dot(direction, center);
+    // The center is inside the hull, so t > 0 unless rounding says otherwise;
+    // such a record carries no usable bound.
+    if t > 0.0 {
+        dual.insert(direction.map(|c| c / t))?;
+    }
+    Ok(())
+}
+
+/// Uniform on the unit sphere (Marsaglia 1972).
+fn random_unit(rng: &mut ChaCha8Rng) -> Point {
+    loop {
+        let x1 = 2.0 * rng.random::<f64>() - 1.0;
+        let x2 = 2.0 * rng.random::<f64>() - 1.0;
+        let s = x1 * x1 + x2 * x2;
+        if s > 0.0 && s < 1.0 {
+            let f = 2.0 * (1.0 - s).sqrt();
+            return [x1 * f, x2 * f, 1.0 - 2.0 * s];
+        }
+    }
+}
+
+impl OuterEstimate {
+    /// Brings the dual hull up to date with new records and new hull points.
+    fn sync(&mut self, hull: &Hull, records: &[SupportRecord]) -> Result<(), SamplerError> {
+        if hull.points().len() < self.points_seen || records.len() < self.records_used {
+            // A different hull or sampler history: start over.
+            *self = OuterEstimate::default();
+        }
+        let center = match self.center {
+            Some(c) => c,
+            None => {
+                let vertices = hull.vertices();
+                let k = vertices.len() as f64;
+                let c = vertices.iter().fold([0.0; 3], |m, v| [0, 1, 2].map(|j| m[j] + v[j] / k));
+                self.center = Some(c);
+                self.points_seen = hull.points().len();
+                self.dual = Hull::new();
+                self.dual.insert([0.0; 3])?;
+                c
+            }
+        };
+        let tol = hull.tolerance();
+        let mut raised = false;
+        for x in &hull.points()[self.points_seen..] {
+            for (bound, record) in self.bounds.iter_mut().zip(records) {
+                let s = dot(record.direction, *x);
+                if s > *bound + tol {
+                    *bound = s;
+                    raised = true;
+                }
+            }
+        }
+        self.points_seen = hull.points().len();
+        if raised {
+            self.dual = Hull::new();
+            self.dual.insert([0.0; 3])?;
+            for (record, &bound) in records.iter().zip(&self.bounds) {
+                insert_dual(&mut self.dual, center, record.direction, bound)?;
+            }
+        }
+        for record in &records[self.records_used..] {
+            let bound = record.value.max(hull.support(record.direction));
+            self.bounds.push(bound);
+            insert_dual(&mut self.dual, center, record.direction, bound)?;
+        }
+        self.records_used = records.len();
+        Ok(())
+    }
+
+    /// Support value of the outer estimate in unit direction `n` (+inf where
+    /// the records do not bound it).
+    fn support(&self, n: Point) -> f64 {
+        let Some(center) = self.center else {
+            return f64::INFINITY;
+        };
+        if self.dual.dimension() < 3 {
+            return f64::INFINITY;
+        }
+        let tol = self.dual.tolerance();
+        let mut gauge = 0.0f64;
+        for (m, o) in self.dual.facet_planes() {
+            let mn = dot(m, n);
+            if mn <= 0.0 {
+                continue;
+            }
+            if o <= tol {
+                return f64::INFINITY;
+            }
+            gauge = gauge.max(mn / o);
+        }
+        dot(n, center) + gauge
+    }
+}
