@@ -141,6 +141,41 @@ pub trait Model: Sync + Send {
     fn dilation_bounds(&self) -> [(f64, f64); 2];
     /// Names of the CTCS constraints, in augmented-state order.
     fn ctcs_names(&self) -> Vec<&'static str>;
+
+    /// Path quantities worth reporting along a flight, each as (name, value,
+    /// limit, kind) in physical units: verification samples them densely.
+    fn path_values(&self, _x: &[f64], _u: &[f64], _phase: Phase) -> Vec<PathValue> {
+        Vec::new()
+    }
+}
+
+/// Whether a path value must stay below or above its limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Bound {
+    Upper,
+    Lower,
+}
+
+/// One reported path quantity at one instant.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PathValue {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub value: f64,
+    pub limit: f64,
+    pub bound: Bound,
+}
+
+impl PathValue {
+    /// Violation as a fraction of the limit (<= 0 when satisfied).
+    pub fn relative_violation(&self) -> f64 {
+        let excess = match self.bound {
+            Bound::Upper => self.value - self.limit,
+            Bound::Lower => self.limit - self.value,
+        };
+        excess / self.limit.abs().max(1e-12)
+    }
 }
 
 /// The phase of segment `k` of `nodes - 1`.

@@ -6,7 +6,7 @@ pub mod vehicle;
 
 use crate::aero_data::AeroData;
 use crate::env::{Atmosphere, Planet, G0};
-use crate::model::{Affine, Dims, Model, NodalConstraint, Phase, Var};
+use crate::model::{Affine, Bound, Dims, Model, NodalConstraint, PathValue, Phase, Var};
 use crate::scalar::*;
 use aero::*;
 use std::sync::Arc;
@@ -423,5 +423,60 @@ impl Model for Booster {
 
     fn ctcs_names(&self) -> Vec<&'static str> {
         CTCS_NAMES.to_vec()
+    }
+
+    fn path_values(&self, x: &[f64], u: &[f64], phase: Phase) -> Vec<PathValue> {
+        let fc = self.flight_condition(x);
+        let l = &self.limits;
+        let veh = &self.vehicle;
+        let pv = |name, unit, value, limit, bound| PathValue {
+            name,
+            unit,
+            value,
+            limit,
+            bound,
+        };
+        let omega = norm2(x[ix::OMEGA], x[ix::OMEGA + 1]) * RAD2DEG;
+        let mut out = vec![
+            pv("mass", "kg", x[ix::M], veh.m_dry_kg, Bound::Lower),
+            pv(
+                "alpha_weighted",
+                "deg",
+                (fc.speed / l.v_small_m_s).tanh() * fc.alpha_deg,
+                l.alpha_max_deg,
+                Bound::Upper,
+            ),
+            pv("omega", "deg/s", omega, veh.omega_max_deg_s, Bound::Upper),
+            pv("q", "Pa", fc.q_pa, l.q_max_pa, Bound::Upper),
+            pv("q_alpha", "Pa deg", fc.q_pa * fc.alpha_deg, l.q_alpha_max_pa_deg, Bound::Upper),
+        ];
+        if fc.speed >= l.fin_box_min_speed_m_s {
+            // Fin commands as a fraction of their no-stall bound (limit 1).
+            let bx = fin_box(&self.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
+            let ratio = (0..2)
+                .map(|i| {
+                    let ui = u[ix::UF + i];
+                    let (lo, hi) = bx[i];
+                    if ui >= 0.0 {
+                        ui / hi.max(1e-9)
+                    } else {
+                        ui / lo.min(-1e-9)
+                    }
+                })
+                .fold(0.0, f64::max);
+            out.push(pv("fin_stall_ratio", "-", ratio, 1.0, Bound::Upper));
+        }
+        if phase == Phase::Powered {
+            let thr = norm([u[ix::UT], u[ix::UT + 1], u[ix::UT + 2]]);
+            out.push(pv("throttle_min", "-", thr, l.throttle_min, Bound::Lower));
+            out.push(pv("throttle_max", "-", thr, l.throttle_max, Bound::Upper));
+            let gimbal = norm2(u[ix::UT], u[ix::UT + 1]).atan2(u[ix::UT + 2]) * RAD2DEG;
+            out.push(pv("gimbal", "deg", gimbal, veh.gimbal_max_deg, Bound::Upper));
+            let gs = norm2(x[ix::R], x[ix::R + 1]).atan2(x[ix::R + 2]) * RAD2DEG;
+            if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > 1.0 {
+                out.push(pv("glideslope", "deg", gs, l.glideslope_deg, Bound::Upper));
+            }
+        }
+        out
     }
 }

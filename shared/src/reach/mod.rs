@@ -4,3 +4,5 @@
 
 pub mod hull;
 pub mod sampler;
+pub mod execute;
+pub mod engine;

@@ -1,0 +1,176 @@
+//! Running one reachability task: the SCP solve, then the acceptance test of
+//! spec 5.3 (converged, small defect, re-integrated landing on the pad). The
+//! local engine and remote workers both call this.
+
+use crate::mission::Mission;
+use crate::model::Model;
+use crate::optim::solution::{iterate_to_trajectory, trajectory_to_iterate};
+use crate::optim::{guess, solve, Goal, ScpSettings, ScpStatus};
+use crate::verify::verify_default;
+use crate::wire::{ExpansionTask, Outcome, SolveStats, TaskResult, TaskSpec};
+use crate::with_model;
+use std::time::Instant;
+
+/// The SCP settings a task runs with: the initialization problem uses the
+/// tight tolerance, expansions the looser reachability one.
+pub fn task_settings(mission: &Mission, spec: &TaskSpec) -> ScpSettings {
+    let mut s = mission.settings.clone();
+    if !matches!(spec, TaskSpec::Initial { .. }) {
+        s.tol = mission.optimizer.tol_reach;
+        s.max_iterations = mission.optimizer.reach_max_iterations;
+    }
+    s
+}
+
+/// Solves and checks one task. Never panics on bad input: problems become
+/// a `NumericalFailure` outcome with a message.
+pub fn execute_task(mission: &Mission, task: &ExpansionTask) -> TaskResult {
+    let start = Instant::now();
+    with_model!(&mission.vehicle, m => run(m, mission, task, start))
+}
+
+fn failure(outcome: Outcome, message: String, start: Instant) -> TaskResult {
+    TaskResult {
+        outcome,
+        ignition_point: None,
+        trajectory: None,
+        support_value: None,
+        stats: SolveStats {
+            wall_s: start.elapsed().as_secs_f64(),
+            ..Default::default()
+        },
+        message: Some(message),
+    }
+}
+
+fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Instant) -> TaskResult {
+    let settings = task_settings(mission, &task.spec);
+    let nodes = settings.nodes;
+    let d = model.dims();
+    let (goal, init) = match &task.spec {
+        TaskSpec::Initial { objective } => (
+            Goal::Objective(*objective),
+            guess::zero_control(model, nodes, mission.dilation_guess, settings.steps_per_segment),
+        ),
+        spec => {
+            let Some(warm) = &task.warm_start else {
+                return failure(Outcome::NumericalFailure, "expansion task without a warm start".into(), start);
+            };
+            if let Err(e) = warm.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust()) {
+                return failure(Outcome::NumericalFailure, format!("warm start: {e}"), start);
+            }
+            if warm.nodes != nodes {
+                return failure(
+                    Outcome::NumericalFailure,
+                    format!("warm start has {} nodes, the scenario {nodes}", warm.nodes),
+                    start,
+                );
+            }
+            let direction = match spec {
+                TaskSpec::Ray { direction, .. } | TaskSpec::Support { direction } => unit(*direction),
+                TaskSpec::Initial { .. } => None,
+            };
+            let Some(direction) = direction else {
+                return failure(Outcome::NumericalFailure, "direction is zero or not finite".into(), start);
+            };
+            let goal = match spec {
+                TaskSpec::Ray { origin, .. } if origin.iter().all(|v| v.is_finite()) => Goal::Ray {
+                    origin: *origin,
+                    direction,
+                },
+                TaskSpec::Ray { origin, .. } => {
+                    return failure(Outcome::NumericalFailure, format!("origin {origin:?} is not finite"), start)
+                }
+                _ => Goal::Support { direction },
+            };
+            (goal, trajectory_to_iterate(warm))
+        }
+    };
+    let mut history_costs = Vec::new();
+    let outcome = match solve(model, &goal, init, &settings, &mut |r| history_costs.push(r.cost)) {
+        Ok(o) => o,
+        Err(e) => return failure(Outcome::NumericalFailure, e.to_string(), start),
+    };
+    let sol = &outcome.solution;
+    let ignition = sol.ignition_point(model);
+    let support_value = match goal {
+        Goal::Support { direction } => Some(dot3(direction, ignition)),
+        _ => None,
+    };
+    let mut stats = SolveStats {
+        scp_iterations: sol.history.len(),
+        wall_s: 0.0,
+        max_defect_scaled: sol.max_defect,
+        landing_miss_m: None,
+        final_speed_m_s: None,
+        objective: Some(sol.objective),
+    };
+    let status_outcome = match &outcome.status {
+        ScpStatus::Converged => None,
+        ScpStatus::IterationLimit => Some((Outcome::NotConverged, "SCP iteration limit".to_string())),
+        ScpStatus::SolverFailure(m) => Some((Outcome::NumericalFailure, m.clone())),
+        ScpStatus::NonFinite(m) => Some((Outcome::NumericalFailure, m.clone())),
+    };
+    let verification = verify_default(model, &sol.iterate, mission.acceptance.verify_rtol);
+    let (outcome_kind, message) = match (&status_outcome, &verification) {
+        (Some((o, m)), _) => (*o, Some(m.clone())),
+        (None, Err(e)) => (Outcome::NumericalFailure, Some(e.to_string())),
+        (None, Ok((v, _))) => {
+            if sol.max_defect > mission.acceptance.max_defect_scaled {
+                (
+                    Outcome::DefectTooLarge,
+                    Some(format!(
+                        "largest scaled defect {:.3e} > {:.1e}",
+                        sol.max_defect, mission.acceptance.max_defect_scaled
+                    )),
+                )
+            } else if v.landing_miss_m > mission.acceptance.landing_tolerance_m {
+                (
+                    Outcome::LandingMiss,
+                    Some(format!(
+                        "re-integrated landing {:.2} m from the pad > {} m",
+                        v.landing_miss_m, mission.acceptance.landing_tolerance_m
+                    )),
+                )
+            } else {
+                (Outcome::Accepted, None)
+            }
+        }
+    };
+    let mut trajectory = iterate_to_trajectory(model, &sol.iterate, mission.n_thrust());
+    if let Ok((v, _)) = &verification {
+        stats.landing_miss_m = Some(v.landing_miss_m);
+        stats.final_speed_m_s = Some(v.final_speed_m_s);
+        trajectory.extra.insert("verification".into(), serde_json::to_value(v).unwrap_or_default());
+    }
+    trajectory.extra.insert("scenario".into(), mission.scenario.name().into());
+    trajectory.extra.insert("cost_history".into(), serde_json::to_value(&history_costs).unwrap_or_default());
+    trajectory.extra.insert("objective".into(), serde_json::to_value(goal_name(&goal)).unwrap_or_default());
+    stats.wall_s = start.elapsed().as_secs_f64();
+    TaskResult {
+        outcome: outcome_kind,
+        ignition_point: Some(ignition),
+        trajectory: if outcome_kind == Outcome::Accepted { Some(trajectory) } else { None },
+        support_value,
+        stats,
+        message,
+    }
+}
+
+fn goal_name(goal: &Goal) -> String {
+    match goal {
+        Goal::Objective(o) => format!("{o:?}"),
+        Goal::Ray { .. } => "ray".into(),
+        Goal::Support { .. } => "support".into(),
+    }
+}
+
+fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Normalizes a direction (tasks from the wire may carry rounding).
+fn unit(d: [f64; 3]) -> Option<[f64; 3]> {
+    let n = dot3(d, d).sqrt();
+    (n > 0.0 && n.is_finite()).then(|| d.map(|v| v / n))
+}

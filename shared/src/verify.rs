@@ -1,0 +1,148 @@
+//! Independent check of a solution: re-integrate its controls from the fixed
+//! initial state with the tight adaptive integrator (not the shooting map the
+//! optimizer saw) and measure the landing and every path constraint densely.
+
+use crate::integrate::dopri::Tolerance;
+use crate::integrate::simulate::{simulate, ControlHistory, Sample};
+use crate::model::{Model, PathValue};
+use crate::optim::transcription::Iterate;
+use serde::Serialize;
+
+/// Worst value of one path quantity over the re-integrated flight.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct WorstPath {
+    pub name: String,
+    pub unit: String,
+    /// Value where the relative violation is largest.
+    pub value: f64,
+    pub limit: f64,
+    /// (value - limit) / |limit| for upper bounds, mirrored for lower; <= 0 is satisfied.
+    pub relative_violation: f64,
+    pub t_s: f64,
+}
+
+/// What re-integration found.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Verification {
+    pub samples: usize,
+    /// Distance of the final position from the target position, m.
+    pub landing_miss_m: f64,
+    /// Speed relative to the target velocity at the end, m/s.
+    pub final_speed_m_s: f64,
+    /// Largest |terminal state - target| over the remaining terminal conditions
+    /// (attitude rad and rate rad/s for the booster).
+    pub final_other_max: f64,
+    pub final_state: Vec<f64>,
+    pub ignition_point: [f64; 3],
+    pub worst: Vec<WorstPath>,
+    /// Largest nodal-constraint violation sampled between nodes (physical units).
+    pub nodal_worst: Vec<WorstPath>,
+}
+
+impl Verification {
+    /// Largest relative violation over all path quantities.
+    pub fn max_relative_violation(&self) -> f64 {
+        self.worst
+            .iter()
+            .map(|w| w.relative_violation)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+/// Why verification could not run.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum VerifyError {
+    #[error("re-integration failed: {0}")]
+    Integration(#[from] crate::integrate::dopri::IntegrationError),
+    #[error("re-integrated state is not finite")]
+    NonFinite,
+}
+
+/// Re-integrates `it` with `samples_per_segment` outputs per segment.
+pub fn verify<M: Model>(
+    model: &M,
+    it: &Iterate,
+    samples_per_segment: usize,
+    tol: Tolerance,
+) -> Result<(Verification, Vec<Sample>), VerifyError> {
+    let controls = ControlHistory {
+        u: it.u.clone(),
+        tau_a: it.dilation[0],
+        tau_p: it.dilation[1],
+    };
+    let x0 = model.initial_state();
+    let samples = simulate(model, &x0, &controls, samples_per_segment.max(1), tol)?;
+    let last = samples.last().ok_or(VerifyError::NonFinite)?;
+    if last.x.iter().any(|v| !v.is_finite()) {
+        return Err(VerifyError::NonFinite);
+    }
+    let pos = model.position_indices();
+    let targets = model.terminal_conditions();
+    let target_of = |i: usize| targets.iter().find(|(j, _)| *j == i).map(|(_, v)| *v).unwrap_or(0.0);
+    let miss = pos.iter().map(|&i| (last.x[i] - target_of(i)).powi(2)).sum::<f64>().sqrt();
+    let vel: Vec<usize> = pos.iter().map(|&i| i + 3).collect();
+    let speed = vel.iter().map(|&i| (last.x[i] - target_of(i)).powi(2)).sum::<f64>().sqrt();
+    let other = targets
+        .iter()
+        .filter(|(i, _)| !pos.contains(i) && !vel.contains(i))
+        .map(|(i, v)| (last.x[*i] - v).abs())
+        .fold(0.0, f64::max);
+    let nodes = it.nodes();
+    let ign_tau = 0.5;
+    let ignition = samples
+        .iter()
+        .min_by(|a, b| (a.tau - ign_tau).abs().total_cmp(&(b.tau - ign_tau).abs()))
+        .map(|s| pos.map(|i| s.x[i]))
+        .unwrap_or([f64::NAN; 3]);
+    let mut worst: Vec<WorstPath> = Vec::new();
+    let mut nodal: Vec<WorstPath> = Vec::new();
+    let update = |list: &mut Vec<WorstPath>, name: &str, unit: &str, value: f64, limit: f64, rel: f64, t: f64| {
+        if !rel.is_finite() {
+            return;
+        }
+        match list.iter_mut().find(|w| w.name == name) {
+            Some(w) => {
+                if rel > w.relative_violation {
+                    *w = WorstPath { name: name.into(), unit: unit.into(), value, limit, relative_violation: rel, t_s: t };
+                }
+            }
+            None => list.push(WorstPath { name: name.into(), unit: unit.into(), value, limit, relative_violation: rel, t_s: t }),
+        }
+    };
+    for s in &samples {
+        for PathValue { name, unit, value, limit, bound } in model.path_values(&s.x, &s.u, s.phase) {
+            let pv = PathValue { name, unit, value, limit, bound };
+            update(&mut worst, name, unit, value, limit, pv.relative_violation(), s.t);
+        }
+        // Nodal constraints of the node whose interval holds the sample
+        // (the powered half uses the later node so thrust constraints apply).
+        let k = ((s.tau * (nodes - 1) as f64).round() as usize).min(nodes - 1);
+        for con in model.nodal_constraints(k, nodes, &s.x, &s.u) {
+            let v = con.violation(&s.x, &s.u);
+            update(&mut nodal, con.name(), "physical", v, 0.0, v, s.t);
+        }
+    }
+    Ok((
+        Verification {
+            samples: samples.len(),
+            landing_miss_m: miss,
+            final_speed_m_s: speed,
+            final_other_max: other,
+            final_state: last.x.clone(),
+            ignition_point: ignition,
+            worst,
+            nodal_worst: nodal,
+        },
+        samples,
+    ))
+}
+
+/// Default verification: 50 samples per segment (2,000 on 41 nodes), tight tolerance.
+pub fn verify_default<M: Model>(model: &M, it: &Iterate, rtol: f64) -> Result<(Verification, Vec<Sample>), VerifyError> {
+    let tol = Tolerance {
+        rtol,
+        atol: rtol,
+        max_steps: 1_000_000,
+    };
+    verify(model, it, 50, tol)
+}
