@@ -1,1 +1,41 @@
-fn main() {}
+//! `ignition`: the command-line front end of the Ignition reachability system.
+
+mod cmd;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "ignition", version, about = "Where can a returning booster relight its engine and still land?")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Re-integrate a trajectory file (or the zero-control flight) and summarize it.
+    Simulate(cmd::simulate::Args),
+    /// Solve the two-phase trajectory problem P1 by SCP.
+    Solve(cmd::solve::Args),
+    /// Grow the reachable set of ignition points (local threads).
+    Reach(cmd::reach::Args),
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate(a) => cmd::simulate::run(a),
+        Command::Solve(a) => cmd::solve::run(a),
+        Command::Reach(a) => cmd::reach::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
