@@ -22,7 +22,11 @@ fn dot(a: Point, b: Point) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: Point, b: Point) -> Point {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn det(a: Point, b: Point, c: Point) -> f64 {
     dot(a, cross(b, c))
@@ -30,8 +34,20 @@ fn det(a: Point, b: Point, c: Point) -> f64 {
 
 /// Rotation by Euler angles, to keep test bodies off the coordinate axes.
 fn rotate(p: Point, (a, b, c): (f64, f64, f64)) -> Point {
-    let rz = |p: Point, t: f64| [t.cos() * p[0] - t.sin() * p[1], t.sin() * p[0] + t.cos() * p[1], p[2]];
-    let rx = |p: Point, t: f64| [p[0], t.cos() * p[1] - t.sin() * p[2], t.sin() * p[1] + t.cos() * p[2]];
+    let rz = |p: Point, t: f64| {
+        [
+            t.cos() * p[0] - t.sin() * p[1],
+            t.sin() * p[0] + t.cos() * p[1],
+            p[2],
+        ]
+    };
+    let rx = |p: Point, t: f64| {
+        [
+            p[0],
+            t.cos() * p[1] - t.sin() * p[2],
+            t.sin() * p[1] + t.cos() * p[2],
+        ]
+    };
     rz(rx(rz(p, a), b), c)
 }
 
@@ -72,14 +88,24 @@ fn assert_valid_solid(hull: &Hull) {
         .fold(0.0f64, |m, c| m.max(c.abs()));
     let tol = 1e-9 * scale;
     for facet in &facets {
-        assert!((dot(facet.normal, facet.normal) - 1.0).abs() < 1e-12, "normal not unit");
+        assert!(
+            (dot(facet.normal, facet.normal) - 1.0).abs() < 1e-12,
+            "normal not unit"
+        );
         let [a, b, c] = facet.vertices.map(|i| hull.points()[i]);
         let winding = cross(sub(b, a), sub(c, a));
-        assert!(dot(winding, facet.normal) > 0.0, "facet wound clockwise from outside");
+        assert!(
+            dot(winding, facet.normal) > 0.0,
+            "facet wound clockwise from outside"
+        );
         assert!((0.5 * dot(winding, winding).sqrt() - facet.area).abs() <= 1e-12 * scale * scale);
         for (i, p) in hull.points().iter().enumerate() {
             let excess = dot(facet.normal, *p) - facet.offset;
-            assert!(excess <= tol, "point {i} is {excess} beyond facet {:?}", facet.vertices);
+            assert!(
+                excess <= tol,
+                "point {i} is {excess} beyond facet {:?}",
+                facet.vertices
+            );
         }
     }
 }
@@ -88,7 +114,9 @@ fn assert_valid_solid(hull: &Hull) {
 /// has all points on one side is a facet; volume from tetrahedra to the mean.
 fn brute_force_hull(points: &[Point]) -> (f64, Vec<usize>) {
     let n = points.len();
-    let mean = points.iter().fold([0.0; 3], |m, p| [0, 1, 2].map(|k| m[k] + p[k] / n as f64));
+    let mean = points
+        .iter()
+        .fold([0.0; 3], |m, p| [0, 1, 2].map(|k| m[k] + p[k] / n as f64));
     let mut volume = 0.0;
     let mut is_vertex = vec![false; n];
     for i in 0..n {
@@ -108,9 +136,13 @@ fn brute_force_hull(points: &[Point]) -> (f64, Vec<usize>) {
                     }
                 }
                 if !(above && below) {
-                    volume +=
-                        det(sub(points[i], mean), sub(points[j], mean), sub(points[k], mean)).abs()
-                            / 6.0;
+                    volume += det(
+                        sub(points[i], mean),
+                        sub(points[j], mean),
+                        sub(points[k], mean),
+                    )
+                    .abs()
+                        / 6.0;
                     is_vertex[i] = true;
                     is_vertex[j] = true;
                     is_vertex[k] = true;
@@ -125,16 +157,25 @@ fn brute_force_hull(points: &[Point]) -> (f64, Vec<usize>) {
 fn unit_cube_volume_is_one_with_interior_points_and_duplicates() {
     for seed in 0..10 {
         let mut r = rng(seed);
-        let corners: Vec<Point> =
-            (0..8).map(|m| [m & 1, (m >> 1) & 1, (m >> 2) & 1].map(|b| b as f64)).collect();
+        let corners: Vec<Point> = (0..8)
+            .map(|m| [m & 1, (m >> 1) & 1, (m >> 2) & 1].map(|b| b as f64))
+            .collect();
         let mut points = corners.clone();
         points.extend((0..200).map(|_| uniform_in_cube(&mut r, 0.5).map(|c| c + 0.5)));
         points.extend(corners.iter().copied());
         points.extend(points[8..20].to_vec());
         shuffle(&mut points, &mut r);
         let hull = Hull::from_points(&points).unwrap();
-        assert!((hull.volume() - 1.0).abs() < 1e-12, "seed {seed}: volume {}", hull.volume());
-        assert_eq!(sorted_points(hull.vertices()), sorted_points(corners.clone()), "seed {seed}");
+        assert!(
+            (hull.volume() - 1.0).abs() < 1e-12,
+            "seed {seed}: volume {}",
+            hull.volume()
+        );
+        assert_eq!(
+            sorted_points(hull.vertices()),
+            sorted_points(corners.clone()),
+            "seed {seed}"
+        );
         assert_eq!(hull.facets().len(), 12);
         assert_valid_solid(&hull);
     }
@@ -153,7 +194,11 @@ fn cube_lattice_with_coplanar_and_collinear_points_keeps_eight_corners() {
         shuffle(&mut points, &mut rng(seed));
         let hull = Hull::from_points(&points).unwrap();
         let expected = side * side * side;
-        assert!((hull.volume() - expected).abs() < 1e-12 * expected, "seed {seed}: {}", hull.volume());
+        assert!(
+            (hull.volume() - expected).abs() < 1e-12 * expected,
+            "seed {seed}: {}",
+            hull.volume()
+        );
         assert_eq!(hull.vertex_ids().len(), 8, "seed {seed}");
         assert_valid_solid(&hull);
     }
@@ -163,9 +208,13 @@ fn cube_lattice_with_coplanar_and_collinear_points_keeps_eight_corners() {
 fn tetrahedron_volume_is_determinant_over_six_in_every_order() {
     let mut r = rng(7);
     let corners: Vec<Point> = (0..4).map(|_| uniform_in_cube(&mut r, 3.0)).collect();
-    let expected =
-        det(sub(corners[1], corners[0]), sub(corners[2], corners[0]), sub(corners[3], corners[0])).abs()
-            / 6.0;
+    let expected = det(
+        sub(corners[1], corners[0]),
+        sub(corners[2], corners[0]),
+        sub(corners[3], corners[0]),
+    )
+    .abs()
+        / 6.0;
     let mut order = [0, 1, 2, 3];
     for _ in 0..24 {
         shuffle(&mut order, &mut r);
@@ -200,7 +249,11 @@ fn regular_octahedron_volume_is_four_thirds_a_cubed() {
     shuffle(&mut points, &mut r);
     let hull = Hull::from_points(&points).unwrap();
     let expected = 4.0 / 3.0 * a * a * a;
-    assert!((hull.volume() - expected).abs() < 1e-12 * expected, "{}", hull.volume());
+    assert!(
+        (hull.volume() - expected).abs() < 1e-12 * expected,
+        "{}",
+        hull.volume()
+    );
     assert_eq!(hull.vertex_ids().len(), 6);
     assert_valid_solid(&hull);
 }
@@ -236,15 +289,21 @@ fn large_random_cloud_is_a_certified_hull_independent_of_order() {
     assert_valid_solid(&forward);
     let mut order: Vec<usize> = (0..points.len()).collect();
     shuffle(&mut order, &mut r);
-    let shuffled = Hull::from_points(&order.iter().map(|&i| points[i]).collect::<Vec<_>>()).unwrap();
+    let shuffled =
+        Hull::from_points(&order.iter().map(|&i| points[i]).collect::<Vec<_>>()).unwrap();
     assert!((forward.volume() - shuffled.volume()).abs() <= 1e-12 * forward.volume());
-    assert_eq!(sorted_points(forward.vertices()), sorted_points(shuffled.vertices()));
+    assert_eq!(
+        sorted_points(forward.vertices()),
+        sorted_points(shuffled.vertices())
+    );
 }
 
 #[test]
 fn incremental_insertion_equals_from_scratch_hull() {
     let mut r = rng(5);
-    let points: Vec<Point> = (0..300).map(|_| on_sphere(&mut r, [1.0, 2.0, 3.0], 4.0)).collect();
+    let points: Vec<Point> = (0..300)
+        .map(|_| on_sphere(&mut r, [1.0, 2.0, 3.0], 4.0))
+        .collect();
     let mut incremental = Hull::new();
     let mut changed = 0;
     for (k, &p) in points.iter().enumerate() {
@@ -276,7 +335,8 @@ fn sphere_points_volume_approaches_ball_from_below() {
     let mut deficits = Vec::new();
     for n in [100, 1000, 4000] {
         while hull.points().len() < n {
-            hull.insert(on_sphere(&mut r, [-3.0, 0.5, 7.0], radius)).unwrap();
+            hull.insert(on_sphere(&mut r, [-3.0, 0.5, 7.0], radius))
+                .unwrap();
         }
         assert!(hull.volume() < ball);
         deficits.push(1.0 - hull.volume() / ball);
@@ -301,7 +361,10 @@ fn empty_and_single_point_hulls_have_no_volume() {
     let mut hull = Hull::new();
     assert!(hull.insert([1.0, 2.0, 3.0]).unwrap());
     for _ in 0..20 {
-        assert!(!hull.insert([1.0, 2.0, 3.0]).unwrap(), "a duplicate changed the hull");
+        assert!(
+            !hull.insert([1.0, 2.0, 3.0]).unwrap(),
+            "a duplicate changed the hull"
+        );
     }
     assert_eq!(hull.points().len(), 21);
     assert_eq!(hull.vertex_ids(), vec![0]);
@@ -357,7 +420,12 @@ fn coplanar_points_have_no_volume_until_an_apex_makes_a_pyramid() {
     };
     // A 3 x 2 rectangle with points inside and on its edges, in the plane z = 0
     // of the rotated frame.
-    let mut points: Vec<Point> = vec![place(0.0, 0.0, 0.0), place(3.0, 0.0, 0.0), place(3.0, 2.0, 0.0), place(0.0, 2.0, 0.0)];
+    let mut points: Vec<Point> = vec![
+        place(0.0, 0.0, 0.0),
+        place(3.0, 0.0, 0.0),
+        place(3.0, 2.0, 0.0),
+        place(0.0, 2.0, 0.0),
+    ];
     for k in 0..96 {
         let (x, y) = (3.0 * r.random::<f64>(), 2.0 * r.random::<f64>());
         points.push(match k % 4 {
@@ -372,7 +440,11 @@ fn coplanar_points_have_no_volume_until_an_apex_makes_a_pyramid() {
         hull.insert(p).unwrap();
         assert!(hull.dimension() <= 2);
         if k == 2 {
-            assert_eq!(hull.dimension(), 2, "three random points of the rectangle span it");
+            assert_eq!(
+                hull.dimension(),
+                2,
+                "three random points of the rectangle span it"
+            );
         }
     }
     assert_eq!(hull.volume(), 0.0);
@@ -387,7 +459,11 @@ fn coplanar_points_have_no_volume_until_an_apex_makes_a_pyramid() {
     let height = 1.25;
     assert!(hull.insert(place(0.4, 1.7, height)).unwrap());
     let expected = 3.0 * 2.0 * height / 3.0;
-    assert!((hull.volume() - expected).abs() < 1e-12 * expected, "{}", hull.volume());
+    assert!(
+        (hull.volume() - expected).abs() < 1e-12 * expected,
+        "{}",
+        hull.volume()
+    );
     assert_eq!(hull.vertex_ids().len(), 5);
     assert_valid_solid(&hull);
 }
@@ -446,8 +522,10 @@ fn obj_and_summary_describe_the_same_polyhedron() {
         })
         .sum();
     assert!((six / 6.0 - hull.volume()).abs() < 1e-12);
-    let faces_from_obj: Vec<[usize; 3]> =
-        f_lines.iter().map(|f| [f[0] - 1, f[1] - 1, f[2] - 1]).collect();
+    let faces_from_obj: Vec<[usize; 3]> = f_lines
+        .iter()
+        .map(|f| [f[0] - 1, f[1] - 1, f[2] - 1])
+        .collect();
     assert_eq!(faces_from_obj, summary.faces);
 }
 
@@ -475,22 +553,33 @@ fn serialized_hull_round_trips_and_keeps_growing_identically() {
 
 #[test]
 fn corrupted_records_and_non_finite_points_are_typed_errors() {
-    let tetra = r#"{"points":[[0,0,0],[1,0,0],[0,1,0],[0,0,1]],"faces":[[0,2,1],[0,1,3],[1,2,3],[2,0,3]]}"#;
+    let tetra =
+        r#"{"points":[[0,0,0],[1,0,0],[0,1,0],[0,0,1]],"faces":[[0,2,1],[0,1,3],[1,2,3],[2,0,3]]}"#;
     let hull: Hull = serde_json::from_str(tetra).unwrap();
     assert!((hull.volume() - 1.0 / 6.0).abs() < 1e-15);
 
     let out_of_range = tetra.replace("[2,0,3]", "[2,0,7]");
-    let err = serde_json::from_str::<Hull>(&out_of_range).unwrap_err().to_string();
+    let err = serde_json::from_str::<Hull>(&out_of_range)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("face 3 names point 7"), "{err}");
     let missing_face = tetra.replace(",[2,0,3]", "");
-    let err = serde_json::from_str::<Hull>(&missing_face).unwrap_err().to_string();
+    let err = serde_json::from_str::<Hull>(&missing_face)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("triangulated sphere"), "{err}");
-    let inverted = r#"{"points":[[0,0,0],[1,0,0],[0,1,0],[0,0,1]],"faces":[[0,1,2],[0,3,1],[1,3,2],[2,3,0]]}"#;
-    let err = serde_json::from_str::<Hull>(inverted).unwrap_err().to_string();
+    let inverted =
+        r#"{"points":[[0,0,0],[1,0,0],[0,1,0],[0,0,1]],"faces":[[0,1,2],[0,3,1],[1,3,2],[2,3,0]]}"#;
+    let err = serde_json::from_str::<Hull>(inverted)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("outward"), "{err}");
 
     let mut hull = Hull::from_points(&[[0.0; 3], [1.0, 0.0, 0.0]]).unwrap();
     let err = hull.insert([0.0, f64::NAN, 1.0]).unwrap_err();
-    assert!(matches!(err, HullError::NonFinitePoint { index: 2, axis: 1, value } if value.is_nan()), "{err}");
+    assert!(
+        matches!(err, HullError::NonFinitePoint { index: 2, axis: 1, value } if value.is_nan()),
+        "{err}"
+    );
     assert_eq!(hull.points().len(), 2, "a rejected point is not kept");
 }

@@ -18,7 +18,9 @@ fn ball_volume() -> f64 {
 /// ball, or the support point.
 fn solve_on_ball(e: &Expansion) -> (Point, Option<f64>) {
     match e {
-        Expansion::Ray { origin, direction, .. } => {
+        Expansion::Ray {
+            origin, direction, ..
+        } => {
             let w = [0, 1, 2].map(|k| origin[k] - CENTER[k]);
             let b = dot(*direction, w);
             let disc = (b * b - (dot(w, w) - RADIUS * RADIUS)).max(0.0);
@@ -54,14 +56,21 @@ fn step(run: &mut Run) {
 }
 
 fn start(kind: SamplerKind, seed: u64) -> Run {
-    Run { hull: Hull::from_points(&[first_point()]).unwrap(), sampler: Sampler::new(kind, seed), expansions: Vec::new() }
+    Run {
+        hull: Hull::from_points(&[first_point()]).unwrap(),
+        sampler: Sampler::new(kind, seed),
+        expansions: Vec::new(),
+    }
 }
 
 /// Queries until the hull holds `fraction` of the ball's volume.
 fn queries_to_reach(kind: SamplerKind, seed: u64, fraction: f64, limit: usize) -> usize {
     let mut run = start(kind, seed);
     while run.hull.volume() < fraction * ball_volume() {
-        assert!(run.expansions.len() < limit, "{kind} seed {seed}: not at {fraction} after {limit} queries");
+        assert!(
+            run.expansions.len() < limit,
+            "{kind} seed {seed}: not at {fraction} after {limit} queries"
+        );
         step(&mut run);
         assert!(run.hull.volume() <= ball_volume());
     }
@@ -75,7 +84,10 @@ fn facet_sampler_reaches_95_percent_of_a_ball_in_fewer_queries_than_random() {
         let facet = queries_to_reach(SamplerKind::Facet, seed, 0.95, 5_000);
         let random = queries_to_reach(SamplerKind::Random, seed, 0.95, 20_000);
         eprintln!("seed {seed}: facet {facet} queries, random {random} queries");
-        assert!(facet < random, "seed {seed}: facet {facet} vs random {random}");
+        assert!(
+            facet < random,
+            "seed {seed}: facet {facet} vs random {random}"
+        );
         total[0] += facet;
         total[1] += random;
     }
@@ -104,12 +116,59 @@ fn facet_gap_bounds_the_true_gap_and_shrinks() {
             .map(|f| dot(f.normal, CENTER) + RADIUS - f.offset)
             .fold(0.0f64, f64::max)
             / run.hull.diameter();
-        assert!(gap >= true_gap - 1e-12, "at {checkpoint}: gap {gap} below the true gap {true_gap}");
+        assert!(
+            gap >= true_gap - 1e-12,
+            "at {checkpoint}: gap {gap} below the true gap {true_gap}"
+        );
+        // The incrementally cached gap equals one computed from scratch (about
+        // another center: the centroid of today's hull).
+        let mut fresh = Sampler::new(SamplerKind::Facet, 0);
+        for r in run.sampler.records() {
+            fresh.record_support(r.direction, r.value).unwrap();
+        }
+        let reference = fresh.gap(&run.hull).unwrap();
+        assert!(
+            (gap - reference).abs() <= 1e-12 * reference,
+            "{gap} vs {reference}"
+        );
         gaps.push(gap);
     }
     eprintln!("facet gaps at 25..400 queries: {gaps:?}");
     assert!(gaps.windows(2).all(|w| w[1] < w[0]), "{gaps:?}");
     assert!(gaps[4] < 0.02, "{gaps:?}");
+}
+
+#[test]
+fn records_below_certified_points_are_raised() {
+    // A solver that stops at 90% of the radius on every third support query
+    // (a local maximum); later points beyond those records prove them wrong.
+    let mut run = start(SamplerKind::Facet, 5);
+    for k in 0..150 {
+        let e = run.sampler.next(&run.hull).unwrap();
+        let d = e.direction();
+        let reach = if k % 3 == 2 { 0.9 * RADIUS } else { RADIUS };
+        run.hull
+            .insert([0, 1, 2].map(|j| CENTER[j] + reach * d[j]))
+            .unwrap();
+        run.sampler
+            .record_support(d, dot(d, CENTER) + reach)
+            .unwrap();
+        run.expansions.push(e);
+    }
+    let gap = run.sampler.gap(&run.hull).unwrap();
+    assert!(gap.is_finite() && gap > 0.0);
+    // From scratch, every record is raised to the hull's support at once.
+    let mut fresh = Sampler::new(SamplerKind::Facet, 0);
+    for r in run.sampler.records() {
+        let raised = r.value.max(run.hull.support(r.direction));
+        fresh.record_support(r.direction, raised).unwrap();
+    }
+    let reference = fresh.gap(&run.hull).unwrap();
+    assert!(
+        (gap - reference).abs() <= 1e-9 * reference,
+        "{gap} vs {reference}"
+    );
+    assert!(run.hull.volume() > 0.85 * ball_volume());
 }
 
 #[test]
@@ -131,7 +190,10 @@ fn facet_sampler_closes_a_box_exactly() {
     assert!((hull.volume() - 3.0 * 0.5 * 1.0).abs() < 1e-12);
     assert_eq!(hull.vertex_ids().len(), 8);
     // Every facet is closed, so the sampler has no facet left to refine.
-    assert!(matches!(sampler.next(&hull).unwrap(), Expansion::Support { facet: None, .. }));
+    assert!(matches!(
+        sampler.next(&hull).unwrap(),
+        Expansion::Support { facet: None, .. }
+    ));
 }
 
 #[test]
@@ -167,20 +229,31 @@ fn facet_sampler_completes_a_degenerate_hull() {
     assert!((dot(sampler.next(&hull).unwrap().direction(), normal) + 1.0).abs() < 1e-12);
     // Warm start: the vertex furthest along the direction.
     let e = sampler.next(&hull).unwrap();
-    let best = hull.vertex_ids().into_iter().map(|i| dot(e.direction(), hull.points()[i])).fold(f64::MIN, f64::max);
+    let best = hull
+        .vertex_ids()
+        .into_iter()
+        .map(|i| dot(e.direction(), hull.points()[i]))
+        .fold(f64::MIN, f64::max);
     assert_eq!(dot(e.direction(), hull.points()[e.warm_point()]), best);
 }
 
 #[test]
 fn random_sampler_draws_uniform_vertices_and_directions() {
-    let corners: Vec<Point> = (0..8).map(|m| [m & 1, (m >> 1) & 1, (m >> 2) & 1].map(|b| b as f64)).collect();
+    let corners: Vec<Point> = (0..8)
+        .map(|m| [m & 1, (m >> 1) & 1, (m >> 2) & 1].map(|b| b as f64))
+        .collect();
     let hull = Hull::from_points(&corners).unwrap();
     let mut sampler = Sampler::new(SamplerKind::Random, 4);
     let n = 40_000;
     let mut counts = [0usize; 8];
     let (mut mean, mut zz) = ([0.0; 3], 0.0);
     for _ in 0..n {
-        let Expansion::Ray { origin_point, origin, direction } = sampler.next(&hull).unwrap() else {
+        let Expansion::Ray {
+            origin_point,
+            origin,
+            direction,
+        } = sampler.next(&hull).unwrap()
+        else {
             panic!("the random sampler asks for rays");
         };
         assert_eq!(origin, corners[origin_point]);
@@ -190,7 +263,12 @@ fn random_sampler_draws_uniform_vertices_and_directions() {
         zz += direction[2] * direction[2] / n as f64;
     }
     // Binomial(n, 1/8): standard deviation ~66; 5 sigma.
-    assert!(counts.iter().all(|&c| (c as f64 - n as f64 / 8.0).abs() < 330.0), "{counts:?}");
+    assert!(
+        counts
+            .iter()
+            .all(|&c| (c as f64 - n as f64 / 8.0).abs() < 330.0),
+        "{counts:?}"
+    );
     // Uniform on the sphere: mean 0 (sd 1/sqrt(3n) = 0.003) and E[z^2] = 1/3
     // (sd sqrt(4/45 / n) = 0.0015); 5 sigma.
     assert!(dot(mean, mean).sqrt() < 0.015, "{mean:?}");
@@ -199,14 +277,32 @@ fn random_sampler_draws_uniform_vertices_and_directions() {
 
 #[test]
 fn kinds_parse_and_serialize_by_lowercase_name() {
-    assert_eq!("random".parse::<SamplerKind>().unwrap(), SamplerKind::Random);
+    assert_eq!(
+        "random".parse::<SamplerKind>().unwrap(),
+        SamplerKind::Random
+    );
     assert_eq!("facet".parse::<SamplerKind>().unwrap(), SamplerKind::Facet);
     let err = "kamenev".parse::<SamplerKind>().unwrap_err();
-    assert_eq!(err, SamplerError::UnknownKind { value: "kamenev".into() });
+    assert_eq!(
+        err,
+        SamplerError::UnknownKind {
+            value: "kamenev".into()
+        }
+    );
     assert!(err.to_string().contains("\"kamenev\"") && err.to_string().contains("\"facet\""));
-    assert_eq!(serde_json::to_string(&SamplerKind::Facet).unwrap(), "\"facet\"");
-    assert_eq!(serde_json::from_str::<SamplerKind>("\"random\"").unwrap(), SamplerKind::Random);
-    let e = Expansion::Support { warm_point: 3, direction: [0.0, 0.0, 1.0], facet: Some([1, 2, 3]) };
+    assert_eq!(
+        serde_json::to_string(&SamplerKind::Facet).unwrap(),
+        "\"facet\""
+    );
+    assert_eq!(
+        serde_json::from_str::<SamplerKind>("\"random\"").unwrap(),
+        SamplerKind::Random
+    );
+    let e = Expansion::Support {
+        warm_point: 3,
+        direction: [0.0, 0.0, 1.0],
+        facet: Some([1, 2, 3]),
+    };
     let back: Expansion = serde_json::from_str(&serde_json::to_string(&e).unwrap()).unwrap();
     assert_eq!(back, e);
 }
@@ -214,12 +310,24 @@ fn kinds_parse_and_serialize_by_lowercase_name() {
 #[test]
 fn bad_sampler_inputs_are_typed_errors() {
     for kind in SamplerKind::ALL {
-        assert_eq!(Sampler::new(kind, 0).next(&Hull::new()).unwrap_err(), SamplerError::EmptyHull);
+        assert_eq!(
+            Sampler::new(kind, 0).next(&Hull::new()).unwrap_err(),
+            SamplerError::EmptyHull
+        );
     }
     let mut sampler = Sampler::new(SamplerKind::Facet, 0);
-    assert!(matches!(sampler.record_support([0.0; 3], 1.0), Err(SamplerError::BadDirection { .. })));
-    assert!(matches!(sampler.record_support([f64::NAN, 0.0, 1.0], 1.0), Err(SamplerError::BadDirection { .. })));
-    assert!(matches!(sampler.record_support([0.0, 0.0, 1.0], f64::INFINITY), Err(SamplerError::BadValue { .. })));
+    assert!(matches!(
+        sampler.record_support([0.0; 3], 1.0),
+        Err(SamplerError::BadDirection { .. })
+    ));
+    assert!(matches!(
+        sampler.record_support([f64::NAN, 0.0, 1.0], 1.0),
+        Err(SamplerError::BadDirection { .. })
+    ));
+    assert!(matches!(
+        sampler.record_support([0.0, 0.0, 1.0], f64::INFINITY),
+        Err(SamplerError::BadValue { .. })
+    ));
     sampler.record_support([0.0, 0.0, 2.0], 3.0).unwrap();
     assert_eq!(sampler.records()[0].direction, [0.0, 0.0, 1.0]);
     assert_eq!(sampler.records()[0].value, 1.5);

@@ -49,14 +49,22 @@ const DEAD_PLANE: [f64; 4] = [0.0, 0.0, 0.0, f64::INFINITY];
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum HullError {
     #[error("point {index}: coordinate {axis} is {value}, but hull points must be finite")]
-    NonFinitePoint { index: usize, axis: usize, value: f64 },
+    NonFinitePoint {
+        index: usize,
+        axis: usize,
+        value: f64,
+    },
     #[error(
         "point {index}: the region of facets it sees has a boundary that is not one cycle \
          ({reason}); the point was not added"
     )]
     BrokenHorizon { index: usize, reason: String },
     #[error("stored hull: face {face} names point {point}, but only {count} points are stored")]
-    FacePointOutOfRange { face: usize, point: usize, count: usize },
+    FacePointOutOfRange {
+        face: usize,
+        point: usize,
+        count: usize,
+    },
     #[error("stored hull: {reason}")]
     BadTopology { reason: String },
 }
@@ -164,7 +172,11 @@ impl Hull {
     pub fn insert(&mut self, p: Point) -> Result<bool, HullError> {
         let index = self.points.len();
         if let Some(axis) = (0..3).find(|&k| !p[k].is_finite()) {
-            return Err(HullError::NonFinitePoint { index, axis, value: p[axis] });
+            return Err(HullError::NonFinitePoint {
+                index,
+                axis,
+                value: p[axis],
+            });
         }
         self.points.push(p);
         self.vertex_round.push(0);
@@ -244,7 +256,9 @@ impl Hull {
                 }
             }
         }
-        (0..n).filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE).collect()
+        (0..n)
+            .filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE)
+            .collect()
     }
 
     /// Points the triangulation uses as corners, ascending: the hull vertices
@@ -268,7 +282,10 @@ impl Hull {
 
     /// Hull vertex coordinates, in the order of [`Hull::vertex_ids`].
     pub fn vertices(&self) -> Vec<Point> {
-        self.vertex_ids().into_iter().map(|i| self.points[i]).collect()
+        self.vertex_ids()
+            .into_iter()
+            .map(|i| self.points[i])
+            .collect()
     }
 
     /// Triangular facets (empty while the hull is not full-dimensional).
@@ -305,7 +322,9 @@ impl Hull {
 
     /// Sum of facet areas (0 while the hull is not full-dimensional).
     pub fn surface_area(&self) -> f64 {
-        self.live_faces().map(|(_, face)| self.face_area(face.v)).sum()
+        self.live_faces()
+            .map(|(_, face)| self.face_area(face.v))
+            .sum()
     }
 
     /// Whether `p` lies in the hull enlarged by `tol` (in every direction, also
@@ -351,7 +370,8 @@ impl Hull {
         if self.dim < 3 {
             self.flat.iter().for_each(|&i| consider(i));
         } else {
-            self.live_faces().for_each(|(_, face)| face.v.iter().for_each(|&i| consider(i)));
+            self.live_faces()
+                .for_each(|(_, face)| face.v.iter().for_each(|&i| consider(i)));
         }
         best
     }
@@ -399,10 +419,13 @@ impl Hull {
             obj.push_str(&format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1));
         }
         if self.dim == 2 {
-            let position: HashMap<usize, usize> =
-                summary.point_ids.iter().enumerate().map(|(k, &i)| (i, k + 1)).collect();
-            let polygon: Vec<String> =
-                self.flat.iter().map(|i| position[i].to_string()).collect();
+            let position: HashMap<usize, usize> = summary
+                .point_ids
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| (i, k + 1))
+                .collect();
+            let polygon: Vec<String> = self.flat.iter().map(|i| position[i].to_string()).collect();
             obj.push_str(&format!("f {}\n", polygon.join(" ")));
         } else if self.dim == 1 {
             obj.push_str("l 1 2\n");
@@ -419,15 +442,19 @@ impl Hull {
             volume: self.volume(),
             surface_area: self.surface_area(),
             vertices: point_ids.iter().map(|&i| self.points[i]).collect(),
-            faces: self.live_faces().map(|(_, f)| f.v.map(|v| position[&v])).collect(),
+            faces: self
+                .live_faces()
+                .map(|(_, f)| f.v.map(|v| position[&v]))
+                .collect(),
             point_ids,
         }
     }
 
-    /// `(outward unit normal, offset)` of every facet, without building
-    /// [`Facet`]s.
-    pub(crate) fn facet_planes(&self) -> impl Iterator<Item = (Point, f64)> + '_ {
-        self.live_faces().map(|(f, _)| (plane_normal(&self.planes[f]), self.planes[f][3]))
+    /// `(vertices, outward unit normal, offset)` of every facet, without the
+    /// area computation of [`Hull::facets`].
+    pub(crate) fn facet_planes(&self) -> impl Iterator<Item = ([usize; 3], Point, f64)> + '_ {
+        self.live_faces()
+            .map(|(f, face)| (face.v, plane_normal(&self.planes[f]), self.planes[f][3]))
     }
 
     fn live_faces(&self) -> impl Iterator<Item = (usize, &Face)> {
@@ -597,7 +624,12 @@ impl Hull {
         self.planes.clear();
         self.free.clear();
         for v in tetra {
-            self.faces.push(Face { v, nbr: [0; 3], alive: true, mark: 0 });
+            self.faces.push(Face {
+                v,
+                nbr: [0; 3],
+                alive: true,
+                mark: 0,
+            });
             self.planes.push(self.plane_of(v));
         }
         self.link_all_faces()?;
@@ -629,15 +661,14 @@ impl Hull {
             for j in 0..3 {
                 let v = self.faces[f].v;
                 let twin = (v[(j + 1) % 3], v[j]);
-                self.faces[f].nbr[j] = *edge_face.get(&twin).ok_or_else(|| {
-                    HullError::BadTopology {
+                self.faces[f].nbr[j] =
+                    *edge_face.get(&twin).ok_or_else(|| HullError::BadTopology {
                         reason: format!(
                             "edge {} -> {} of face {f} has no opposite face",
                             v[j],
                             v[(j + 1) % 3]
                         ),
-                    }
-                })?;
+                    })?;
             }
         }
         Ok(())
@@ -681,7 +712,12 @@ impl Hull {
         let new_ids: Vec<usize> = (0..m)
             .map(|_| {
                 self.free.pop().unwrap_or_else(|| {
-                    self.faces.push(Face { v: [0; 3], nbr: [0; 3], alive: false, mark: 0 });
+                    self.faces.push(Face {
+                        v: [0; 3],
+                        nbr: [0; 3],
+                        alive: false,
+                        mark: 0,
+                    });
                     self.planes.push(DEAD_PLANE);
                     self.faces.len() - 1
                 })
@@ -690,8 +726,12 @@ impl Hull {
         for (k, &(a, b, outside)) in horizon.iter().enumerate() {
             let id = new_ids[k];
             let v = [a, b, i];
-            self.faces[id] =
-                Face { v, nbr: [outside, new_ids[(k + 1) % m], new_ids[(k + m - 1) % m]], alive: true, mark: 0 };
+            self.faces[id] = Face {
+                v,
+                nbr: [outside, new_ids[(k + 1) % m], new_ids[(k + m - 1) % m]],
+                alive: true,
+                mark: 0,
+            };
             self.planes[id] = self.plane_of(v);
             let out = &mut self.faces[outside];
             if let Some(j) = (0..3).find(|&j| out.v[j] == b && out.v[(j + 1) % 3] == a) {
@@ -719,8 +759,9 @@ impl Hull {
                     pending.swap_remove(k);
                     continue;
                 }
-                let shared: Vec<usize> =
-                    (0..3).filter(|&j| self.faces[face.nbr[j]].mark == round).collect();
+                let shared: Vec<usize> = (0..3)
+                    .filter(|&j| self.faces[face.nbr[j]].mark == round)
+                    .collect();
                 let admissible = match shared.len() {
                     1 => self.vertex_round[face.v[(shared[0] + 2) % 3]] != round,
                     2 => true,
@@ -747,7 +788,13 @@ impl Hull {
         region
     }
 
-    fn join_region(&mut self, f: usize, round: u64, region: &mut Vec<usize>, pending: &mut Vec<usize>) {
+    fn join_region(
+        &mut self,
+        f: usize,
+        round: u64,
+        region: &mut Vec<usize>,
+        pending: &mut Vec<usize>,
+    ) {
         self.faces[f].mark = round;
         region.push(f);
         for k in 0..3 {
@@ -798,7 +845,10 @@ impl Hull {
             }
         }
         if cycle.len() != edges.len() || e != 0 || edges.is_empty() {
-            return Err(broken(format!("{} boundary edges form several cycles", edges.len())));
+            return Err(broken(format!(
+                "{} boundary edges form several cycles",
+                edges.len()
+            )));
         }
         Ok(cycle)
     }
@@ -823,7 +873,9 @@ fn unit(v: Point) -> Point {
 
 /// A unit vector orthogonal to the unit vector `n`.
 fn perpendicular(n: Point) -> Point {
-    let k = (0..3).min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs())).unwrap_or(0);
+    let k = (0..3)
+        .min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+        .unwrap_or(0);
     let mut axis = [0.0; 3];
     axis[k] = 1.0;
     unit(cross(n, axis))
@@ -862,7 +914,11 @@ impl TryFrom<HullRecord> for Hull {
         let mut hull = Hull::new();
         for (index, p) in record.points.iter().enumerate() {
             if let Some(axis) = (0..3).find(|&k| !p[k].is_finite()) {
-                return Err(HullError::NonFinitePoint { index, axis, value: p[axis] });
+                return Err(HullError::NonFinitePoint {
+                    index,
+                    axis,
+                    value: p[axis],
+                });
             }
             hull.magnitude = p.iter().fold(hull.magnitude, |m, c| m.max(c.abs()));
         }
@@ -891,7 +947,12 @@ impl TryFrom<HullRecord> for Hull {
         hull.faces = record
             .faces
             .iter()
-            .map(|&v| Face { v, nbr: [0; 3], alive: true, mark: 0 })
+            .map(|&v| Face {
+                v,
+                nbr: [0; 3],
+                alive: true,
+                mark: 0,
+            })
             .collect();
         hull.planes = record.faces.iter().map(|&v| hull.plane_of(v)).collect();
         hull.link_all_faces()?;

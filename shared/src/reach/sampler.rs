@@ -45,7 +45,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::hull::{Hull, HullError, Point};
+use std::collections::{HashMap, HashSet};
+
+use super::hull::{Facet, Hull, HullError, Point};
 use crate::scalar::{dot, norm, sub};
 
 /// How the next expansion direction is chosen.
@@ -80,7 +82,9 @@ impl FromStr for SamplerKind {
         SamplerKind::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| SamplerError::UnknownKind { value: s.to_string() })
+            .ok_or_else(|| SamplerError::UnknownKind {
+                value: s.to_string(),
+            })
     }
 }
 
@@ -90,11 +94,19 @@ impl FromStr for SamplerKind {
 pub enum Expansion {
     /// The paper's P2: maximize `mu` with `r(1/2) = origin + mu * direction`,
     /// warm-started from the trajectory of point `origin_point`.
-    Ray { origin_point: usize, origin: Point, direction: Point },
+    Ray {
+        origin_point: usize,
+        origin: Point,
+        direction: Point,
+    },
     /// Maximize `direction · r(1/2)`, warm-started from point `warm_point`
     /// (the hull vertex furthest along `direction`); `facet` is the hull facet
     /// whose outward normal `direction` is, if one was chosen.
-    Support { warm_point: usize, direction: Point, facet: Option<[usize; 3]> },
+    Support {
+        warm_point: usize,
+        direction: Point,
+        facet: Option<[usize; 3]>,
+    },
 }
 
 impl Expansion {
@@ -129,7 +141,10 @@ pub enum SamplerError {
     #[error("the hull has no point yet; an expansion starts from a certified point")]
     EmptyHull,
     #[error("support record direction {direction:?} {reason}")]
-    BadDirection { direction: Point, reason: &'static str },
+    BadDirection {
+        direction: Point,
+        reason: &'static str,
+    },
     #[error("support record value {value} must be finite")]
     BadValue { value: f64 },
     #[error("outer estimate: {0}")]
@@ -162,6 +177,13 @@ struct OuterEstimate {
     dual: Hull,
     records_used: usize,
     points_seen: usize,
+    /// Facets of the dual hull, to tell whether a cached support is current.
+    dual_facets: HashSet<[usize; 3]>,
+    /// Per inner facet: outer support along its normal and the dual facet
+    /// attaining it (`None`: unbounded without a dual facet to blame).
+    facet_cache: HashMap<[usize; 3], (f64, Option<[usize; 3]>)>,
+    /// Hull diameter and the number of points it covers.
+    diameter: (usize, f64),
 }
 
 impl Sampler {
@@ -193,16 +215,25 @@ impl Sampler {
     /// rescaled so the stored direction is a unit vector).
     pub fn record_support(&mut self, direction: Point, value: f64) -> Result<(), SamplerError> {
         if direction.iter().any(|c| !c.is_finite()) {
-            return Err(SamplerError::BadDirection { direction, reason: "must be finite" });
+            return Err(SamplerError::BadDirection {
+                direction,
+                reason: "must be finite",
+            });
         }
         let length = norm(direction);
         if length == 0.0 {
-            return Err(SamplerError::BadDirection { direction, reason: "must not be zero" });
+            return Err(SamplerError::BadDirection {
+                direction,
+                reason: "must not be zero",
+            });
         }
         if !value.is_finite() {
             return Err(SamplerError::BadValue { value });
         }
-        self.records.push(SupportRecord { direction: direction.map(|c| c / length), value: value / length });
+        self.records.push(SupportRecord {
+            direction: direction.map(|c| c / length),
+            value: value / length,
+        });
         Ok(())
     }
 
@@ -224,25 +255,32 @@ impl Sampler {
             }
             SamplerKind::Facet if hull.dimension() < 3 => Ok(self.complete_span(hull)),
             SamplerKind::Facet => {
-                self.outer.sync(hull, &self.records)?;
                 let tol = self.closed_tolerance(hull);
-                let mut best: Option<(bool, f64, [usize; 3], Point)> = None;
-                for facet in hull.facets() {
-                    let gap = self.outer.support(facet.normal) - facet.offset;
+                let gaps = self.facet_gaps(hull)?;
+                let facets = hull.facets();
+                let mut best: Option<((bool, f64), &Facet)> = None;
+                for (facet, gap) in facets.iter().zip(gaps) {
                     if gap <= tol {
                         continue;
                     }
                     // Unbounded gaps rank by area, bounded ones by gap.
-                    let key = (gap.is_infinite(), if gap.is_infinite() { facet.area } else { gap });
-                    if best.is_none_or(|(inf, value, _, _)| key > (inf, value)) {
-                        best = Some((key.0, key.1, facet.vertices, facet.normal));
+                    let key = (
+                        gap.is_infinite(),
+                        if gap.is_infinite() { facet.area } else { gap },
+                    );
+                    if best.is_none_or(|(b, _)| key > b) {
+                        best = Some((key, facet));
                     }
                 }
                 let (direction, facet) = match best {
-                    Some((_, _, vertices, normal)) => (normal, Some(vertices)),
+                    Some((_, facet)) => (facet.normal, Some(facet.vertices)),
                     None => (random_unit(&mut self.rng), None),
                 };
-                Ok(Expansion::Support { warm_point: warm_point(hull, direction), direction, facet })
+                Ok(Expansion::Support {
+                    warm_point: warm_point(hull, direction),
+                    direction,
+                    facet,
+                })
             }
         }
     }
@@ -255,19 +293,39 @@ impl Sampler {
         if hull.dimension() < 3 {
             return Ok(f64::INFINITY);
         }
+        let largest = self.facet_gaps(hull)?.into_iter().fold(0.0f64, f64::max);
+        Ok(largest / self.outer.diameter(hull))
+    }
+
+    /// Gap of every facet, in the order of [`Hull::facets`].
+    fn facet_gaps(&mut self, hull: &Hull) -> Result<Vec<f64>, SamplerError> {
         self.outer.sync(hull, &self.records)?;
-        let largest = hull
-            .facet_planes()
-            .map(|(normal, offset)| self.outer.support(normal) - offset)
-            .fold(0.0f64, f64::max);
-        Ok(largest / hull.diameter())
+        let mut previous = std::mem::take(&mut self.outer.facet_cache);
+        let mut gaps = Vec::new();
+        for (vertices, normal, offset) in hull.facet_planes() {
+            // A cached outer support stays exact while the dual facet that
+            // attained it survives: the dual only grows, so the gauge can only
+            // drop, and it is still attained there.
+            let cached = previous
+                .remove(&vertices)
+                .filter(|(_, hit)| hit.is_some_and(|t| self.outer.dual_facets.contains(&t)));
+            let (support, hit) = cached.unwrap_or_else(|| self.outer.support(normal));
+            self.outer.facet_cache.insert(vertices, (support, hit));
+            gaps.push(support - offset);
+        }
+        Ok(gaps)
     }
 
     fn closed_tolerance(&self, hull: &Hull) -> f64 {
         let vertices = hull.vertices();
         let (lo, hi) = vertices.iter().fold(
             ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(lo, hi), v| ([0, 1, 2].map(|k| lo[k].min(v[k])), [0, 1, 2].map(|k| hi[k].max(v[k]))),
+            |(lo, hi), v| {
+                (
+                    [0, 1, 2].map(|k| lo[k].min(v[k])),
+                    [0, 1, 2].map(|k| hi[k].max(v[k])),
+                )
+            },
         );
         (CLOSED_RELATIVE_GAP * norm(sub(hi, lo))).max(hull.tolerance())
     }
@@ -282,7 +340,7 @@ impl Sampler {
         let normals = hull.span_normals();
         let direction = match dim {
             1 if attempt < 4 => {
-                if attempt % 2 == 0 {
+                if attempt.is_multiple_of(2) {
                     // A random direction perpendicular to the segment.
                     let line = crate::scalar::cross(normals[0], normals[1]);
                     self.span_direction = loop {
@@ -303,7 +361,11 @@ impl Sampler {
             }
             _ => random_unit(&mut self.rng),
         };
-        Expansion::Support { warm_point: warm_point(hull, direction), direction, facet: None }
+        Expansion::Support {
+            warm_point: warm_point(hull, direction),
+            direction,
+            facet: None,
+        }
     }
 }
 
@@ -313,7 +375,12 @@ fn warm_point(hull: &Hull, direction: Point) -> usize {
 
 /// Adds the polar point of the halfspace `direction · x <= bound` about
 /// `center` to the dual hull.
-fn insert_dual(dual: &mut Hull, center: Point, direction: Point, bound: f64) -> Result<(), SamplerError> {
+fn insert_dual(
+    dual: &mut Hull,
+    center: Point,
+    direction: Point,
+    bound: f64,
+) -> Result<(), SamplerError> {
     let t = bound - dot(direction, center);
     // The center is inside the hull, so t > 0 unless rounding says otherwise;
     // such a record carries no usable bound.
@@ -348,7 +415,9 @@ impl OuterEstimate {
             None => {
                 let vertices = hull.vertices();
                 let k = vertices.len() as f64;
-                let c = vertices.iter().fold([0.0; 3], |m, v| [0, 1, 2].map(|j| m[j] + v[j] / k));
+                let c = vertices
+                    .iter()
+                    .fold([0.0; 3], |m, v| [0, 1, 2].map(|j| m[j] + v[j] / k));
                 self.center = Some(c);
                 self.points_seen = hull.points().len();
                 self.dual = Hull::new();
@@ -369,6 +438,7 @@ impl OuterEstimate {
         }
         self.points_seen = hull.points().len();
         if raised {
+            self.facet_cache.clear();
             self.dual = Hull::new();
             self.dual.insert([0.0; 3])?;
             for (record, &bound) in records.iter().zip(&self.bounds) {
@@ -380,31 +450,57 @@ impl OuterEstimate {
             self.bounds.push(bound);
             insert_dual(&mut self.dual, center, record.direction, bound)?;
         }
+        if raised || self.records_used < records.len() {
+            self.dual_facets = self.dual.facet_planes().map(|(v, _, _)| v).collect();
+        }
         self.records_used = records.len();
         Ok(())
     }
 
-    /// Support value of the outer estimate in unit direction `n` (+inf where
-    /// the records do not bound it).
-    fn support(&self, n: Point) -> f64 {
-        let Some(center) = self.center else {
-            return f64::INFINITY;
-        };
-        if self.dual.dimension() < 3 {
-            return f64::INFINITY;
+    /// Hull diameter, updated with the points added since the last call (the
+    /// diameter only grows, and a new largest pair contains a new point).
+    fn diameter(&mut self, hull: &Hull) -> f64 {
+        let (seen, mut d2) = self.diameter;
+        if seen > hull.points().len() {
+            self.diameter = (0, 0.0);
+            return self.diameter(hull);
         }
+        let vertices = hull.vertices();
+        for x in &hull.points()[seen..] {
+            for v in &vertices {
+                let xv = sub(*x, *v);
+                d2 = d2.max(dot(xv, xv));
+            }
+        }
+        self.diameter = (hull.points().len(), d2);
+        d2.sqrt()
+    }
+
+    /// Support value of the outer estimate in unit direction `n` (+inf where
+    /// the records do not bound it) and the dual facet attaining it.
+    fn support(&self, n: Point) -> (f64, Option<[usize; 3]>) {
+        let Some(center) = self.center else {
+            return (f64::INFINITY, None);
+        };
         let tol = self.dual.tolerance();
         let mut gauge = 0.0f64;
-        for (m, o) in self.dual.facet_planes() {
+        let mut hit = None;
+        for (v, m, o) in self.dual.facet_planes() {
             let mn = dot(m, n);
             if mn <= 0.0 {
                 continue;
             }
             if o <= tol {
-                return f64::INFINITY;
+                return (f64::INFINITY, Some(v));
             }
-            gauge = gauge.max(mn / o);
+            if mn / o > gauge {
+                gauge = mn / o;
+                hit = Some(v);
+            }
         }
-        dot(n, center) + gauge
+        match hit {
+            Some(_) => (dot(n, center) + gauge, hit),
+            None => (f64::INFINITY, None),
+        }
     }
 }
