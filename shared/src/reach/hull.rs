@@ -685,16 +685,7 @@ impl Hull {
     fn insert_beyond(&mut self, i: usize) -> Result<bool, HullError> {
         let p = self.points[i];
         let eps = self.tolerance();
-        let mut seed = None;
-        let mut seed_distance = eps;
-        for (f, plane) in self.planes.iter().enumerate() {
-            let d = plane_distance(plane, p);
-            if d > seed_distance {
-                seed_distance = d;
-                seed = Some(f);
-            }
-        }
-        let Some(seed) = seed else {
+        let Some(seed) = self.climb_to_visible(p, eps).or_else(|| self.most_visible(p, eps)) else {
             return Ok(false);
         };
 
@@ -739,6 +730,40 @@ impl Hull {
             }
         }
         Ok(true)
+    }
+
+    /// A face `p` sees, found by walking from the newest face to neighbours
+    /// further below `p`; `None` at a local maximum it does not see (the walk
+    /// is only a shortcut: [`Hull::most_visible`] decides then).
+    fn climb_to_visible(&self, p: Point, eps: f64) -> Option<usize> {
+        let mut f = self.faces.iter().rposition(|face| face.alive)?;
+        let mut d = plane_distance(&self.planes[f], p);
+        while d <= eps {
+            let (next, next_d) = self.faces[f]
+                .nbr
+                .iter()
+                .map(|&g| (g, plane_distance(&self.planes[g], p)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            if next_d <= d {
+                return None;
+            }
+            (f, d) = (next, next_d);
+        }
+        Some(f)
+    }
+
+    /// The face `p` is furthest beyond, if it is beyond any by more than `eps`.
+    fn most_visible(&self, p: Point, eps: f64) -> Option<usize> {
+        let mut seed = None;
+        let mut seed_distance = eps;
+        for (f, plane) in self.planes.iter().enumerate() {
+            let d = plane_distance(plane, p);
+            if d > seed_distance {
+                seed_distance = d;
+                seed = Some(f);
+            }
+        }
+        seed
     }
 
     /// Faces seen from `p`, grown from `seed` while keeping the region a disk:
