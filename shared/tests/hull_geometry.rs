@@ -72,7 +72,7 @@ fn sorted_points(mut v: Vec<Point>) -> Vec<Point> {
 
 /// Topology and convexity certificate of a full-dimensional hull: Euler's
 /// formula, unit outward normals with every inserted point inside every facet
-/// plane, and faces wound counter-clockwise about their normal.
+/// plane.
 fn assert_valid_solid(hull: &Hull) {
     assert_eq!(hull.dimension(), 3);
     let facets = hull.facets();
@@ -87,17 +87,25 @@ fn assert_valid_solid(hull: &Hull) {
         .flat_map(|p| p.iter())
         .fold(0.0f64, |m, c| m.max(c.abs()));
     let tol = 1e-9 * scale;
+    let vertices = hull.vertices();
+    let n = vertices.len() as f64;
+    let centroid = vertices
+        .iter()
+        .fold([0.0; 3], |m, v| [0, 1, 2].map(|k| m[k] + v[k] / n));
     for facet in &facets {
         assert!(
             (dot(facet.normal, facet.normal) - 1.0).abs() < 1e-12,
             "normal not unit"
         );
+        // Outward: the centroid of the vertices is strictly inside. (A float
+        // cross product of the corners cannot tell the winding of the
+        // needle-thin faces exact predicates keep.)
+        assert!(
+            dot(facet.normal, centroid) < facet.offset,
+            "facet normal points inward"
+        );
         let [a, b, c] = facet.vertices.map(|i| hull.points()[i]);
         let winding = cross(sub(b, a), sub(c, a));
-        assert!(
-            dot(winding, facet.normal) > 0.0,
-            "facet wound clockwise from outside"
-        );
         assert!((0.5 * dot(winding, winding).sqrt() - facet.area).abs() <= 1e-12 * scale * scale);
         for (i, p) in hull.points().iter().enumerate() {
             let excess = dot(facet.normal, *p) - facet.offset;
@@ -582,4 +590,132 @@ fn corrupted_records_and_non_finite_points_are_typed_errors() {
         "{err}"
     );
     assert_eq!(hull.points().len(), 2, "a rejected point is not kept");
+}
+
+#[test]
+fn near_degenerate_inputs_keep_a_valid_surface() {
+    for seed in 0..20 {
+        near_degenerate_clouds(seed);
+    }
+}
+
+fn near_degenerate_clouds(seed: u64) {
+    let mut r = rng(seed);
+    let mut clouds: Vec<(&str, Vec<Point>)> = Vec::new();
+    // Cocircular rings on a cylinder: many coplanar and cocyclic points.
+    clouds.push((
+        "cylinder",
+        (0..400)
+            .map(|k| {
+                let t = (k % 20) as f64 * std::f64::consts::TAU / 20.0;
+                [t.cos(), t.sin(), (k / 20) as f64 * 0.1]
+            })
+            .collect(),
+    ));
+    // Points on the surface of a box: coplanar in large groups.
+    clouds.push((
+        "box surface",
+        (0..600)
+            .map(|_| {
+                let mut p = uniform_in_cube(&mut r, 1.0);
+                let axis = r.random_range(0..3);
+                p[axis] = if r.random::<f64>() < 0.5 { -1.0 } else { 1.0 };
+                p
+            })
+            .collect(),
+    ));
+    // A sphere with near-duplicates 1e-13 apart (below the tolerance) and
+    // 1e-7 apart (above it).
+    clouds.push((
+        "near duplicates",
+        (0..300)
+            .flat_map(|_| {
+                let p = on_sphere(&mut r, [0.0; 3], 1.0);
+                let jitter = |s: f64, r: &mut ChaCha8Rng| {
+                    [0, 1, 2].map(|k| p[k] + s * (r.random::<f64>() - 0.5))
+                };
+                [p, jitter(1e-13, &mut r), jitter(1e-7, &mut r)]
+            })
+            .collect(),
+    ));
+    // Near-duplicates around the tolerance: needle faces that plain
+    // floating-point orientation tests fold over.
+    clouds.push((
+        "tolerance duplicates",
+        (0..200)
+            .flat_map(|_| {
+                let p = on_sphere(&mut r, [0.0; 3], 1.0);
+                let jitter = |s: f64, r: &mut ChaCha8Rng| {
+                    [0, 1, 2].map(|k| p[k] + s * (r.random::<f64>() - 0.5))
+                };
+                let [a, b, c, d] = [1e-10, 3e-10, 1e-9, 1e-8].map(|s| jitter(s, &mut r));
+                [p, a, b, c, d]
+            })
+            .collect(),
+    ));
+    // Points on the edges of a rotated cube, off them by 1e-11 to 1e-9: caps
+    // (nearly collinear faces) everywhere.
+    clouds.push((
+        "cube edges",
+        (0..400)
+            .map(|_| {
+                let mut p = [0, 1, 2].map(|_| if r.random::<f64>() < 0.5 { -1.0 } else { 1.0 });
+                p[r.random_range(0..3)] = 2.0 * r.random::<f64>() - 1.0;
+                let noise = 1e-11 * 1e2f64.powi(r.random_range(0..3));
+                let p = [0, 1, 2].map(|k| p[k] + noise * (r.random::<f64>() - 0.5));
+                rotate(p, (0.2, 0.3, 0.4))
+            })
+            .collect(),
+    ));
+    // Small integer lattice subset: exact coplanarity everywhere.
+    clouds.push((
+        "integer lattice",
+        (0..500)
+            .map(|_| [0, 1, 2].map(|_| r.random_range(0..4) as f64))
+            .collect(),
+    ));
+    // A very flat slab: 1e-6 thick, 1 wide.
+    clouds.push((
+        "flat slab",
+        (0..300)
+            .map(|_| {
+                let p = uniform_in_cube(&mut r, 1.0);
+                [p[0], p[1], 1e-6 * p[2]]
+            })
+            .collect(),
+    ));
+    for (name, mut points) in clouds {
+        shuffle(&mut points, &mut r);
+        let hull = Hull::from_points(&points).unwrap_or_else(|e| panic!("{name} seed {seed}: {e}"));
+        assert_valid_solid(&hull);
+        // Both orders decide each point within the tolerance, so the hulls
+        // differ by at most a tolerance-thick skin.
+        points.reverse();
+        let other = Hull::from_points(&points).unwrap();
+        assert!(
+            (hull.volume() - other.volume()).abs() <= hull.surface_area() * hull.tolerance(),
+            "{name}: {} vs {}",
+            hull.volume(),
+            other.volume()
+        );
+        // Points within tolerance of the hull may be kept by one order and
+        // not the other; each hull's vertices must lie in the other hull, and
+        // exactly representable inputs must give identical vertices.
+        let tol = 10.0 * hull.tolerance();
+        assert!(
+            hull.vertices().iter().all(|&v| other.contains(v, tol)),
+            "{name} seed {seed}"
+        );
+        assert!(
+            other.vertices().iter().all(|&v| hull.contains(v, tol)),
+            "{name} seed {seed}"
+        );
+        if name == "cylinder" || name == "integer lattice" {
+            assert_eq!(
+                sorted_points(hull.vertices()),
+                sorted_points(other.vertices()),
+                "{name} seed {seed}"
+            );
+        }
+    }
 }

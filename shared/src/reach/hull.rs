@@ -6,19 +6,22 @@
 //! Existing crates did not fit: `chull` and `parry3d` rebuild from a batch of
 //! points (no insertion, no serde of the hull), `qhull` binds a C library.
 //!
-//! Robustness comes from three choices:
-//! - one absolute tolerance `RELATIVE_TOLERANCE * (largest |coordinate| seen)`
-//!   decides every "is this point beyond / on / off" question, so rounding in
-//!   facet planes never creates a face a point should not see;
-//! - the set of facets removed for a new point is grown face by face from the
-//!   most clearly visible one and is kept a topological disk at every step
-//!   (a face that would pinch the region is skipped), so its boundary is always
-//!   one simple cycle and the surface stays a closed triangulated sphere even
-//!   when near-coplanar facets make visibility ambiguous;
+//! Robustness comes from these choices:
+//! - a point is added only if it lies beyond some facet plane by more than
+//!   `RELATIVE_TOLERANCE * (largest |coordinate| seen)`; points closer to the
+//!   hull (duplicates, points on a facet) leave it unchanged;
+//! - which facets an added point sees is decided by Shewchuk's exact
+//!   orientation predicate (`robust::orient3d`), so rounding never makes the
+//!   hull non-convex and every new face is a true hull face, however thin;
+//! - facet normals are computed in double-double, so even needle and cap
+//!   faces have planes that pass through their own corners;
+//! - the set of facets removed for a new point is grown face by face and kept
+//!   a topological disk at every step, so its boundary is one simple cycle and
+//!   the surface stays a closed triangulated sphere;
 //! - while the points span less than 3-D (one point, a segment, a planar
-//!   polygon) the hull keeps only the lower-dimensional extreme points; the
-//!   first point off their plane starts the 3-D hull from them, so degenerate
-//!   prefixes never produce faces of zero area.
+//!   polygon, decided with the tolerance) the hull keeps only the
+//!   lower-dimensional extreme points; the first point off their plane starts
+//!   the 3-D hull from them, so degenerate prefixes never make faces.
 //!
 //! Every inserted point is kept (an inner point still has a certifying
 //! trajectory) and vertices are reported as indices into that list.
@@ -34,8 +37,9 @@ use crate::scalar::{add, cross, dot, norm, sub};
 pub type Point = [f64; 3];
 
 /// Distances below this fraction of the largest coordinate magnitude seen count
-/// as zero: ~10^6 double-precision ulps, far above the rounding of a facet
-/// plane and far below any distance that matters for a reachable set.
+/// as zero when deciding whether a point extends the hull or the dimension of
+/// a degenerate hull: ~10^6 double-precision ulps, far above the rounding of a
+/// facet plane and far below any distance that matters for a reachable set.
 pub const RELATIVE_TOLERANCE: f64 = 1e-10;
 
 /// Facet normals around a point that deviate less than this (radians) from a
@@ -463,7 +467,7 @@ impl Hull {
 
     fn face_area(&self, v: [usize; 3]) -> f64 {
         let [a, b, c] = v.map(|i| self.points[i]);
-        0.5 * norm(cross(sub(b, a), sub(c, a)))
+        0.5 * norm(triangle_normal(a, b, c))
     }
 
     fn insert_near_point(&mut self, i: usize) -> bool {
@@ -611,7 +615,10 @@ impl Hull {
         let b = far(&|i| norm(sub(pt(i), pt(a))));
         let ab = sub(pt(b), pt(a));
         let c = far(&|i| norm(cross(ab, sub(pt(i), pt(a)))));
-        let six_volume = dot(cross(ab, sub(pt(c), pt(a))), sub(pt(apex), pt(a)));
+        // orient3d is positive when the apex is below a, b, c seen
+        // counter-clockwise, i.e. when (a, b, c, apex) has negative volume.
+        let six_volume =
+            -robust::orient3d(coord(pt(a)), coord(pt(b)), coord(pt(c)), coord(pt(apex)));
         if a == b || c == a || c == b || six_volume == 0.0 {
             // Only reachable if rounding collapsed the polygon: stay planar.
             return Ok(false);
@@ -676,7 +683,7 @@ impl Hull {
 
     fn plane_of(&self, v: [usize; 3]) -> [f64; 4] {
         let [a, b, c] = v.map(|i| self.points[i]);
-        let n = unit(cross(sub(b, a), sub(c, a)));
+        let n = unit(triangle_normal(a, b, c));
         let offset = (dot(n, a) + dot(n, b) + dot(n, c)) / 3.0;
         [n[0], n[1], n[2], offset]
     }
@@ -685,21 +692,27 @@ impl Hull {
     fn insert_beyond(&mut self, i: usize) -> Result<bool, HullError> {
         let p = self.points[i];
         let eps = self.tolerance();
-        let Some(seed) = self.climb_to_visible(p, eps).or_else(|| self.most_visible(p, eps)) else {
+        // Points within tolerance of the hull are not added (a hull of
+        // near-duplicates would be all slivers); beyond that, the topology
+        // follows exact predicates.
+        let Some(seed) = self
+            .climb_to_visible(p, eps)
+            .or_else(|| self.most_visible(p, eps))
+            .filter(|&f| self.is_beyond(f, p))
+        else {
             return Ok(false);
         };
 
         self.round += 1;
         let round = self.round;
-        let region = self.grow_visible_region(seed, p, eps, round);
+        let region = self.visible_region(seed, i, round);
         let horizon = self.horizon_cycle(i, &region, round)?;
-
+        let m = horizon.len();
         for &f in &region {
             self.faces[f].alive = false;
             self.planes[f] = DEAD_PLANE;
             self.free.push(f);
         }
-        let m = horizon.len();
         let new_ids: Vec<usize> = (0..m)
             .map(|_| {
                 self.free.pop().unwrap_or_else(|| {
@@ -766,21 +779,45 @@ impl Hull {
         seed
     }
 
-    /// Faces seen from `p`, grown from `seed` while keeping the region a disk:
-    /// a face joins if it shares two edges with the region, or one edge and
-    /// its third vertex is not yet on the region (otherwise it would pinch the
-    /// region into an annulus and is retried after the region has grown).
-    fn grow_visible_region(&mut self, seed: usize, p: Point, eps: f64, round: u64) -> Vec<usize> {
+    /// Faces `p` is strictly beyond (exact orientation test), grown from
+    /// `seed`. The region is kept a disk: a face joins if it shares two edges
+    /// with the region, or one edge and its third vertex is not yet on the
+    /// region (otherwise it would pinch the region into an annulus; it is
+    /// retried after the region has grown). With exact predicates the visible
+    /// set of a convex hull is a disk anyway; the rule guards the topology.
+    fn visible_region(&mut self, seed: usize, i: usize, round: u64) -> Vec<usize> {
+        let p = self.points[i];
         let mut region = Vec::new();
         let mut pending = Vec::new();
         self.join_region(seed, round, &mut region, &mut pending);
+        self.grow_region(&mut region, pending, round, &|hull, f| hull.is_beyond(f, p));
+        region
+    }
+
+    /// Whether `p` lies strictly on the outer side of face `f`, decided
+    /// exactly (Shewchuk's adaptive orientation predicate): rounding can never
+    /// make the hull non-convex, however thin its faces.
+    fn is_beyond(&self, f: usize, p: Point) -> bool {
+        let [a, b, c] = self.faces[f].v.map(|v| coord(self.points[v]));
+        robust::orient3d(a, b, c, coord(p)) < 0.0
+    }
+
+    /// Adds the `wanted` faces reachable from `pending` while the region stays
+    /// a disk (see [`Hull::visible_region`]).
+    fn grow_region(
+        &mut self,
+        region: &mut Vec<usize>,
+        mut pending: Vec<usize>,
+        round: u64,
+        wanted: &dyn Fn(&Hull, usize) -> bool,
+    ) {
         loop {
             let mut grew = false;
             let mut k = 0;
             while k < pending.len() {
                 let f = pending[k];
                 let face = &self.faces[f];
-                if face.mark == round || plane_distance(&self.planes[f], p) <= eps {
+                if face.mark == round || !wanted(self, f) {
                     pending.swap_remove(k);
                     continue;
                 }
@@ -800,7 +837,7 @@ impl Hull {
                 };
                 if admissible {
                     pending.swap_remove(k);
-                    self.join_region(f, round, &mut region, &mut pending);
+                    self.join_region(f, round, region, &mut pending);
                     grew = true;
                 } else {
                     k += 1;
@@ -810,7 +847,22 @@ impl Hull {
                 break;
             }
         }
-        region
+    }
+
+    /// Edges `(a, b, face beyond)` of the region's boundary, oriented as in
+    /// the region's faces.
+    fn boundary_edges(&self, region: &[usize], round: u64) -> Vec<(usize, usize, usize)> {
+        let mut edges = Vec::new();
+        for &f in region {
+            let face = &self.faces[f];
+            for j in 0..3 {
+                let nb = face.nbr[j];
+                if self.faces[nb].mark != round {
+                    edges.push((face.v[j], face.v[(j + 1) % 3], nb));
+                }
+            }
+        }
+        edges
     }
 
     fn join_region(
@@ -839,16 +891,7 @@ impl Hull {
         region: &[usize],
         round: u64,
     ) -> Result<Vec<(usize, usize, usize)>, HullError> {
-        let mut edges = Vec::new();
-        for &f in region {
-            let face = &self.faces[f];
-            for j in 0..3 {
-                let nb = face.nbr[j];
-                if self.faces[nb].mark != round {
-                    edges.push((face.v[j], face.v[(j + 1) % 3], nb));
-                }
-            }
-        }
+        let edges = self.boundary_edges(region, round);
         let broken = |reason: String| HullError::BrokenHorizon { index, reason };
         for (e, &(a, _, _)) in edges.iter().enumerate() {
             if self.horizon_slot[a].0 == round {
@@ -879,8 +922,49 @@ impl Hull {
     }
 }
 
+fn coord(p: Point) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
 fn plane_distance(plane: &[f64; 4], p: Point) -> f64 {
     plane[0] * p[0] + plane[1] * p[1] + plane[2] * p[2] - plane[3]
+}
+
+/// `(b - a) × (c - a)` to about full precision of the result, however thin
+/// the triangle: the edge differences are kept exactly (hi + lo) and the
+/// products are summed in double-double. In plain arithmetic the result of
+/// a needle or cap triangle has a relative error of ulp / altitude, and its
+/// plane misses its own far vertex by more than the hull tolerance.
+fn triangle_normal(a: Point, b: Point, c: Point) -> Point {
+    let e1 = [0, 1, 2].map(|k| two_sum(b[k], -a[k]));
+    let e2 = [0, 1, 2].map(|k| two_sum(c[k], -a[k]));
+    let component = |i: usize, j: usize| {
+        // e1[i] e2[j] - e1[j] e2[i]
+        let (p, pe) = two_product(e1[i].0, e2[j].0);
+        let (q, qe) = two_product(e1[j].0, e2[i].0);
+        let (s, se) = two_sum(p, -q);
+        let small =
+            pe - qe + e1[i].0 * e2[j].1 + e1[i].1 * e2[j].0 - e1[j].0 * e2[i].1 - e1[j].1 * e2[i].0;
+        s + (se + small)
+    };
+    [component(1, 2), component(2, 0), component(0, 1)]
+}
+
+/// `a + b = s + e` exactly (Knuth).
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let s = a + b;
+    let bb = s - a;
+    (s, (a - (s - bb)) + (b - bb))
+}
+
+/// `a b = p + e` exactly (fused multiply-add).
+fn two_product(a: f64, b: f64) -> (f64, f64) {
+    let p = a * b;
+    (p, a.mul_add(b, -p))
 }
 
 fn plane_normal(plane: &[f64; 4]) -> Point {
