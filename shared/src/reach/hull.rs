@@ -467,7 +467,7 @@ impl Hull {
 
     fn face_area(&self, v: [usize; 3]) -> f64 {
         let [a, b, c] = v.map(|i| self.points[i]);
-        0.5 * norm(triangle_normal(a, b, c))
+        0.5 * norm(cross(sub(b, a), sub(c, a)))
     }
 
     fn insert_near_point(&mut self, i: usize) -> bool {
@@ -1072,5 +1072,85 @@ impl TryFrom<HullRecord> for Hull {
             });
         }
         Ok(hull)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Internal topology: every live face's neighbour is live and links back
+    /// across the same edge, reversed; dead faces are exactly the free list.
+    fn assert_linked(hull: &Hull) {
+        for (f, face) in hull.faces.iter().enumerate() {
+            if !face.alive {
+                assert!(hull.free.contains(&f), "dead face {f} not free");
+                assert_eq!(hull.planes[f], DEAD_PLANE);
+                continue;
+            }
+            for j in 0..3 {
+                let (a, b) = (face.v[j], face.v[(j + 1) % 3]);
+                let g = &hull.faces[face.nbr[j]];
+                assert!(g.alive, "face {f} links to a dead face");
+                let k = (0..3).find(|&k| g.v[k] == b && g.v[(k + 1) % 3] == a);
+                assert!(
+                    k.is_some_and(|k| g.nbr[k] == f),
+                    "edge {a}-{b} of face {f} not linked back"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn neighbour_links_stay_consistent_through_insertions() {
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let mut hull = Hull::new();
+        for k in 0..2000 {
+            // Mix of sphere points, interior points and near-duplicates.
+            let v: Point = [0, 1, 2].map(|_| 2.0 * rng.random::<f64>() - 1.0);
+            let r = norm(v).max(1e-3);
+            let p = match k % 3 {
+                0 => v.map(|c| c / r),
+                1 => v.map(|c| 0.5 * c),
+                _ => {
+                    let q = hull.points()[rng.random_range(0..hull.points().len())];
+                    q.map(|c| c + 1e-9 * (rng.random::<f64>() - 0.5))
+                }
+            };
+            hull.insert(p).unwrap();
+            if hull.dimension() == 3 && k % 97 == 0 {
+                assert_linked(&hull);
+            }
+        }
+        assert_linked(&hull);
+        let restored: Hull = serde_json::from_str(&serde_json::to_string(&hull).unwrap()).unwrap();
+        assert_linked(&restored);
+    }
+
+    #[test]
+    fn needle_facet_plane_passes_through_its_corners() {
+        // A needle from a stress run: two corners 7e-9 apart, the third 1.5
+        // away. The plain cross product from the far corner tilts the plane
+        // by ~2e-8; the double-double one keeps every corner on it.
+        let corners = [
+            [
+                -0.2197093510654137,
+                -0.9492680021641239,
+                -0.22498457974214106,
+            ],
+            [0.8154130779381326, -0.18857726670936, 0.5473025916327162],
+            [0.8154130823740073, -0.1885772629583161, 0.5473025955686015],
+        ];
+        let miss = |n: Point| {
+            let n = unit(n);
+            let d = corners.map(|v| dot(n, v));
+            let mean = (d[0] + d[1] + d[2]) / 3.0;
+            d.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max)
+        };
+        let [a, b, c] = corners;
+        assert!(miss(triangle_normal(a, b, c)) < 1e-15);
+        assert!(miss(cross(sub(b, a), sub(c, a))) > 1e-12);
     }
 }

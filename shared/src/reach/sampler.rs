@@ -317,8 +317,8 @@ impl Sampler {
     }
 
     fn closed_tolerance(&self, hull: &Hull) -> f64 {
-        let vertices = hull.vertices();
-        let (lo, hi) = vertices.iter().fold(
+        let corners = hull.surface_point_ids();
+        let (lo, hi) = corners.iter().map(|&i| hull.points()[i]).fold(
             ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
             |(lo, hi), v| {
                 (
@@ -465,9 +465,15 @@ impl OuterEstimate {
             self.diameter = (0, 0.0);
             return self.diameter(hull);
         }
-        let vertices = hull.vertices();
+        // Corners of the triangulation: the vertices plus points on flat
+        // facets, which never widen the diameter.
+        let corners: Vec<Point> = hull
+            .surface_point_ids()
+            .into_iter()
+            .map(|i| hull.points()[i])
+            .collect();
         for x in &hull.points()[seen..] {
-            for v in &vertices {
+            for v in &corners {
                 let xv = sub(*x, *v);
                 d2 = d2.max(dot(xv, xv));
             }
