@@ -6,19 +6,22 @@
 //! Existing crates did not fit: `chull` and `parry3d` rebuild from a batch of
 //! points (no insertion, no serde of the hull), `qhull` binds a C library.
 //!
-//! Robustness comes from three choices:
-//! - one absolute tolerance `RELATIVE_TOLERANCE * (largest |coordinate| seen)`
-//!   decides every "is this point beyond / on / off" question, so rounding in
-//!   facet planes never creates a face a point should not see;
-//! - the set of facets removed for a new point is grown face by face from the
-//!   most clearly visible one and is kept a topological disk at every step
-//!   (a face that would pinch the region is skipped), so its boundary is always
-//!   one simple cycle and the surface stays a closed triangulated sphere even
-//!   when near-coplanar facets make visibility ambiguous;
+//! Robustness comes from these choices:
+//! - a point is added only if it lies beyond some facet plane by more than
+//!   `RELATIVE_TOLERANCE * (largest |coordinate| seen)`; points closer to the
+//!   hull (duplicates, points on a facet) leave it unchanged;
+//! - which facets an added point sees is decided by Shewchuk's exact
+//!   orientation predicate (`robust::orient3d`), so rounding never makes the
+//!   hull non-convex and every new face is a true hull face, however thin;
+//! - facet normals are computed in double-double, so even needle and cap
+//!   faces have planes that pass through their own corners;
+//! - the set of facets removed for a new point is grown face by face and kept
+//!   a topological disk at every step, so its boundary is one simple cycle and
+//!   the surface stays a closed triangulated sphere;
 //! - while the points span less than 3-D (one point, a segment, a planar
-//!   polygon) the hull keeps only the lower-dimensional extreme points; the
-//!   first point off their plane starts the 3-D hull from them, so degenerate
-//!   prefixes never produce faces of zero area.
+//!   polygon, decided with the tolerance) the hull keeps only the
+//!   lower-dimensional extreme points; the first point off their plane starts
+//!   the 3-D hull from them, so degenerate prefixes never make faces.
 //!
 //! Every inserted point is kept (an inner point still has a certifying
 //! trajectory) and vertices are reported as indices into that list.
@@ -34,8 +37,9 @@ use crate::scalar::{add, cross, dot, norm, sub};
 pub type Point = [f64; 3];
 
 /// Distances below this fraction of the largest coordinate magnitude seen count
-/// as zero: ~10^6 double-precision ulps, far above the rounding of a facet
-/// plane and far below any distance that matters for a reachable set.
+/// as zero when deciding whether a point extends the hull or the dimension of
+/// a degenerate hull: ~10^6 double-precision ulps, far above the rounding of a
+/// facet plane and far below any distance that matters for a reachable set.
 pub const RELATIVE_TOLERANCE: f64 = 1e-10;
 
 /// Facet normals around a point that deviate less than this (radians) from a
@@ -49,14 +53,22 @@ const DEAD_PLANE: [f64; 4] = [0.0, 0.0, 0.0, f64::INFINITY];
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum HullError {
     #[error("point {index}: coordinate {axis} is {value}, but hull points must be finite")]
-    NonFinitePoint { index: usize, axis: usize, value: f64 },
+    NonFinitePoint {
+        index: usize,
+        axis: usize,
+        value: f64,
+    },
     #[error(
         "point {index}: the region of facets it sees has a boundary that is not one cycle \
          ({reason}); the point was not added"
     )]
     BrokenHorizon { index: usize, reason: String },
     #[error("stored hull: face {face} names point {point}, but only {count} points are stored")]
-    FacePointOutOfRange { face: usize, point: usize, count: usize },
+    FacePointOutOfRange {
+        face: usize,
+        point: usize,
+        count: usize,
+    },
     #[error("stored hull: {reason}")]
     BadTopology { reason: String },
 }
@@ -164,7 +176,11 @@ impl Hull {
     pub fn insert(&mut self, p: Point) -> Result<bool, HullError> {
         let index = self.points.len();
         if let Some(axis) = (0..3).find(|&k| !p[k].is_finite()) {
-            return Err(HullError::NonFinitePoint { index, axis, value: p[axis] });
+            return Err(HullError::NonFinitePoint {
+                index,
+                axis,
+                value: p[axis],
+            });
         }
         self.points.push(p);
         self.vertex_round.push(0);
@@ -244,7 +260,9 @@ impl Hull {
                 }
             }
         }
-        (0..n).filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE).collect()
+        (0..n)
+            .filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE)
+            .collect()
     }
 
     /// Points the triangulation uses as corners, ascending: the hull vertices
@@ -268,7 +286,10 @@ impl Hull {
 
     /// Hull vertex coordinates, in the order of [`Hull::vertex_ids`].
     pub fn vertices(&self) -> Vec<Point> {
-        self.vertex_ids().into_iter().map(|i| self.points[i]).collect()
+        self.vertex_ids()
+            .into_iter()
+            .map(|i| self.points[i])
+            .collect()
     }
 
     /// Triangular facets (empty while the hull is not full-dimensional).
@@ -305,7 +326,9 @@ impl Hull {
 
     /// Sum of facet areas (0 while the hull is not full-dimensional).
     pub fn surface_area(&self) -> f64 {
-        self.live_faces().map(|(_, face)| self.face_area(face.v)).sum()
+        self.live_faces()
+            .map(|(_, face)| self.face_area(face.v))
+            .sum()
     }
 
     /// Whether `p` lies in the hull enlarged by `tol` (in every direction, also
@@ -351,7 +374,8 @@ impl Hull {
         if self.dim < 3 {
             self.flat.iter().for_each(|&i| consider(i));
         } else {
-            self.live_faces().for_each(|(_, face)| face.v.iter().for_each(|&i| consider(i)));
+            self.live_faces()
+                .for_each(|(_, face)| face.v.iter().for_each(|&i| consider(i)));
         }
         best
     }
@@ -399,10 +423,13 @@ impl Hull {
             obj.push_str(&format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1));
         }
         if self.dim == 2 {
-            let position: HashMap<usize, usize> =
-                summary.point_ids.iter().enumerate().map(|(k, &i)| (i, k + 1)).collect();
-            let polygon: Vec<String> =
-                self.flat.iter().map(|i| position[i].to_string()).collect();
+            let position: HashMap<usize, usize> = summary
+                .point_ids
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| (i, k + 1))
+                .collect();
+            let polygon: Vec<String> = self.flat.iter().map(|i| position[i].to_string()).collect();
             obj.push_str(&format!("f {}\n", polygon.join(" ")));
         } else if self.dim == 1 {
             obj.push_str("l 1 2\n");
@@ -419,15 +446,19 @@ impl Hull {
             volume: self.volume(),
             surface_area: self.surface_area(),
             vertices: point_ids.iter().map(|&i| self.points[i]).collect(),
-            faces: self.live_faces().map(|(_, f)| f.v.map(|v| position[&v])).collect(),
+            faces: self
+                .live_faces()
+                .map(|(_, f)| f.v.map(|v| position[&v]))
+                .collect(),
             point_ids,
         }
     }
 
-    /// `(outward unit normal, offset)` of every facet, without building
-    /// [`Facet`]s.
-    pub(crate) fn facet_planes(&self) -> impl Iterator<Item = (Point, f64)> + '_ {
-        self.live_faces().map(|(f, _)| (plane_normal(&self.planes[f]), self.planes[f][3]))
+    /// `(vertices, outward unit normal, offset)` of every facet, without the
+    /// area computation of [`Hull::facets`].
+    pub(crate) fn facet_planes(&self) -> impl Iterator<Item = ([usize; 3], Point, f64)> + '_ {
+        self.live_faces()
+            .map(|(f, face)| (face.v, plane_normal(&self.planes[f]), self.planes[f][3]))
     }
 
     fn live_faces(&self) -> impl Iterator<Item = (usize, &Face)> {
@@ -584,7 +615,10 @@ impl Hull {
         let b = far(&|i| norm(sub(pt(i), pt(a))));
         let ab = sub(pt(b), pt(a));
         let c = far(&|i| norm(cross(ab, sub(pt(i), pt(a)))));
-        let six_volume = dot(cross(ab, sub(pt(c), pt(a))), sub(pt(apex), pt(a)));
+        // orient3d is positive when the apex is below a, b, c seen
+        // counter-clockwise, i.e. when (a, b, c, apex) has negative volume.
+        let six_volume =
+            -robust::orient3d(coord(pt(a)), coord(pt(b)), coord(pt(c)), coord(pt(apex)));
         if a == b || c == a || c == b || six_volume == 0.0 {
             // Only reachable if rounding collapsed the polygon: stay planar.
             return Ok(false);
@@ -597,7 +631,12 @@ impl Hull {
         self.planes.clear();
         self.free.clear();
         for v in tetra {
-            self.faces.push(Face { v, nbr: [0; 3], alive: true, mark: 0 });
+            self.faces.push(Face {
+                v,
+                nbr: [0; 3],
+                alive: true,
+                mark: 0,
+            });
             self.planes.push(self.plane_of(v));
         }
         self.link_all_faces()?;
@@ -629,15 +668,14 @@ impl Hull {
             for j in 0..3 {
                 let v = self.faces[f].v;
                 let twin = (v[(j + 1) % 3], v[j]);
-                self.faces[f].nbr[j] = *edge_face.get(&twin).ok_or_else(|| {
-                    HullError::BadTopology {
+                self.faces[f].nbr[j] =
+                    *edge_face.get(&twin).ok_or_else(|| HullError::BadTopology {
                         reason: format!(
                             "edge {} -> {} of face {f} has no opposite face",
                             v[j],
                             v[(j + 1) % 3]
                         ),
-                    }
-                })?;
+                    })?;
             }
         }
         Ok(())
@@ -645,7 +683,7 @@ impl Hull {
 
     fn plane_of(&self, v: [usize; 3]) -> [f64; 4] {
         let [a, b, c] = v.map(|i| self.points[i]);
-        let n = unit(cross(sub(b, a), sub(c, a)));
+        let n = unit(triangle_normal(a, b, c));
         let offset = (dot(n, a) + dot(n, b) + dot(n, c)) / 3.0;
         [n[0], n[1], n[2], offset]
     }
@@ -654,34 +692,36 @@ impl Hull {
     fn insert_beyond(&mut self, i: usize) -> Result<bool, HullError> {
         let p = self.points[i];
         let eps = self.tolerance();
-        let mut seed = None;
-        let mut seed_distance = eps;
-        for (f, plane) in self.planes.iter().enumerate() {
-            let d = plane_distance(plane, p);
-            if d > seed_distance {
-                seed_distance = d;
-                seed = Some(f);
-            }
-        }
-        let Some(seed) = seed else {
+        // Points within tolerance of the hull are not added (a hull of
+        // near-duplicates would be all slivers); beyond that, the topology
+        // follows exact predicates.
+        let Some(seed) = self
+            .climb_to_visible(p, eps)
+            .or_else(|| self.most_visible(p, eps))
+            .filter(|&f| self.is_beyond(f, p))
+        else {
             return Ok(false);
         };
 
         self.round += 1;
         let round = self.round;
-        let region = self.grow_visible_region(seed, p, eps, round);
+        let region = self.visible_region(seed, i, round);
         let horizon = self.horizon_cycle(i, &region, round)?;
-
+        let m = horizon.len();
         for &f in &region {
             self.faces[f].alive = false;
             self.planes[f] = DEAD_PLANE;
             self.free.push(f);
         }
-        let m = horizon.len();
         let new_ids: Vec<usize> = (0..m)
             .map(|_| {
                 self.free.pop().unwrap_or_else(|| {
-                    self.faces.push(Face { v: [0; 3], nbr: [0; 3], alive: false, mark: 0 });
+                    self.faces.push(Face {
+                        v: [0; 3],
+                        nbr: [0; 3],
+                        alive: false,
+                        mark: 0,
+                    });
                     self.planes.push(DEAD_PLANE);
                     self.faces.len() - 1
                 })
@@ -690,8 +730,12 @@ impl Hull {
         for (k, &(a, b, outside)) in horizon.iter().enumerate() {
             let id = new_ids[k];
             let v = [a, b, i];
-            self.faces[id] =
-                Face { v, nbr: [outside, new_ids[(k + 1) % m], new_ids[(k + m - 1) % m]], alive: true, mark: 0 };
+            self.faces[id] = Face {
+                v,
+                nbr: [outside, new_ids[(k + 1) % m], new_ids[(k + m - 1) % m]],
+                alive: true,
+                mark: 0,
+            };
             self.planes[id] = self.plane_of(v);
             let out = &mut self.faces[outside];
             if let Some(j) = (0..3).find(|&j| out.v[j] == b && out.v[(j + 1) % 3] == a) {
@@ -701,26 +745,85 @@ impl Hull {
         Ok(true)
     }
 
-    /// Faces seen from `p`, grown from `seed` while keeping the region a disk:
-    /// a face joins if it shares two edges with the region, or one edge and
-    /// its third vertex is not yet on the region (otherwise it would pinch the
-    /// region into an annulus and is retried after the region has grown).
-    fn grow_visible_region(&mut self, seed: usize, p: Point, eps: f64, round: u64) -> Vec<usize> {
+    /// A face `p` sees, found by walking from the newest face to neighbours
+    /// further below `p`; `None` at a local maximum it does not see (the walk
+    /// is only a shortcut: [`Hull::most_visible`] decides then).
+    fn climb_to_visible(&self, p: Point, eps: f64) -> Option<usize> {
+        let mut f = self.faces.iter().rposition(|face| face.alive)?;
+        let mut d = plane_distance(&self.planes[f], p);
+        while d <= eps {
+            let (next, next_d) = self.faces[f]
+                .nbr
+                .iter()
+                .map(|&g| (g, plane_distance(&self.planes[g], p)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            if next_d <= d {
+                return None;
+            }
+            (f, d) = (next, next_d);
+        }
+        Some(f)
+    }
+
+    /// The face `p` is furthest beyond, if it is beyond any by more than `eps`.
+    fn most_visible(&self, p: Point, eps: f64) -> Option<usize> {
+        let mut seed = None;
+        let mut seed_distance = eps;
+        for (f, plane) in self.planes.iter().enumerate() {
+            let d = plane_distance(plane, p);
+            if d > seed_distance {
+                seed_distance = d;
+                seed = Some(f);
+            }
+        }
+        seed
+    }
+
+    /// Faces `p` is strictly beyond (exact orientation test), grown from
+    /// `seed`. The region is kept a disk: a face joins if it shares two edges
+    /// with the region, or one edge and its third vertex is not yet on the
+    /// region (otherwise it would pinch the region into an annulus; it is
+    /// retried after the region has grown). With exact predicates the visible
+    /// set of a convex hull is a disk anyway; the rule guards the topology.
+    fn visible_region(&mut self, seed: usize, i: usize, round: u64) -> Vec<usize> {
+        let p = self.points[i];
         let mut region = Vec::new();
         let mut pending = Vec::new();
         self.join_region(seed, round, &mut region, &mut pending);
+        self.grow_region(&mut region, pending, round, &|hull, f| hull.is_beyond(f, p));
+        region
+    }
+
+    /// Whether `p` lies strictly on the outer side of face `f`, decided
+    /// exactly (Shewchuk's adaptive orientation predicate): rounding can never
+    /// make the hull non-convex, however thin its faces.
+    fn is_beyond(&self, f: usize, p: Point) -> bool {
+        let [a, b, c] = self.faces[f].v.map(|v| coord(self.points[v]));
+        robust::orient3d(a, b, c, coord(p)) < 0.0
+    }
+
+    /// Adds the `wanted` faces reachable from `pending` while the region stays
+    /// a disk (see [`Hull::visible_region`]).
+    fn grow_region(
+        &mut self,
+        region: &mut Vec<usize>,
+        mut pending: Vec<usize>,
+        round: u64,
+        wanted: &dyn Fn(&Hull, usize) -> bool,
+    ) {
         loop {
             let mut grew = false;
             let mut k = 0;
             while k < pending.len() {
                 let f = pending[k];
                 let face = &self.faces[f];
-                if face.mark == round || plane_distance(&self.planes[f], p) <= eps {
+                if face.mark == round || !wanted(self, f) {
                     pending.swap_remove(k);
                     continue;
                 }
-                let shared: Vec<usize> =
-                    (0..3).filter(|&j| self.faces[face.nbr[j]].mark == round).collect();
+                let shared: Vec<usize> = (0..3)
+                    .filter(|&j| self.faces[face.nbr[j]].mark == round)
+                    .collect();
                 let admissible = match shared.len() {
                     1 => self.vertex_round[face.v[(shared[0] + 2) % 3]] != round,
                     2 => true,
@@ -734,7 +837,7 @@ impl Hull {
                 };
                 if admissible {
                     pending.swap_remove(k);
-                    self.join_region(f, round, &mut region, &mut pending);
+                    self.join_region(f, round, region, &mut pending);
                     grew = true;
                 } else {
                     k += 1;
@@ -744,10 +847,31 @@ impl Hull {
                 break;
             }
         }
-        region
     }
 
-    fn join_region(&mut self, f: usize, round: u64, region: &mut Vec<usize>, pending: &mut Vec<usize>) {
+    /// Edges `(a, b, face beyond)` of the region's boundary, oriented as in
+    /// the region's faces.
+    fn boundary_edges(&self, region: &[usize], round: u64) -> Vec<(usize, usize, usize)> {
+        let mut edges = Vec::new();
+        for &f in region {
+            let face = &self.faces[f];
+            for j in 0..3 {
+                let nb = face.nbr[j];
+                if self.faces[nb].mark != round {
+                    edges.push((face.v[j], face.v[(j + 1) % 3], nb));
+                }
+            }
+        }
+        edges
+    }
+
+    fn join_region(
+        &mut self,
+        f: usize,
+        round: u64,
+        region: &mut Vec<usize>,
+        pending: &mut Vec<usize>,
+    ) {
         self.faces[f].mark = round;
         region.push(f);
         for k in 0..3 {
@@ -767,16 +891,7 @@ impl Hull {
         region: &[usize],
         round: u64,
     ) -> Result<Vec<(usize, usize, usize)>, HullError> {
-        let mut edges = Vec::new();
-        for &f in region {
-            let face = &self.faces[f];
-            for j in 0..3 {
-                let nb = face.nbr[j];
-                if self.faces[nb].mark != round {
-                    edges.push((face.v[j], face.v[(j + 1) % 3], nb));
-                }
-            }
-        }
+        let edges = self.boundary_edges(region, round);
         let broken = |reason: String| HullError::BrokenHorizon { index, reason };
         for (e, &(a, _, _)) in edges.iter().enumerate() {
             if self.horizon_slot[a].0 == round {
@@ -798,14 +913,58 @@ impl Hull {
             }
         }
         if cycle.len() != edges.len() || e != 0 || edges.is_empty() {
-            return Err(broken(format!("{} boundary edges form several cycles", edges.len())));
+            return Err(broken(format!(
+                "{} boundary edges form several cycles",
+                edges.len()
+            )));
         }
         Ok(cycle)
     }
 }
 
+fn coord(p: Point) -> robust::Coord3D<f64> {
+    robust::Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
 fn plane_distance(plane: &[f64; 4], p: Point) -> f64 {
     plane[0] * p[0] + plane[1] * p[1] + plane[2] * p[2] - plane[3]
+}
+
+/// `(b - a) × (c - a)` to about full precision of the result, however thin
+/// the triangle: the edge differences are kept exactly (hi + lo) and the
+/// products are summed in double-double. In plain arithmetic the result of
+/// a needle or cap triangle has a relative error of ulp / altitude, and its
+/// plane misses its own far vertex by more than the hull tolerance.
+fn triangle_normal(a: Point, b: Point, c: Point) -> Point {
+    let e1 = [0, 1, 2].map(|k| two_sum(b[k], -a[k]));
+    let e2 = [0, 1, 2].map(|k| two_sum(c[k], -a[k]));
+    let component = |i: usize, j: usize| {
+        // e1[i] e2[j] - e1[j] e2[i]
+        let (p, pe) = two_product(e1[i].0, e2[j].0);
+        let (q, qe) = two_product(e1[j].0, e2[i].0);
+        let (s, se) = two_sum(p, -q);
+        let small =
+            pe - qe + e1[i].0 * e2[j].1 + e1[i].1 * e2[j].0 - e1[j].0 * e2[i].1 - e1[j].1 * e2[i].0;
+        s + (se + small)
+    };
+    [component(1, 2), component(2, 0), component(0, 1)]
+}
+
+/// `a + b = s + e` exactly (Knuth).
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let s = a + b;
+    let bb = s - a;
+    (s, (a - (s - bb)) + (b - bb))
+}
+
+/// `a b = p + e` exactly (fused multiply-add).
+fn two_product(a: f64, b: f64) -> (f64, f64) {
+    let p = a * b;
+    (p, a.mul_add(b, -p))
 }
 
 fn plane_normal(plane: &[f64; 4]) -> Point {
@@ -823,7 +982,9 @@ fn unit(v: Point) -> Point {
 
 /// A unit vector orthogonal to the unit vector `n`.
 fn perpendicular(n: Point) -> Point {
-    let k = (0..3).min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs())).unwrap_or(0);
+    let k = (0..3)
+        .min_by(|&a, &b| n[a].abs().total_cmp(&n[b].abs()))
+        .unwrap_or(0);
     let mut axis = [0.0; 3];
     axis[k] = 1.0;
     unit(cross(n, axis))
@@ -862,7 +1023,11 @@ impl TryFrom<HullRecord> for Hull {
         let mut hull = Hull::new();
         for (index, p) in record.points.iter().enumerate() {
             if let Some(axis) = (0..3).find(|&k| !p[k].is_finite()) {
-                return Err(HullError::NonFinitePoint { index, axis, value: p[axis] });
+                return Err(HullError::NonFinitePoint {
+                    index,
+                    axis,
+                    value: p[axis],
+                });
             }
             hull.magnitude = p.iter().fold(hull.magnitude, |m, c| m.max(c.abs()));
         }
@@ -891,7 +1056,12 @@ impl TryFrom<HullRecord> for Hull {
         hull.faces = record
             .faces
             .iter()
-            .map(|&v| Face { v, nbr: [0; 3], alive: true, mark: 0 })
+            .map(|&v| Face {
+                v,
+                nbr: [0; 3],
+                alive: true,
+                mark: 0,
+            })
             .collect();
         hull.planes = record.faces.iter().map(|&v| hull.plane_of(v)).collect();
         hull.link_all_faces()?;
@@ -902,5 +1072,85 @@ impl TryFrom<HullRecord> for Hull {
             });
         }
         Ok(hull)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Internal topology: every live face's neighbour is live and links back
+    /// across the same edge, reversed; dead faces are exactly the free list.
+    fn assert_linked(hull: &Hull) {
+        for (f, face) in hull.faces.iter().enumerate() {
+            if !face.alive {
+                assert!(hull.free.contains(&f), "dead face {f} not free");
+                assert_eq!(hull.planes[f], DEAD_PLANE);
+                continue;
+            }
+            for j in 0..3 {
+                let (a, b) = (face.v[j], face.v[(j + 1) % 3]);
+                let g = &hull.faces[face.nbr[j]];
+                assert!(g.alive, "face {f} links to a dead face");
+                let k = (0..3).find(|&k| g.v[k] == b && g.v[(k + 1) % 3] == a);
+                assert!(
+                    k.is_some_and(|k| g.nbr[k] == f),
+                    "edge {a}-{b} of face {f} not linked back"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn neighbour_links_stay_consistent_through_insertions() {
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let mut hull = Hull::new();
+        for k in 0..2000 {
+            // Mix of sphere points, interior points and near-duplicates.
+            let v: Point = [0, 1, 2].map(|_| 2.0 * rng.random::<f64>() - 1.0);
+            let r = norm(v).max(1e-3);
+            let p = match k % 3 {
+                0 => v.map(|c| c / r),
+                1 => v.map(|c| 0.5 * c),
+                _ => {
+                    let q = hull.points()[rng.random_range(0..hull.points().len())];
+                    q.map(|c| c + 1e-9 * (rng.random::<f64>() - 0.5))
+                }
+            };
+            hull.insert(p).unwrap();
+            if hull.dimension() == 3 && k % 97 == 0 {
+                assert_linked(&hull);
+            }
+        }
+        assert_linked(&hull);
+        let restored: Hull = serde_json::from_str(&serde_json::to_string(&hull).unwrap()).unwrap();
+        assert_linked(&restored);
+    }
+
+    #[test]
+    fn needle_facet_plane_passes_through_its_corners() {
+        // A needle from a stress run: two corners 7e-9 apart, the third 1.5
+        // away. The plain cross product from the far corner tilts the plane
+        // by ~2e-8; the double-double one keeps every corner on it.
+        let corners = [
+            [
+                -0.2197093510654137,
+                -0.9492680021641239,
+                -0.22498457974214106,
+            ],
+            [0.8154130779381326, -0.18857726670936, 0.5473025916327162],
+            [0.8154130823740073, -0.1885772629583161, 0.5473025955686015],
+        ];
+        let miss = |n: Point| {
+            let n = unit(n);
+            let d = corners.map(|v| dot(n, v));
+            let mean = (d[0] + d[1] + d[2]) / 3.0;
+            d.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max)
+        };
+        let [a, b, c] = corners;
+        assert!(miss(triangle_normal(a, b, c)) < 1e-15);
+        assert!(miss(cross(sub(b, a), sub(c, a))) > 1e-12);
     }
 }
