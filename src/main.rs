@@ -5,7 +5,11 @@ mod cmd;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "ignition", version, about = "Where can a returning booster relight its engine and still land?")]
+#[command(
+    name = "ignition",
+    version,
+    about = "Where can a returning booster relight its engine and still land?"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

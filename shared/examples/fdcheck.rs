@@ -2,7 +2,13 @@ use ignition_shared::booster::Booster;
 use ignition_shared::integrate::segment::{linearize, propagate, Segment};
 use ignition_shared::model::Phase;
 fn main() {
-    let mut b = Booster::kerbin_reference(); if std::env::var("NOAERO").is_ok() { b.vehicle.aerodynamics = false; } if std::env::var("NOROT").is_ok() { b.planet.rotating = false; }
+    let mut b = Booster::kerbin_reference();
+    if std::env::var("NOAERO").is_ok() {
+        b.vehicle.aerodynamics = false;
+    }
+    if std::env::var("NOROT").is_ok() {
+        b.planet.rotating = false;
+    }
     let x = [
         19000.0, 480.0, -1000.0, 3800.0, -2.5, -76.0, -474.0, -0.02, 0.05, 0.04, -0.01,
     ];

@@ -6,7 +6,10 @@ fn main() {
     if std::env::var("NOAERO").is_ok() {
         b.vehicle.aerodynamics = false;
     }
-    if std::env::var("NOGS").is_ok() { b.limits.glideslope_deg = 89.0; } if std::env::var("NOQ").is_ok() {
+    if std::env::var("NOGS").is_ok() {
+        b.limits.glideslope_deg = 89.0;
+    }
+    if std::env::var("NOQ").is_ok() {
         b.limits.q_max_pa = 1e9;
         b.limits.q_alpha_max_pa_deg = 1e12;
     }
@@ -62,9 +65,22 @@ fn main() {
                 .collect::<Vec<_>>()
         );
     }
-    let ends = ignition_shared::optim::linearize::propagate_all(&b, &sol.iterate, s.steps_per_segment);
+    let ends =
+        ignition_shared::optim::linearize::propagate_all(&b, &sol.iterate, s.steps_per_segment);
     let sc = ignition_shared::model::Model::state_scale(&b);
-    for (k, e) in ends.iter().enumerate() { let d: Vec<f64> = (0..11).map(|i| (sol.iterate.x[k+1][i]-e[i])/sc[i]).collect(); let m = d.iter().fold(0.0f64, |a, b| a.max(b.abs())); if m > 1e-4 { println!("seg {k} m={m:.1e}: defect {:?} ctcs {:?}", d.iter().map(|v| format!("{v:.1e}")).collect::<Vec<_>>(), &e[11..]); } }
+    for (k, e) in ends.iter().enumerate() {
+        let d: Vec<f64> = (0..11)
+            .map(|i| (sol.iterate.x[k + 1][i] - e[i]) / sc[i])
+            .collect();
+        let m = d.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        if m > 1e-4 {
+            println!(
+                "seg {k} m={m:.1e}: defect {:?} ctcs {:?}",
+                d.iter().map(|v| format!("{v:.1e}")).collect::<Vec<_>>(),
+                &e[11..]
+            );
+        }
+    }
     println!(
         "{:?} fuel={:.1} kg time={:.2} s ign={:?} maxdef={:e} term={:e} ctcs={:e} wall={:.2}s",
         out.status,

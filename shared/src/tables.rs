@@ -76,7 +76,10 @@ impl<const D: usize> GridTable<D> {
                 .position(|h| h == col)
                 .ok_or_else(|| invalid(name, format!("missing column `{col}`")))
         };
-        let axis_idx: Vec<usize> = axis_names.iter().map(|a| find(a)).collect::<Result<_, _>>()?;
+        let axis_idx: Vec<usize> = axis_names
+            .iter()
+            .map(|a| find(a))
+            .collect::<Result<_, _>>()?;
         let col_idx: Vec<usize> = column_names
             .iter()
             .map(|c| find(c))
@@ -88,12 +91,18 @@ impl<const D: usize> GridTable<D> {
             let parse = |i: usize, col: &str, allow_nan: bool| -> Result<f64, TableError> {
                 let s = rec.get(i).unwrap_or("");
                 let v: f64 = s.parse().map_err(|_| {
-                    invalid(name, format!("row {}, column `{col}`: `{s}` is not a number", line + 2))
+                    invalid(
+                        name,
+                        format!("row {}, column `{col}`: `{s}` is not a number", line + 2),
+                    )
                 })?;
                 if v.is_nan() && !allow_nan {
                     return Err(invalid(
                         name,
-                        format!("row {}, column `{col}`: NaN where none is allowed", line + 2),
+                        format!(
+                            "row {}, column `{col}`: NaN where none is allowed",
+                            line + 2
+                        ),
                     ));
                 }
                 if v.is_infinite() {
@@ -129,7 +138,12 @@ impl<const D: usize> GridTable<D> {
         }
         let index: Vec<BTreeMap<u64, usize>> = axes
             .iter()
-            .map(|a| a.iter().enumerate().map(|(i, v)| (v.to_bits(), i)).collect())
+            .map(|a| {
+                a.iter()
+                    .enumerate()
+                    .map(|(i, v)| (v.to_bits(), i))
+                    .collect()
+            })
             .collect();
         // u128: with garbage input the axes' product can exceed usize before
         // the rectangularity check rejects it.
@@ -211,7 +225,10 @@ impl<const D: usize> GridTable<D> {
         let total: usize = self.axes.iter().map(|a| a.len()).product();
         for (c, v) in self.column_names.iter().zip(self.values.iter()) {
             if v.len() != total {
-                return Err(invalid(&self.name, format!("column `{c}` has {} values, grid needs {total}", v.len())));
+                return Err(invalid(
+                    &self.name,
+                    format!("column `{c}` has {} values, grid needs {total}", v.len()),
+                ));
             }
         }
         Ok(())
@@ -247,7 +264,11 @@ impl<const D: usize> GridTable<D> {
                     skip = true;
                     break;
                 }
-                w = if bit == 1 { w * frac[d] } else { w * (S::cst(1.0) - frac[d]) };
+                w = if bit == 1 {
+                    w * frac[d]
+                } else {
+                    w * (S::cst(1.0) - frac[d])
+                };
                 flat = flat * n + idx;
             }
             if skip {

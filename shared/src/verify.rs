@@ -78,10 +78,24 @@ pub fn verify<M: Model>(
     }
     let pos = model.position_indices();
     let targets = model.terminal_conditions();
-    let target_of = |i: usize| targets.iter().find(|(j, _)| *j == i).map(|(_, v)| *v).unwrap_or(0.0);
-    let miss = pos.iter().map(|&i| (last.x[i] - target_of(i)).powi(2)).sum::<f64>().sqrt();
+    let target_of = |i: usize| {
+        targets
+            .iter()
+            .find(|(j, _)| *j == i)
+            .map(|(_, v)| *v)
+            .unwrap_or(0.0)
+    };
+    let miss = pos
+        .iter()
+        .map(|&i| (last.x[i] - target_of(i)).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let vel: Vec<usize> = pos.iter().map(|&i| i + 3).collect();
-    let speed = vel.iter().map(|&i| (last.x[i] - target_of(i)).powi(2)).sum::<f64>().sqrt();
+    let speed = vel
+        .iter()
+        .map(|&i| (last.x[i] - target_of(i)).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let other = targets
         .iter()
         .filter(|(i, _)| !pos.contains(i) && !vel.contains(i))
@@ -96,23 +110,64 @@ pub fn verify<M: Model>(
         .unwrap_or([f64::NAN; 3]);
     let mut worst: Vec<WorstPath> = Vec::new();
     let mut nodal: Vec<WorstPath> = Vec::new();
-    let update = |list: &mut Vec<WorstPath>, name: &str, unit: &str, value: f64, limit: f64, rel: f64, t: f64| {
+    let update = |list: &mut Vec<WorstPath>,
+                  name: &str,
+                  unit: &str,
+                  value: f64,
+                  limit: f64,
+                  rel: f64,
+                  t: f64| {
         if !rel.is_finite() {
             return;
         }
         match list.iter_mut().find(|w| w.name == name) {
             Some(w) => {
                 if rel > w.relative_violation {
-                    *w = WorstPath { name: name.into(), unit: unit.into(), value, limit, relative_violation: rel, t_s: t };
+                    *w = WorstPath {
+                        name: name.into(),
+                        unit: unit.into(),
+                        value,
+                        limit,
+                        relative_violation: rel,
+                        t_s: t,
+                    };
                 }
             }
-            None => list.push(WorstPath { name: name.into(), unit: unit.into(), value, limit, relative_violation: rel, t_s: t }),
+            None => list.push(WorstPath {
+                name: name.into(),
+                unit: unit.into(),
+                value,
+                limit,
+                relative_violation: rel,
+                t_s: t,
+            }),
         }
     };
     for s in &samples {
-        for PathValue { name, unit, value, limit, bound } in model.path_values(&s.x, &s.u, s.phase) {
-            let pv = PathValue { name, unit, value, limit, bound };
-            update(&mut worst, name, unit, value, limit, pv.relative_violation(), s.t);
+        for PathValue {
+            name,
+            unit,
+            value,
+            limit,
+            bound,
+        } in model.path_values(&s.x, &s.u, s.phase)
+        {
+            let pv = PathValue {
+                name,
+                unit,
+                value,
+                limit,
+                bound,
+            };
+            update(
+                &mut worst,
+                name,
+                unit,
+                value,
+                limit,
+                pv.relative_violation(),
+                s.t,
+            );
         }
         // Nodal constraints of the node whose interval holds the sample
         // (the powered half uses the later node so thrust constraints apply).
@@ -138,7 +193,11 @@ pub fn verify<M: Model>(
 }
 
 /// Default verification: 50 samples per segment (2,000 on 41 nodes), tight tolerance.
-pub fn verify_default<M: Model>(model: &M, it: &Iterate, rtol: f64) -> Result<(Verification, Vec<Sample>), VerifyError> {
+pub fn verify_default<M: Model>(
+    model: &M,
+    it: &Iterate,
+    rtol: f64,
+) -> Result<(Verification, Vec<Sample>), VerifyError> {
     let tol = Tolerance {
         rtol,
         atol: rtol,

@@ -34,9 +34,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     let mission = Mission::new(&scenario)?;
-    let threads = args
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
     let config = ReachConfig {
         iterations: args.iterations,
         sampler: args.sampler,
@@ -84,12 +86,16 @@ pub fn run(args: Args) -> Result<()> {
 
 /// points.csv, hull.json, hull.obj, volume_history.csv, trajectories/.
 pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
-    std::fs::create_dir_all(dir.join("trajectories")).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("trajectories"))
+        .with_context(|| format!("creating {}", dir.display()))?;
     let mut csv = String::from(
         "iteration,kind,outcome,x_m,y_m,z_m,hull_id,origin_point,dir_x,dir_y,dir_z,scp_iterations,wall_s,message\n",
     );
     for r in &run.records {
-        let p = r.point.map(|p| p.map(|v| format!("{v:.6}"))).unwrap_or_else(|| [String::new(), String::new(), String::new()]);
+        let p = r
+            .point
+            .map(|p| p.map(|v| format!("{v:.6}")))
+            .unwrap_or_else(|| [String::new(), String::new(), String::new()]);
         let d = r
             .direction
             .map(|p| p.map(|v| format!("{v:.9}")))
@@ -118,7 +124,11 @@ pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
     std::fs::write(dir.join("hull.obj"), run.hull.to_obj())?;
     let mut vh = String::from("iteration,wall_s,volume_m3,gap\n");
     for v in &run.volume_history {
-        let _ = writeln!(vh, "{},{:.4},{:.6e},{:.6e}", v.iteration, v.wall_s, v.volume_m3, v.gap);
+        let _ = writeln!(
+            vh,
+            "{},{:.4},{:.6e},{:.6e}",
+            v.iteration, v.wall_s, v.volume_m3, v.gap
+        );
     }
     std::fs::write(dir.join("volume_history.csv"), vh)?;
     let vertices = if run.hull.dimension() == 3 {
@@ -128,7 +138,10 @@ pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
     };
     for id in vertices {
         if let Some(t) = run.certificates.get(id) {
-            write_json(&dir.join("trajectories").join(format!("point-{id:05}.json")), t)?;
+            write_json(
+                &dir.join("trajectories").join(format!("point-{id:05}.json")),
+                t,
+            )?;
         }
     }
     Ok(())

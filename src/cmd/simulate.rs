@@ -51,12 +51,18 @@ pub fn run(args: Args) -> Result<()> {
     let mission = Mission::new(&scenario)?;
     let iterate: Iterate = match &args.trajectory {
         Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            let t: Trajectory = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let t: Trajectory = serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", path.display()))?;
             let d = with_model!(&mission.vehicle, m => m.dims());
             t.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust())?;
             let x0 = with_model!(&mission.vehicle, m => m.initial_state());
-            if t.x0.iter().zip(&x0).any(|(a, b)| (a - b).abs() > 1e-9 * (1.0 + b.abs())) {
+            if t.x0
+                .iter()
+                .zip(&x0)
+                .any(|(a, b)| (a - b).abs() > 1e-9 * (1.0 + b.abs()))
+            {
                 eprintln!("note: the trajectory's x0 differs from the scenario's initial state; integrating from the scenario's");
             }
             trajectory_to_iterate(&t)

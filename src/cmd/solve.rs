@@ -42,7 +42,17 @@ pub fn run(args: Args) -> Result<()> {
     let settings = &mission.settings;
     println!(
         "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>4} {:>10} {:>8} {:>8} {:>8}",
-        "iter", "cost", "candidate", "defect", "trust_w", "rho", "step", "step_inf", "lin_ms", "asm_ms", "qp_ms"
+        "iter",
+        "cost",
+        "candidate",
+        "defect",
+        "trust_w",
+        "rho",
+        "step",
+        "step_inf",
+        "lin_ms",
+        "asm_ms",
+        "qp_ms"
     );
     let (outcome, verification, fuel, traj) = with_model!(&mission.vehicle, m => {
         let init = guess::zero_control(m, settings.nodes, mission.dilation_guess, settings.steps_per_segment);
@@ -84,14 +94,18 @@ pub fn run(args: Args) -> Result<()> {
     );
     let mut traj = traj;
     traj.extra.insert("scenario".into(), scenario.name().into());
-    traj.extra.insert("objective".into(), format!("{objective:?}").into());
-    traj.extra.insert("status".into(), format!("{:?}", outcome.status).into());
-    traj.extra.insert("convergence".into(), serde_json::to_value(&sol.history)?);
+    traj.extra
+        .insert("objective".into(), format!("{objective:?}").into());
+    traj.extra
+        .insert("status".into(), format!("{:?}", outcome.status).into());
+    traj.extra
+        .insert("convergence".into(), serde_json::to_value(&sol.history)?);
     match &verification {
         Ok((v, _)) => {
             let alt = traj.states.last().map(|x| x[3]).unwrap_or(f64::NAN);
             print_verification(v, fuel, alt);
-            traj.extra.insert("verification".into(), serde_json::to_value(v)?);
+            traj.extra
+                .insert("verification".into(), serde_json::to_value(v)?);
         }
         Err(e) => println!("verification failed: {e}"),
     }

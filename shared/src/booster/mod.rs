@@ -448,7 +448,13 @@ impl Model for Booster {
             ),
             pv("omega", "deg/s", omega, veh.omega_max_deg_s, Bound::Upper),
             pv("q", "Pa", fc.q_pa, l.q_max_pa, Bound::Upper),
-            pv("q_alpha", "Pa deg", fc.q_pa * fc.alpha_deg, l.q_alpha_max_pa_deg, Bound::Upper),
+            pv(
+                "q_alpha",
+                "Pa deg",
+                fc.q_pa * fc.alpha_deg,
+                l.q_alpha_max_pa_deg,
+                Bound::Upper,
+            ),
         ];
         if fc.speed >= l.fin_box_min_speed_m_s {
             // Fin commands as a fraction of their no-stall bound (limit 1).
@@ -471,7 +477,13 @@ impl Model for Booster {
             out.push(pv("throttle_min", "-", thr, l.throttle_min, Bound::Lower));
             out.push(pv("throttle_max", "-", thr, l.throttle_max, Bound::Upper));
             let gimbal = norm2(u[ix::UT], u[ix::UT + 1]).atan2(u[ix::UT + 2]) * RAD2DEG;
-            out.push(pv("gimbal", "deg", gimbal, veh.gimbal_max_deg, Bound::Upper));
+            out.push(pv(
+                "gimbal",
+                "deg",
+                gimbal,
+                veh.gimbal_max_deg,
+                Bound::Upper,
+            ));
             let gs = norm2(x[ix::R], x[ix::R + 1]).atan2(x[ix::R + 2]) * RAD2DEG;
             if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > 1.0 {
                 out.push(pv("glideslope", "deg", gs, l.glideslope_deg, Bound::Upper));

@@ -427,9 +427,16 @@ pub fn solve<M: Model>(
         let rows = problem.rows(&reference, &z_ref, &lin);
         let mut p_diag = vec![0.0; l.n_vars()];
         let mut q = q_base.clone();
-        let state_trust: f64 = std::env::var("STATE_TRUST").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        let state_trust: f64 = std::env::var("STATE_TRUST")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1.0);
         for v in 0..l.n_trajectory() {
-            let w = if v < l.nodes * (d.nx + d.nu) && (v % (d.nx + d.nu)) < d.nx { trust * state_trust } else { trust };
+            let w = if v < l.nodes * (d.nx + d.nu) && (v % (d.nx + d.nu)) < d.nx {
+                trust * state_trust
+            } else {
+                trust
+            };
             p_diag[v] = w;
             q[v] -= w * z_ref[v];
         }

@@ -78,7 +78,8 @@ pub struct ReachRun {
 impl ReachRun {
     /// Count of records per outcome.
     pub fn outcome_counts(&self) -> BTreeMap<&'static str, usize> {
-        let mut m: BTreeMap<&'static str, usize> = Outcome::ALL.iter().map(|o| (o.as_str(), 0)).collect();
+        let mut m: BTreeMap<&'static str, usize> =
+            Outcome::ALL.iter().map(|o| (o.as_str(), 0)).collect();
         for r in &self.records {
             *m.entry(r.outcome.as_str()).or_default() += 1;
         }
@@ -90,7 +91,10 @@ impl ReachRun {
 #[derive(Debug, thiserror::Error)]
 pub enum ReachError {
     #[error("the initial trajectory problem failed ({outcome}): {message}")]
-    Initialization { outcome: &'static str, message: String },
+    Initialization {
+        outcome: &'static str,
+        message: String,
+    },
     #[error(transparent)]
     Sampler(#[from] SamplerError),
     #[error(transparent)]
@@ -103,11 +107,15 @@ pub enum ReachError {
 pub fn expansion_task(expansion: &Expansion, certificates: &[Trajectory]) -> ExpansionTask {
     let warm = expansion.warm_point();
     let spec = match expansion {
-        Expansion::Ray { origin, direction, .. } => TaskSpec::Ray {
+        Expansion::Ray {
+            origin, direction, ..
+        } => TaskSpec::Ray {
             origin: *origin,
             direction: *direction,
         },
-        Expansion::Support { direction, .. } => TaskSpec::Support { direction: *direction },
+        Expansion::Support { direction, .. } => TaskSpec::Support {
+            direction: *direction,
+        },
     };
     ExpansionTask {
         spec,
@@ -152,7 +160,14 @@ pub fn run_reach(
         });
     }
     let mut sampler = Sampler::new(config.sampler, config.seed);
-    merge(&mut run, &mut sampler, first, initial, None, start.elapsed().as_secs_f64())?;
+    merge(
+        &mut run,
+        &mut sampler,
+        first,
+        initial,
+        None,
+        start.elapsed().as_secs_f64(),
+    )?;
     let mut rejected = 0usize;
     let mut accepted = 1usize;
     let report = |run: &ReachRun, rejected: usize, accepted: usize| Progress {
@@ -172,15 +187,25 @@ pub fn run_reach(
         for _ in 0..batch {
             expansions.push(sampler.next(&run.hull)?);
         }
-        let tasks: Vec<ExpansionTask> = expansions.iter().map(|e| expansion_task(e, &run.certificates)).collect();
-        let results: Vec<TaskResult> = pool.install(|| tasks.par_iter().map(|t| execute_task(mission, t)).collect());
+        let tasks: Vec<ExpansionTask> = expansions
+            .iter()
+            .map(|e| expansion_task(e, &run.certificates))
+            .collect();
+        let results: Vec<TaskResult> =
+            pool.install(|| tasks.par_iter().map(|t| execute_task(mission, t)).collect());
         for (exp, res) in expansions.iter().zip(results) {
             done += 1;
             let kind = match exp {
                 Expansion::Ray { .. } => "ray",
                 Expansion::Support { .. } => "support",
             };
-            let rec = record(done, &res, Some(exp.warm_point()), Some(exp.direction()), kind);
+            let rec = record(
+                done,
+                &res,
+                Some(exp.warm_point()),
+                Some(exp.direction()),
+                kind,
+            );
             if res.outcome == Outcome::Accepted {
                 accepted += 1;
             } else {
@@ -192,7 +217,14 @@ pub fn run_reach(
                 }
                 _ => None,
             };
-            merge(&mut run, &mut sampler, rec, res, support, start.elapsed().as_secs_f64())?;
+            merge(
+                &mut run,
+                &mut sampler,
+                rec,
+                res,
+                support,
+                start.elapsed().as_secs_f64(),
+            )?;
             let last = run.records.last().expect("just merged").clone();
             progress(&report(&run, rejected, accepted), &last);
         }
@@ -250,4 +282,3 @@ fn merge(
     run.records.push(rec);
     Ok(())
 }
-

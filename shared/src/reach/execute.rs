@@ -50,11 +50,20 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
     let (goal, init) = match &task.spec {
         TaskSpec::Initial { objective } => (
             Goal::Objective(*objective),
-            guess::zero_control(model, nodes, mission.dilation_guess, settings.steps_per_segment),
+            guess::zero_control(
+                model,
+                nodes,
+                mission.dilation_guess,
+                settings.steps_per_segment,
+            ),
         ),
         spec => {
             let Some(warm) = &task.warm_start else {
-                return failure(Outcome::NumericalFailure, "expansion task without a warm start".into(), start);
+                return failure(
+                    Outcome::NumericalFailure,
+                    "expansion task without a warm start".into(),
+                    start,
+                );
             };
             if let Err(e) = warm.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust()) {
                 return failure(Outcome::NumericalFailure, format!("warm start: {e}"), start);
@@ -67,11 +76,17 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
                 );
             }
             let direction = match spec {
-                TaskSpec::Ray { direction, .. } | TaskSpec::Support { direction } => unit(*direction),
+                TaskSpec::Ray { direction, .. } | TaskSpec::Support { direction } => {
+                    unit(*direction)
+                }
                 TaskSpec::Initial { .. } => None,
             };
             let Some(direction) = direction else {
-                return failure(Outcome::NumericalFailure, "direction is zero or not finite".into(), start);
+                return failure(
+                    Outcome::NumericalFailure,
+                    "direction is zero or not finite".into(),
+                    start,
+                );
             };
             let goal = match spec {
                 TaskSpec::Ray { origin, .. } if origin.iter().all(|v| v.is_finite()) => Goal::Ray {
@@ -79,7 +94,11 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
                     direction,
                 },
                 TaskSpec::Ray { origin, .. } => {
-                    return failure(Outcome::NumericalFailure, format!("origin {origin:?} is not finite"), start)
+                    return failure(
+                        Outcome::NumericalFailure,
+                        format!("origin {origin:?} is not finite"),
+                        start,
+                    )
                 }
                 _ => Goal::Support { direction },
             };
@@ -87,7 +106,9 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         }
     };
     let mut history_costs = Vec::new();
-    let outcome = match solve(model, &goal, init, &settings, &mut |r| history_costs.push(r.cost)) {
+    let outcome = match solve(model, &goal, init, &settings, &mut |r| {
+        history_costs.push(r.cost)
+    }) {
         Ok(o) => o,
         Err(e) => return failure(Outcome::NumericalFailure, e.to_string(), start),
     };
@@ -107,7 +128,9 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
     };
     let status_outcome = match &outcome.status {
         ScpStatus::Converged => None,
-        ScpStatus::IterationLimit => Some((Outcome::NotConverged, "SCP iteration limit".to_string())),
+        ScpStatus::IterationLimit => {
+            Some((Outcome::NotConverged, "SCP iteration limit".to_string()))
+        }
         ScpStatus::SolverFailure(m) => Some((Outcome::NumericalFailure, m.clone())),
         ScpStatus::NonFinite(m) => Some((Outcome::NumericalFailure, m.clone())),
     };
@@ -141,16 +164,31 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
     if let Ok((v, _)) = &verification {
         stats.landing_miss_m = Some(v.landing_miss_m);
         stats.final_speed_m_s = Some(v.final_speed_m_s);
-        trajectory.extra.insert("verification".into(), serde_json::to_value(v).unwrap_or_default());
+        trajectory.extra.insert(
+            "verification".into(),
+            serde_json::to_value(v).unwrap_or_default(),
+        );
     }
-    trajectory.extra.insert("scenario".into(), mission.scenario.name().into());
-    trajectory.extra.insert("cost_history".into(), serde_json::to_value(&history_costs).unwrap_or_default());
-    trajectory.extra.insert("objective".into(), serde_json::to_value(goal_name(&goal)).unwrap_or_default());
+    trajectory
+        .extra
+        .insert("scenario".into(), mission.scenario.name().into());
+    trajectory.extra.insert(
+        "cost_history".into(),
+        serde_json::to_value(&history_costs).unwrap_or_default(),
+    );
+    trajectory.extra.insert(
+        "objective".into(),
+        serde_json::to_value(goal_name(&goal)).unwrap_or_default(),
+    );
     stats.wall_s = start.elapsed().as_secs_f64();
     TaskResult {
         outcome: outcome_kind,
         ignition_point: Some(ignition),
-        trajectory: if outcome_kind == Outcome::Accepted { Some(trajectory) } else { None },
+        trajectory: if outcome_kind == Outcome::Accepted {
+            Some(trajectory)
+        } else {
+            None
+        },
         support_value,
         stats,
         message,

@@ -2,7 +2,7 @@
 //! convex hull of the certified points and the choice of the next expansion
 //! subproblem. Solving the subproblems is not done here.
 
+pub mod engine;
+pub mod execute;
 pub mod hull;
 pub mod sampler;
-pub mod execute;
-pub mod engine;
