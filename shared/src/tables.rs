@@ -32,24 +32,25 @@ pub struct GridTable<const D: usize> {
 
 /// Where `x` falls on `axis`: the lower cell index and the (clamped) fraction.
 #[inline]
-fn locate<S: Real>(axis: &[f64], x: S) -> (usize, S) {
+/// Where `x` falls on `axis`: the lower cell index, the (clamped) fraction
+/// and the fraction's derivative with respect to `x` (zero where clamped).
+#[inline]
+fn locate(axis: &[f64], x: f64) -> (usize, f64, f64) {
     let n = axis.len();
     if n == 1 {
-        return (0, S::cst(0.0));
+        return (0, 0.0, 0.0);
     }
-    let xv = x.val();
-    if !(xv > axis[0]) {
+    if !(x > axis[0]) {
         // Also catches NaN: clamps to the first cell.
-        return (0, S::cst(0.0));
+        return (0, 0.0, 0.0);
     }
-    if xv >= axis[n - 1] {
-        return (n - 2, S::cst(1.0));
+    if x >= axis[n - 1] {
+        return (n - 2, 1.0, 0.0);
     }
-    // partition_point: first index with axis[i] > xv.
-    let i = axis.partition_point(|&a| a <= xv) - 1;
-    let i = i.min(n - 2);
-    let t = (x - axis[i]) / (axis[i + 1] - axis[i]);
-    (i, t)
+    // partition_point: first index with axis[i] > x.
+    let i = (axis.partition_point(|&a| a <= x) - 1).min(n - 2);
+    let width = axis[i + 1] - axis[i];
+    (i, (x - axis[i]) / width, 1.0 / width)
 }
 
 impl<const D: usize> GridTable<D> {
@@ -242,17 +243,24 @@ impl<const D: usize> GridTable<D> {
     /// Clamped multilinear interpolation of several columns at once (they
     /// share the cell search and weights).
     pub fn interp<S: Real, const C: usize>(&self, at: [S; D], cols: [usize; C]) -> [S; C] {
+        // The interpolant and its gradient are computed in plain f64, then
+        // attached to the inputs' derivatives by the chain rule: D scalings
+        // per column instead of 2^D products of dual numbers.
         let mut cell = [0usize; D];
-        let mut frac = [S::cst(0.0); D];
+        let mut frac = [0.0f64; D];
+        // d(frac)/d(input): 0 where clamped.
+        let mut dfrac = [0.0f64; D];
         for d in 0..D {
-            let (i, t) = locate(&self.axes[d], at[d]);
+            let (i, t, dt) = locate(&self.axes[d], at[d].val());
             cell[d] = i;
             frac[d] = t;
+            dfrac[d] = dt;
         }
-        let mut out = [S::cst(0.0); C];
-        // Sum over the 2^D corners of the cell.
+        let mut value = [0.0f64; C];
+        let mut grad = [[0.0f64; D]; C];
         for corner in 0..(1usize << D) {
-            let mut w = S::cst(1.0);
+            let mut w = 1.0;
+            let mut dw = [1.0f64; D];
             let mut flat = 0usize;
             let mut skip = false;
             for d in 0..D {
@@ -264,19 +272,37 @@ impl<const D: usize> GridTable<D> {
                     skip = true;
                     break;
                 }
-                w = if bit == 1 {
-                    w * frac[d]
+                let (f, df) = if bit == 1 {
+                    (frac[d], 1.0)
                 } else {
-                    w * (S::cst(1.0) - frac[d])
+                    (1.0 - frac[d], -1.0)
                 };
+                for (e, g) in dw.iter_mut().enumerate() {
+                    *g *= if e == d { df * dfrac[d] } else { f };
+                }
+                w *= f;
                 flat = flat * n + idx;
             }
             if skip {
                 continue;
             }
-            for (o, &c) in out.iter_mut().zip(cols.iter()) {
-                *o += w * self.values[c][flat];
+            for (k, &c) in cols.iter().enumerate() {
+                let v = self.values[c][flat];
+                value[k] += w * v;
+                for d in 0..D {
+                    grad[k][d] += dw[d] * v;
+                }
             }
+        }
+        let mut out = [S::cst(0.0); C];
+        for k in 0..C {
+            let mut acc = S::cst(value[k]);
+            for d in 0..D {
+                if grad[k][d] != 0.0 {
+                    acc += (at[d] - at[d].val()) * grad[k][d];
+                }
+            }
+            out[k] = acc;
         }
         out
     }
