@@ -1,6 +1,9 @@
 //! `ignition`: the command-line front end of the Ignition reachability system.
 
 mod cmd;
+// Not every figure is used by every subcommand.
+#[allow(dead_code, unused_imports)]
+mod plots;
 
 use clap::{Parser, Subcommand};
 

@@ -31,7 +31,6 @@ pub struct GridTable<const D: usize> {
 }
 
 /// Where `x` falls on `axis`: the lower cell index and the (clamped) fraction.
-#[inline]
 /// Where `x` falls on `axis`: the lower cell index, the (clamped) fraction
 /// and the fraction's derivative with respect to `x` (zero where clamped).
 #[inline]

@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod figures;
 pub mod reach;
 pub mod report;
 pub mod simulate;

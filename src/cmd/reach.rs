@@ -68,6 +68,7 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     bar.finish();
     write_outputs(&args.out, &run)?;
+    write_figures(&args.out, &run)?;
     let counts = run.outcome_counts();
     println!(
         "done in {:.1} s: hull of {} points, {} vertices, volume {:.6e} m^3; outcomes {:?}",
@@ -144,5 +145,15 @@ pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
             )?;
         }
     }
+    Ok(())
+}
+
+/// The reachability figures.
+pub fn write_figures(dir: &Path, run: &ReachRun) -> Result<()> {
+    let data = super::figures::reach_data(run);
+    crate::plots::hull_projections(&dir.join("hull_projections.png"), &data)?;
+    crate::plots::expansion_routes(&dir.join("expansion_routes.png"), &data)?;
+    crate::plots::volume_history(&dir.join("volume_history.png"), &data)?;
+    crate::plots::subproblem_histogram(&dir.join("subproblem_times.png"), &data)?;
     Ok(())
 }

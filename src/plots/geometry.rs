@@ -1,7 +1,7 @@
 //! Planar geometry for the orthogonal views of 3-D data.
 
 /// One of the three orthogonal views of the ignition-point space, named by
-/// its (horizontal, vertical) axes. Positions are x north, y east, z up.
+/// its (horizontal, vertical) axes. Positions are x north, y west (= z cross x), z up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Plane {
     NorthEast,
@@ -27,14 +27,14 @@ impl Plane {
 
     pub(crate) fn title(self) -> &'static str {
         match self {
-            Plane::NorthEast => "north-east plane (x-y)",
+            Plane::NorthEast => "north-west plane (x-y)",
             Plane::NorthUp => "north-up plane (x-z)",
-            Plane::EastUp => "east-up plane (y-z)",
+            Plane::EastUp => "west-up plane (y-z)",
         }
     }
 
     pub(crate) fn labels(self) -> (&'static str, &'static str) {
-        const NAMES: [&str; 3] = ["north x (m)", "east y (m)", "up z (m)"];
+        const NAMES: [&str; 3] = ["north x (m)", "west y (m)", "up z (m)"];
         let (h, v) = self.axes();
         (NAMES[h], NAMES[v])
     }

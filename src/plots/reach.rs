@@ -20,7 +20,7 @@ use super::PlotError;
 pub type VolumeSample = (usize, f64, f64);
 
 /// Everything the reachability figures show. Positions are in m, x north,
-/// y east, z up, pad at the origin.
+/// y west (= z cross x), z up, pad at the origin.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ReachPlotData {
     pub hull_vertices: Vec<[f64; 3]>,

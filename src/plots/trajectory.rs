@@ -25,7 +25,7 @@ pub struct TrajectorySeries {
     /// Legend label, e.g. "min-fuel".
     pub name: String,
     pub t_s: Vec<f64>,
-    /// Position in m: x north, y east (= z cross x), z up; the pad is the origin.
+    /// Position in m: x north, y west (= z cross x), z up; the pad is the origin.
     pub position_m: Vec<[f64; 3]>,
     pub speed_m_s: Vec<f64>,
     /// Total angle of attack.
