@@ -114,7 +114,7 @@ impl TrajectorySeries {
 }
 
 /// Writes the trajectory figure of the paper ("Initialization min-time
-/// trajectory"): north-up, east-up and top views of the path with the
+/// trajectory"): north-up, west-up and top views of the path with the
 /// glideslope cone and the ignition point, then altitude, speed, angle of
 /// attack, dynamic pressure, q-alpha, throttle, both fin commands with their
 /// no-stall limits, and angular rate against time, each with its limit.
@@ -399,7 +399,7 @@ impl Figure for TrajectoryFigure<'_> {
         let (_, body) = root.split_vertically(50 + legend_height + 6);
         let cells = body.split_evenly((3, 4));
         self.draw_path_panel(&cells[0], Plane::NorthUp, "path, north-up plane")?;
-        self.draw_path_panel(&cells[1], Plane::EastUp, "path, east-up plane")?;
+        self.draw_path_panel(&cells[1], Plane::EastUp, "path, west-up plane")?;
         self.draw_path_panel(&cells[2], Plane::NorthEast, "path, top view")?;
         let l = self.limits;
         let panels = [
