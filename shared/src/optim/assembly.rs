@@ -16,57 +16,149 @@ enum Group {
     Soc(usize),
 }
 
-/// Rows of one subproblem, in the order they were added.
+/// Rows of one cone kind, stored flat: row r has terms
+/// `terms[starts[r]..starts[r + 1]]` and constant `consts[r]`.
+#[derive(Debug, Clone)]
+struct RowBlock {
+    starts: Vec<usize>,
+    terms: Vec<(usize, f64)>,
+    consts: Vec<f64>,
+}
+
+impl Default for RowBlock {
+    fn default() -> Self {
+        Self {
+            starts: vec![0],
+            terms: Vec::new(),
+            consts: Vec::new(),
+        }
+    }
+}
+
+impl RowBlock {
+    fn push(&mut self, terms: impl IntoIterator<Item = (usize, f64)>, c: f64) -> usize {
+        self.terms.extend(terms);
+        self.starts.push(self.terms.len());
+        self.consts.push(c);
+        self.consts.len() - 1
+    }
+    fn len(&self) -> usize {
+        self.consts.len()
+    }
+    fn shift(&mut self, origin: &[f64]) {
+        for r in 0..self.len() {
+            for &(col, a) in &self.terms[self.starts[r]..self.starts[r + 1]] {
+                if let Some(o) = origin.get(col) {
+                    self.consts[r] += a * o;
+                }
+            }
+        }
+    }
+    fn clear(&mut self) {
+        self.starts.truncate(1);
+        self.terms.clear();
+        self.consts.clear();
+    }
+    fn rows(&self) -> impl Iterator<Item = (&[(usize, f64)], f64)> {
+        (0..self.len()).map(|r| {
+            (
+                &self.terms[self.starts[r]..self.starts[r + 1]],
+                self.consts[r],
+            )
+        })
+    }
+}
+
+/// Rows of one subproblem, in the order they were added. Each row is an
+/// affine expression a.z + c; rows are grouped by cone (zero, nonnegative,
+/// second-order) and the final row order is zero rows, then nonnegative rows,
+/// then the cones in order. Row indices returned by [`ConeRows::zero`] are
+/// global (zero rows come first), those of [`ConeRows::nonneg`] are offset by
+/// the number of zero rows.
 #[derive(Debug, Default, Clone)]
 pub struct ConeRows {
-    zero: Vec<(Vec<(usize, f64)>, f64)>,
-    nonneg: Vec<(Vec<(usize, f64)>, f64)>,
-    soc: Vec<Vec<(Vec<(usize, f64)>, f64)>>,
+    zero: RowBlock,
+    nonneg: RowBlock,
+    soc: RowBlock,
+    soc_sizes: Vec<usize>,
 }
 
 impl ConeRows {
-    /// a.z + c = 0
-    pub fn zero(&mut self, terms: Vec<(usize, f64)>, c: f64) {
-        self.zero.push((terms, c));
+    /// Empties the rows, keeping the allocations.
+    pub fn clear(&mut self) {
+        self.zero.clear();
+        self.nonneg.clear();
+        self.soc.clear();
+        self.soc_sizes.clear();
     }
-    /// a.z + c >= 0
-    pub fn nonneg(&mut self, terms: Vec<(usize, f64)>, c: f64) {
-        self.nonneg.push((terms, c));
+    /// a.z + c = 0; returns the row's index (zero rows come first).
+    pub fn zero(&mut self, terms: impl IntoIterator<Item = (usize, f64)>, c: f64) -> usize {
+        self.zero.push(terms, c)
+    }
+    /// a.z + c >= 0; returns the row's index among the nonnegative rows.
+    pub fn nonneg(&mut self, terms: impl IntoIterator<Item = (usize, f64)>, c: f64) -> usize {
+        self.nonneg.push(terms, c)
     }
     /// || (e_1..e_n) || <= e_0, each e_i = a_i.z + c_i
     pub fn soc(&mut self, rows: Vec<(Vec<(usize, f64)>, f64)>) {
-        self.soc.push(rows);
+        self.soc_sizes.push(rows.len());
+        for (t, c) in rows {
+            self.soc.push(t, c);
+        }
+    }
+    /// Rewrites every row in the step `d = z - origin` over the first
+    /// `origin.len()` variables (the others are unchanged): a.z + c becomes
+    /// a.d + (c + a.origin).
+    pub fn shift_origin(&mut self, origin: &[f64]) {
+        self.zero.shift(origin);
+        self.nonneg.shift(origin);
+        self.soc.shift(origin);
+    }
+    pub fn n_zero(&self) -> usize {
+        self.zero.len()
     }
     pub fn n_rows(&self) -> usize {
-        self.zero.len() + self.nonneg.len() + self.soc.iter().map(|s| s.len()).sum::<usize>()
+        self.zero.len() + self.nonneg.len() + self.soc.len()
+    }
+    /// Number of nonzero terms.
+    pub fn n_terms(&self) -> usize {
+        self.zero.terms.len() + self.nonneg.terms.len() + self.soc.terms.len()
     }
 
     fn groups(&self) -> Vec<Group> {
         let mut g = vec![Group::Zero, Group::NonNeg];
-        g.extend(self.soc.iter().map(|s| Group::Soc(s.len())));
+        g.extend(self.soc_sizes.iter().map(|&s| Group::Soc(s)));
         g
+    }
+
+    fn same_groups(&self, groups: &[Group]) -> bool {
+        groups.len() == 2 + self.soc_sizes.len()
+            && groups[2..]
+                .iter()
+                .zip(&self.soc_sizes)
+                .all(|(g, &s)| *g == Group::Soc(s))
     }
 
     fn cones(&self) -> Vec<SupportedConeT<f64>> {
         let mut c = Vec::new();
-        if !self.zero.is_empty() {
+        if self.zero.len() > 0 {
             c.push(SupportedConeT::ZeroConeT(self.zero.len()));
         }
-        if !self.nonneg.is_empty() {
+        if self.nonneg.len() > 0 {
             c.push(SupportedConeT::NonnegativeConeT(self.nonneg.len()));
         }
-        for s in &self.soc {
-            c.push(SupportedConeT::SecondOrderConeT(s.len()));
+        for &s in &self.soc_sizes {
+            c.push(SupportedConeT::SecondOrderConeT(s));
         }
         c
     }
 
     /// Rows in final order.
-    fn ordered(&self) -> impl Iterator<Item = &(Vec<(usize, f64)>, f64)> {
+    fn ordered(&self) -> impl Iterator<Item = (&[(usize, f64)], f64)> {
         self.zero
-            .iter()
-            .chain(self.nonneg.iter())
-            .chain(self.soc.iter().flatten())
+            .rows()
+            .chain(self.nonneg.rows())
+            .chain(self.soc.rows())
     }
 }
 
@@ -135,6 +227,8 @@ pub enum SubproblemError {
 pub struct SubSolution {
     pub z: Vec<f64>,
     pub objective: f64,
+    /// Dual of every row, in row order (zero rows first).
+    pub y: Vec<f64>,
     pub status: String,
     pub iterations: u32,
 }
@@ -177,7 +271,7 @@ impl ConvexProblem {
             for (col, v) in terms {
                 a[r][*col] -= v;
             }
-            b[r] = *c;
+            b[r] = c;
         }
         (a, b)
     }
@@ -201,7 +295,7 @@ impl ConvexProblem {
             self.pattern = Some(build_pattern(rows, self.n));
         }
         let pat = self.pattern.as_mut().expect("pattern built above");
-        if pat.groups != rows.groups() || pat.n_rows != rows.n_rows() {
+        if !rows.same_groups(&pat.groups) || pat.n_rows != rows.n_rows() {
             return Err(SubproblemError::StructureChanged("cone layout"));
         }
         // Refill A's values and b.
@@ -216,7 +310,7 @@ impl ConvexProblem {
                 pat.a.nzval[pat.slots[t]] -= v;
                 t += 1;
             }
-            b.push(*c);
+            b.push(c);
         }
         if t != pat.keys.len() {
             return Err(SubproblemError::StructureChanged("term count"));
@@ -252,12 +346,14 @@ impl ConvexProblem {
             return Err(SubproblemError::Status(format!("{status:?}")));
         }
         let z = solver.solution.x.clone();
+        let y = solver.solution.z.clone();
         if z.iter().any(|v| !v.is_finite()) {
             return Err(SubproblemError::Status("non-finite solution".into()));
         }
         Ok(SubSolution {
             objective: solver.solution.obj_val,
             z,
+            y,
             status: format!("{status:?}"),
             iterations: solver.solution.iterations,
         })

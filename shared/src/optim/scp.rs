@@ -2,6 +2,54 @@
 //! reference, solve the penalized convex subproblem with a quadratic trust
 //! term, accept or reject by the ratio of actual to predicted decrease of the
 //! nonlinear penalized cost, and adapt the trust weight.
+//!
+//! # The subproblem
+//!
+//! Variables are scaled (see [`Layout`]). Each shooting segment k gives, per
+//! state component i, one equality row
+//! `x_{k+1,i} - (F_k + J_k (z - z_ref))_i = nu+_{k,i} - nu-_{k,i}`
+//! with nonnegative split virtual controls priced at `w_m` each, so the cost
+//! of a defect is `w_m |nu|` (the exact L1 penalty) with one dense row per
+//! component instead of the two dense inequality rows of an epigraph form.
+//! The CTCS end values are variables `e = y_end(ref) + J (z - z_ref)` with cost
+//! `w_l e^2`; the trust term `(r / 2) |z - z_ref|^2` covers states, controls
+//! and dilations. The initial state is exact; the terminal conditions are
+//! exact rows by default (they are linear in the last node, so they have no
+//! linearization error; infeasibility is absorbed by the virtual controls) or
+//! an L1 penalty `w_n |x_N - target|` with `soft_terminal`.
+//!
+//! # The merit function of the ratio test (deviation from the paper)
+//!
+//! The paper measures actual and predicted decrease on
+//! `phi = objective + w_m sum|defect| + ...` with the same `w_m = 1000` as the
+//! subproblem. In scaled units the dynamics multipliers are far smaller than
+//! that (for a fuel objective the mass row's multiplier is exactly 1, the
+//! velocity rows' about 0.1; only position rows near touchdown reach ~20),
+//! and a step of size s leaves a second-order defect of order s^2 that the
+//! next subproblem removes at the price of its multiplier, not of `w_m`.
+//! Charging it at `w_m` makes the merit's curvature along the constraint
+//! manifold `w_m / lambda` (10^3..10^4) times the Lagrangian's: rho stalls
+//! around 0.45 at any trust weight where the objective gain is comparable
+//! to `w_m` times the second-order defect, so r never shrinks and the SCP
+//! creeps with a constant, tiny step (the 3-DoF lander: 1.3e-3 per
+//! iteration, 218 kg after 65 iterations against the exact 184.28 kg).
+//!
+//! With `adaptive_merit` (the default) the merit charges defect component
+//! (k, i) at `mu_ki = clamp(kappa |lambda_ki|, mu_min, w_m)`, lambda_ki being
+//! that row's multiplier in the subproblem just solved (likewise the exact
+//! terminal rows). This is the classical choice of the L1 merit's weights in
+//! SQP (Han 1977, Powell 1978): any weights above the multipliers make the
+//! model's predicted decrease at least `r |step|^2` (so rho is well defined)
+//! and make the merit exact. Rows with active virtual control have
+//! |lambda| = w_m and keep the paper's weight. The subproblem itself still
+//! prices virtual control at `w_m`.
+//!
+//! # Convergence
+//!
+//! Converged when an accepted (or rejected) step is below `tol` in every
+//! scaled trajectory component. A subproblem whose predicted decrease is not
+//! positive (numerical noise only, given the weights above) counts as a
+//! rejection.
 
 use super::assembly::{ConeRows, ConvexProblem, SubproblemError};
 use super::linearize::{linearize_all, propagate_all, supported};
@@ -33,6 +81,8 @@ pub enum ScpError {
     Unsupported(String),
     #[error("goal: {0}")]
     BadGoal(String),
+    #[error("settings: {0}")]
+    BadSettings(String),
 }
 
 /// Result and how it ended.
@@ -42,14 +92,40 @@ pub struct ScpOutcome {
     pub status: ScpStatus,
 }
 
-/// Nonlinear penalized cost and its parts.
-#[derive(Debug, Clone, Copy)]
-struct Penalized {
-    total: f64,
-    max_defect: f64,
-    defect_l1: f64,
-    terminal: f64,
+/// The parts of the penalized cost at one point, either nonlinear (an
+/// iterate and its propagated segment ends) or as the subproblem models them.
+#[derive(Debug, Clone)]
+struct Terms {
+    /// Scaled objective.
+    objective: f64,
+    /// Signed scaled defect of every segment and state component (k * nx + i).
+    defect: Vec<f64>,
+    /// Signed scaled terminal defect of every terminal condition.
+    terminal: Vec<f64>,
+    /// Sum of squared CTCS end values, and the largest one.
+    ctcs_sq: f64,
     max_ctcs: f64,
+    /// L1 norm of the scaled off-ray offset (ray goal).
+    point: f64,
+}
+
+impl Terms {
+    fn max_defect(&self) -> f64 {
+        self.defect.iter().fold(0.0, |a, d| a.max(d.abs()))
+    }
+    fn defect_l1(&self) -> f64 {
+        self.defect.iter().map(|d| d.abs()).sum()
+    }
+    fn max_terminal(&self) -> f64 {
+        self.terminal.iter().fold(0.0, |a, d| a.max(d.abs()))
+    }
+}
+
+/// Weights of the merit function (see the module notes).
+#[derive(Debug, Clone)]
+struct MeritWeights {
+    defect: Vec<f64>,
+    terminal: Vec<f64>,
 }
 
 struct Problem<'a, M: Model> {
@@ -65,10 +141,21 @@ struct Problem<'a, M: Model> {
     pos_scale: f64,
 }
 
+/// Row indices of the subproblem whose multipliers set the merit weights.
+#[derive(Debug, Default)]
+struct RowIndex {
+    /// Dynamics row of (k, i), k * nx + i.
+    defect: Vec<usize>,
+    /// Exact terminal rows (empty when soft).
+    terminal: Vec<usize>,
+}
+
 impl<'a, M: Model> Problem<'a, M> {
-    /// Linear objective coefficients over the scaled variables.
+    /// Linear objective coefficients over the scaled trajectory variables and
+    /// the penalty prices of the slack variables.
     fn objective_q(&self) -> Vec<f64> {
         let l = &self.layout;
+        let s = self.settings;
         let mut q = vec![0.0; l.n_vars()];
         let m = self.model.mass_index();
         let n = l.nodes - 1;
@@ -93,21 +180,29 @@ impl<'a, M: Model> Problem<'a, M> {
         }
         for k in 0..l.segments() {
             for i in 0..l.dims.nx {
-                q[l.defect_slack(k, i)] = self.settings.w_defect;
+                let (p, m) = l.virtual_control(k, i);
+                q[p] = s.w_defect;
+                q[m] = s.w_defect;
             }
         }
-        for i in 0..l.n_terminal {
-            q[l.terminal_slack(i)] = self.settings.w_terminal;
+        if l.soft_terminal {
+            for i in 0..l.n_terminal {
+                let (p, m) = l.terminal_slack(i);
+                q[p] = s.w_terminal;
+                q[m] = s.w_terminal;
+            }
         }
         if l.has_point_slack {
-            for i in 0..3 {
-                q[l.point_slack(i)] = self.settings.w_point;
+            for a in 0..3 {
+                let (p, m) = l.point_slack(a);
+                q[p] = s.w_point;
+                q[m] = s.w_point;
             }
         }
         q
     }
 
-    /// Scaled objective (no penalties) of an iterate, and its physical value.
+    /// Scaled objective of an iterate and its physical value.
     fn objective_of(&self, it: &Iterate) -> (f64, f64) {
         let l = &self.layout;
         let m = self.model.mass_index();
@@ -148,80 +243,138 @@ impl<'a, M: Model> Problem<'a, M> {
         }
     }
 
-    fn penalized(&self, it: &Iterate, ends: &[Vec<f64>]) -> Penalized {
+    /// Terms that are exact functions of the node values (objective,
+    /// terminal, point); defects and CTCS are filled by the caller.
+    fn node_terms(&self, it: &Iterate) -> Terms {
         let l = &self.layout;
-        let s = self.settings;
+        let last = &it.x[l.nodes - 1];
+        Terms {
+            objective: self.objective_of(it).0,
+            defect: Vec::new(),
+            terminal: self
+                .terminal
+                .iter()
+                .map(|&(i, v)| (last[i] - v) / l.x_scale[i])
+                .collect(),
+            ctcs_sq: 0.0,
+            max_ctcs: 0.0,
+            point: self
+                .off_ray(it.ignition_point(self.model))
+                .iter()
+                .map(|v| v.abs())
+                .sum(),
+        }
+    }
+
+    /// Nonlinear terms of an iterate whose segments end at `ends`.
+    fn nonlinear_terms(&self, it: &Iterate, ends: &[Vec<f64>]) -> Terms {
+        let l = &self.layout;
         let nx = l.dims.nx;
-        let (objective, _) = self.objective_of(it);
-        let mut defect_l1 = 0.0;
-        let mut max_defect: f64 = 0.0;
-        let mut ctcs_sq = 0.0;
-        let mut max_ctcs: f64 = 0.0;
+        let mut t = self.node_terms(it);
+        t.defect = Vec::with_capacity(ends.len() * nx);
         for (k, end) in ends.iter().enumerate() {
             for i in 0..nx {
-                let d = ((it.x[k + 1][i] - end[i]) / l.x_scale[i]).abs();
-                defect_l1 += d;
-                max_defect = max_defect.max(d);
+                t.defect.push((it.x[k + 1][i] - end[i]) / l.x_scale[i]);
             }
             for y in &end[nx..] {
-                ctcs_sq += y * y;
-                max_ctcs = max_ctcs.max(y.abs());
+                t.ctcs_sq += y * y;
+                t.max_ctcs = t.max_ctcs.max(y.abs());
             }
         }
-        let last = &it.x[l.nodes - 1];
-        let mut terminal = 0.0;
-        for &(i, v) in &self.terminal {
-            terminal += ((last[i] - v) / l.x_scale[i]).abs();
-        }
-        let point: f64 = self
-            .off_ray(it.ignition_point(self.model))
-            .iter()
-            .map(|v| v.abs())
-            .sum();
-        let total = objective
-            + s.w_defect * defect_l1
-            + s.w_terminal * terminal
-            + s.w_ctcs * ctcs_sq
-            + s.w_point * point;
-        Penalized {
-            total: if total.is_finite() {
-                total
-            } else {
-                f64::INFINITY
-            },
-            max_defect,
-            defect_l1,
-            terminal,
-            max_ctcs,
-        }
+        t
     }
 
-    /// Linearized penalized cost of a subproblem solution (no trust term).
-    fn linear_cost(&self, z: &[f64], q: &[f64]) -> f64 {
+    /// The subproblem's model of the terms at its solution `z`.
+    fn model_terms(&self, z: &[f64], it: &Iterate) -> Terms {
         let l = &self.layout;
-        let mut c: f64 = q.iter().zip(z).map(|(a, b)| a * b).sum();
+        let mut t = self.node_terms(it);
+        t.defect = Vec::with_capacity(l.segments() * l.dims.nx);
         for k in 0..l.segments() {
+            for i in 0..l.dims.nx {
+                let (p, m) = l.virtual_control(k, i);
+                t.defect.push(z[p] - z[m]);
+            }
             for j in 0..l.dims.nc {
                 let e = z[l.ctcs_end(k, j)];
-                c += self.settings.w_ctcs * e * e;
+                t.ctcs_sq += e * e;
+                t.max_ctcs = t.max_ctcs.max(e.abs());
             }
         }
-        c
+        t
     }
 
-    fn rows(&self, it: &Iterate, z_ref: &[f64], lin: &[SegmentMap]) -> ConeRows {
+    fn merit(&self, t: &Terms, w: &MeritWeights) -> f64 {
+        let s = self.settings;
+        let defect: f64 = t
+            .defect
+            .iter()
+            .zip(&w.defect)
+            .map(|(d, w)| w * d.abs())
+            .sum();
+        let terminal: f64 = if self.layout.soft_terminal {
+            s.w_terminal * t.terminal.iter().map(|d| d.abs()).sum::<f64>()
+        } else {
+            t.terminal
+                .iter()
+                .zip(&w.terminal)
+                .map(|(d, w)| w * d.abs())
+                .sum()
+        };
+        let total = t.objective + defect + terminal + s.w_ctcs * t.ctcs_sq + s.w_point * t.point;
+        if total.is_finite() {
+            total
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The paper's fixed weights.
+    fn fixed_weights(&self) -> MeritWeights {
+        let l = &self.layout;
+        MeritWeights {
+            defect: vec![self.settings.w_defect; l.segments() * l.dims.nx],
+            terminal: vec![self.settings.w_terminal; l.n_terminal],
+        }
+    }
+
+    /// Weights from the subproblem's multipliers (module notes).
+    fn multiplier_weights(&self, y: &[f64], rows: &RowIndex) -> MeritWeights {
+        let s = self.settings;
+        let w = |r: usize| {
+            (s.merit_multiplier_factor * y[r].abs()).clamp(s.merit_weight_min, s.w_defect)
+        };
+        MeritWeights {
+            defect: rows.defect.iter().map(|&r| w(r)).collect(),
+            terminal: if self.layout.soft_terminal {
+                vec![s.w_terminal; self.layout.n_terminal]
+            } else {
+                rows.terminal.iter().map(|&r| w(r)).collect()
+            },
+        }
+    }
+
+    fn rows(
+        &self,
+        it: &Iterate,
+        z_ref: &[f64],
+        lin: &[SegmentMap],
+        rows: &mut ConeRows,
+        index: &mut RowIndex,
+    ) {
         let l = &self.layout;
         let (nx, nu, nc) = (l.dims.nx, l.dims.nu, l.dims.nc);
-        let mut rows = ConeRows::default();
+        rows.clear();
+        index.defect.clear();
+        index.terminal.clear();
         // Initial state.
         for i in 0..nx {
-            rows.zero(vec![(l.x(0, i), 1.0)], -self.x0[i] / l.x_scale[i]);
+            rows.zero([(l.x(0, i), 1.0)], -self.x0[i] / l.x_scale[i]);
         }
         // Inactive controls.
         for k in 0..l.nodes {
             for j in 0..nu {
                 if !self.model.control_active(j, k, l.nodes) {
-                    rows.zero(vec![(l.u(k, j), 1.0)], 0.0);
+                    rows.zero([(l.u(k, j), 1.0)], 0.0);
                 }
             }
         }
@@ -230,17 +383,18 @@ impl<'a, M: Model> Problem<'a, M> {
             let (lo, hi) = self.bounds[p];
             let ds = l.dilation_scale;
             if lo == hi {
-                rows.zero(vec![(l.dilation(p), 1.0)], -lo / ds);
+                rows.zero([(l.dilation(p), 1.0)], -lo / ds);
             } else {
-                rows.nonneg(vec![(l.dilation(p), 1.0)], -lo / ds);
-                rows.nonneg(vec![(l.dilation(p), -1.0)], hi / ds);
+                rows.nonneg([(l.dilation(p), 1.0)], -lo / ds);
+                rows.nonneg([(l.dilation(p), -1.0)], hi / ds);
             }
         }
-        // Linearized dynamics: defect d = x_{k+1} - lin_end, |d| <= s.
+        // Linearized dynamics and CTCS ends. Columns of the map, as (scaled
+        // variable index, physical scale).
+        let mut cols: Vec<(usize, f64)> = Vec::with_capacity(nx + 2 * nu + 1);
         for (k, map) in lin.iter().enumerate() {
             let phase_p = if 2 * k < l.nodes - 1 { 0 } else { 1 };
-            // Columns of the map, as (scaled variable index, physical scale).
-            let mut cols: Vec<(usize, f64)> = Vec::with_capacity(map.cols);
+            cols.clear();
             cols.extend((0..nx).map(|i| (l.x(k, i), l.x_scale[i])));
             cols.extend((0..nu).map(|j| (l.u(k, j), l.u_scale[j])));
             cols.extend((0..nu).map(|j| (l.u(k + 1, j), l.u_scale[j])));
@@ -248,58 +402,49 @@ impl<'a, M: Model> Problem<'a, M> {
             for r in 0..nx + nc {
                 let jrow = &map.jac[r * map.cols..(r + 1) * map.cols];
                 let row_scale = if r < nx { l.x_scale[r] } else { 1.0 };
-                // lin_end_r (scaled) = const + sum coeff * zhat
-                let mut terms: Vec<(usize, f64)> = Vec::with_capacity(map.cols + 1);
-                let mut constant = map.end[r] / row_scale;
+                // Scaled linearized end: lin_r = c0 + sum coeff * zhat.
+                let mut c0 = map.end[r] / row_scale;
                 for (c, &(var, sc)) in cols.iter().enumerate() {
-                    let coeff = jrow[c] * sc / row_scale;
-                    terms.push((var, coeff));
-                    constant -= coeff * z_ref[var];
+                    c0 -= jrow[c] * sc / row_scale * z_ref[var];
                 }
-                if r < nx && std::env::var("HARDPOS").is_ok() && self.pos_idx.contains(&r) {
-                    let mut t: Vec<(usize, f64)> = vec![(l.x(k + 1, r), 1.0)];
-                    t.extend(terms.iter().map(|&(v, c)| (v, -c)));
-                    rows.zero(t, -constant);
-                    rows.zero(vec![(l.defect_slack(k, r), 1.0)], 0.0);
-                } else if r < nx {
-                    // s - d >= 0 and s + d >= 0, d = x_{k+1} - lin_end.
-                    let slack = l.defect_slack(k, r);
-                    let mut minus: Vec<(usize, f64)> = vec![(slack, 1.0), (l.x(k + 1, r), -1.0)];
-                    minus.extend(terms.iter().copied());
-                    rows.nonneg(minus, constant);
-                    let mut plus: Vec<(usize, f64)> = vec![(slack, 1.0), (l.x(k + 1, r), 1.0)];
-                    plus.extend(terms.iter().map(|&(v, c)| (v, -c)));
-                    rows.nonneg(plus, -constant);
+                let lin_terms = cols
+                    .iter()
+                    .enumerate()
+                    .map(|(c, &(var, sc))| (var, -jrow[c] * sc / row_scale));
+                if r < nx {
+                    // x_{k+1} - lin - nu+ + nu- = 0.
+                    let (p, m) = l.virtual_control(k, r);
+                    let row = rows.zero(
+                        std::iter::once((l.x(k + 1, r), 1.0))
+                            .chain(lin_terms)
+                            .chain([(p, -1.0), (m, 1.0)]),
+                        -c0,
+                    );
+                    index.defect.push(row);
                 } else {
-                    // e = lin_end.
-                    let mut t = vec![(l.ctcs_end(k, r - nx), 1.0)];
-                    t.extend(terms.iter().map(|&(v, c)| (v, -c)));
-                    rows.zero(t, -constant);
+                    // e - lin = 0.
+                    rows.zero(
+                        std::iter::once((l.ctcs_end(k, r - nx), 1.0)).chain(lin_terms),
+                        -c0,
+                    );
                 }
             }
         }
-        // Terminal conditions. They are linear in the last node's state, so
-        // their linearization error is zero: enforced exactly by default, the
-        // dynamics' virtual controls absorbing any infeasibility (the driving
-        // penalty is then w_m, the same weight as the linearization error, so
-        // steps are not throttled by a w_n / w_m ratio). Optionally soft (L1).
+        // Terminal conditions.
         for (n, &(i, v)) in self.terminal.iter().enumerate() {
             let xi = l.x(l.nodes - 1, i);
-            let t = l.terminal_slack(n);
             let c = v / l.x_scale[i];
-            if self.settings.soft_terminal {
-                rows.nonneg(vec![(t, 1.0), (xi, -1.0)], c);
-                rows.nonneg(vec![(t, 1.0), (xi, 1.0)], -c);
+            if l.soft_terminal {
+                let (p, m) = l.terminal_slack(n);
+                rows.zero([(xi, 1.0), (p, -1.0), (m, 1.0)], -c);
             } else {
-                rows.zero(vec![(xi, 1.0)], -c);
-                rows.zero(vec![(t, 1.0)], 0.0);
+                index.terminal.push(rows.zero([(xi, 1.0)], -c));
             }
         }
-        // P2 point constraint (soft): |(I - dd')(r - origin)| <= p.
+        // P2 point constraint (soft): (I - dd')(r - origin) = p+ - p-.
         if let Goal::Ray { origin, direction } = self.goal {
             for a in 0..3 {
-                // w_a = sum_b (delta_ab - d_a d_b) (r_b - o_b) / pos_scale
-                let mut terms = Vec::new();
+                let mut terms = Vec::with_capacity(5);
                 let mut c = 0.0;
                 for b in 0..3 {
                     let m = if a == b { 1.0 } else { 0.0 } - direction[a] * direction[b];
@@ -307,13 +452,32 @@ impl<'a, M: Model> Problem<'a, M> {
                     terms.push((l.x(self.ignition, i), m * l.x_scale[i] / self.pos_scale));
                     c -= m * origin[b] / self.pos_scale;
                 }
-                let p = l.point_slack(a);
-                let mut minus = vec![(p, 1.0)];
-                minus.extend(terms.iter().map(|&(v, k)| (v, -k)));
-                rows.nonneg(minus, -c);
-                let mut plus = vec![(p, 1.0)];
-                plus.extend(terms.iter().copied());
-                rows.nonneg(plus, c);
+                let (p, m) = l.point_slack(a);
+                terms.push((p, -1.0));
+                terms.push((m, 1.0));
+                rows.zero(terms, c);
+            }
+        }
+        // Sign of every split slack.
+        for k in 0..l.segments() {
+            for i in 0..nx {
+                let (p, m) = l.virtual_control(k, i);
+                rows.nonneg([(p, 1.0)], 0.0);
+                rows.nonneg([(m, 1.0)], 0.0);
+            }
+        }
+        if l.soft_terminal {
+            for n in 0..l.n_terminal {
+                let (p, m) = l.terminal_slack(n);
+                rows.nonneg([(p, 1.0)], 0.0);
+                rows.nonneg([(m, 1.0)], 0.0);
+            }
+        }
+        if l.has_point_slack {
+            for a in 0..3 {
+                let (p, m) = l.point_slack(a);
+                rows.nonneg([(p, 1.0)], 0.0);
+                rows.nonneg([(m, 1.0)], 0.0);
             }
         }
         // Nodal convex constraints.
@@ -343,8 +507,51 @@ impl<'a, M: Model> Problem<'a, M> {
                 }
             }
         }
-        rows
     }
+}
+
+fn check_settings(s: &ScpSettings) -> Result<(), ScpError> {
+    let positive = [
+        ("trust_weight_init", s.trust_weight_init),
+        ("trust_weight_min", s.trust_weight_min),
+        ("trust_weight_max", s.trust_weight_max),
+        ("w_defect", s.w_defect),
+        ("w_terminal", s.w_terminal),
+        ("w_point", s.w_point),
+        ("tol", s.tol),
+        ("merit_weight_min", s.merit_weight_min),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(ScpError::BadSettings(format!(
+                "{name} = {v}: must be finite and positive"
+            )));
+        }
+    }
+    for (name, v) in [
+        ("trust_grow", s.trust_grow),
+        ("trust_shrink", s.trust_shrink),
+        ("merit_multiplier_factor", s.merit_multiplier_factor),
+    ] {
+        if !(v.is_finite() && v >= 1.0) {
+            return Err(ScpError::BadSettings(format!(
+                "{name} = {v}: must be finite and at least 1"
+            )));
+        }
+    }
+    if !(s.w_ctcs.is_finite() && s.w_ctcs >= 0.0) {
+        return Err(ScpError::BadSettings(format!(
+            "w_ctcs = {}: must be finite and nonnegative",
+            s.w_ctcs
+        )));
+    }
+    if !(s.rho0 <= s.rho1 && s.rho1 <= s.rho2 && s.rho0.is_finite() && s.rho2.is_finite()) {
+        return Err(ScpError::BadSettings(format!(
+            "rho0 = {}, rho1 = {}, rho2 = {}: must be finite and ordered",
+            s.rho0, s.rho1, s.rho2
+        )));
+    }
+    Ok(())
 }
 
 /// Solves `goal` from `init` with the SCP. `observer` sees every iteration.
@@ -363,6 +570,7 @@ pub fn solve<M: Model>(
             d.nx + 2 * d.nu + 1
         )));
     }
+    check_settings(settings)?;
     let nodes = init.nodes();
     if nodes < 5 || nodes % 2 == 0 || init.u.len() != nodes {
         return Err(ScpError::BadGuess(format!(
@@ -385,7 +593,14 @@ pub fn solve<M: Model>(
             )));
         }
     }
-    let layout = Layout::new(model, nodes, goal);
+    if let Goal::Ray { origin, .. } = goal {
+        if origin.iter().any(|v| !v.is_finite()) {
+            return Err(ScpError::BadGoal(format!(
+                "origin {origin:?} is not finite"
+            )));
+        }
+    }
+    let layout = Layout::new(model, nodes, goal, settings.soft_terminal);
     let pos_idx = model.position_indices();
     let problem = Problem {
         model,
@@ -410,28 +625,34 @@ pub fn solve<M: Model>(
     }
     let q_base = problem.objective_q();
     let mut convex = ConvexProblem::new(l.n_vars());
+    let mut rows = ConeRows::default();
+    let mut index = RowIndex::default();
     let mut trust = settings.trust_weight_init;
     let mut history = Vec::new();
+    let mut weights = problem.fixed_weights();
 
     let t0 = Instant::now();
     let mut lin = linearize_all(model, &reference, steps);
     let mut lin_time = t0.elapsed().as_secs_f64();
     let ends: Vec<Vec<f64>> = lin.iter().map(|m| m.end.clone()).collect();
-    let mut cost = problem.penalized(&reference, &ends);
+    let mut ref_terms = problem.nonlinear_terms(&reference, &ends);
     let mut status = ScpStatus::IterationLimit;
     let mut failures = 0usize;
+    let mut p_diag = vec![0.0; l.n_vars()];
+    let mut q = vec![0.0; l.n_vars()];
 
     for iteration in 1..=settings.max_iterations {
         let ta = Instant::now();
         let z_ref = l.pack(&reference);
-        let rows = problem.rows(&reference, &z_ref, &lin);
-        let mut p_diag = vec![0.0; l.n_vars()];
-        let mut q = q_base.clone();
-        let state_trust: f64 = std::env::var("STATE_TRUST").ok().and_then(|v| v.parse().ok()).unwrap_or(1.0);
+        problem.rows(&reference, &z_ref, &lin, &mut rows, &mut index);
+        // The trajectory variables enter as the step from the reference, so
+        // that the subproblem's objective is of the size of the decrease it
+        // predicts and the solver's tolerances apply to the step.
+        rows.shift_origin(&z_ref);
+        q.copy_from_slice(&q_base);
+        p_diag.iter_mut().for_each(|v| *v = 0.0);
         for v in 0..l.n_trajectory() {
-            let w = if v < l.nodes * (d.nx + d.nu) && (v % (d.nx + d.nu)) < d.nx { trust * state_trust } else { trust };
-            p_diag[v] = w;
-            q[v] -= w * z_ref[v];
+            p_diag[v] = trust;
         }
         for k in 0..l.segments() {
             for j in 0..d.nc {
@@ -448,7 +669,7 @@ pub fn solve<M: Model>(
                 failures += 1;
                 let rec = IterationRecord {
                     iteration,
-                    cost: cost.total,
+                    cost: problem.merit(&ref_terms, &weights),
                     candidate_cost: f64::NAN,
                     max_defect: f64::NAN,
                     defect_l1: f64::NAN,
@@ -456,6 +677,9 @@ pub fn solve<M: Model>(
                     rho: f64::NAN,
                     accepted: false,
                     step: f64::NAN,
+                    predicted: f64::NAN,
+                    actual: f64::NAN,
+                    objective: ref_terms.objective,
                     linearize_s: std::mem::take(&mut lin_time),
                     assemble_s,
                     solve_s,
@@ -478,38 +702,50 @@ pub fn solve<M: Model>(
             }
         };
         failures = 0;
-        let candidate = l.unpack(&sub.z);
-        let step = (0..l.n_trajectory())
-            .map(|v| (sub.z[v] - z_ref[v]).abs())
-            .fold(0.0, f64::max);
+        if settings.adaptive_merit {
+            weights = problem.multiplier_weights(&sub.y, &index);
+        }
+        let step = sub.z[..l.n_trajectory()]
+            .iter()
+            .fold(0.0, |a: f64, v| a.max(v.abs()));
+        let mut z_new = sub.z;
+        for (v, o) in z_new.iter_mut().zip(&z_ref) {
+            *v += o;
+        }
+        let candidate = l.unpack(&z_new);
         let tl = Instant::now();
         let cand_ends = if candidate.is_finite() {
             propagate_all(model, &candidate, steps)
         } else {
             vec![vec![f64::NAN; d.nx + d.nc]; l.segments()]
         };
-        let cand_cost = problem.penalized(&candidate, &cand_ends);
+        let cand_terms = problem.nonlinear_terms(&candidate, &cand_ends);
         lin_time += tl.elapsed().as_secs_f64();
-        let predicted = cost.total - problem.linear_cost(&sub.z, &q_base);
-        let actual = cost.total - cand_cost.total;
-        let rho = if predicted.abs() > 0.0 {
+        let model_terms = problem.model_terms(&z_new, &candidate);
+        let cost = problem.merit(&ref_terms, &weights);
+        let cand_cost = problem.merit(&cand_terms, &weights);
+        let predicted = cost - problem.merit(&model_terms, &weights);
+        let actual = cost - cand_cost;
+        let rho = if predicted > 0.0 {
             actual / predicted
         } else {
-            1.0
+            f64::NEG_INFINITY
         };
-        let accept = cand_cost.total.is_finite() && rho >= settings.rho0;
-        let converged_step = step < settings.tol;
-        let no_progress = predicted <= 1e-12 * (1.0 + cost.total.abs());
+        let accept = cand_cost.is_finite() && rho >= settings.rho0;
+        let converged_step = step <= settings.tol;
         let rec = IterationRecord {
             iteration,
-            cost: cost.total,
-            candidate_cost: cand_cost.total,
-            max_defect: cand_cost.max_defect,
-            defect_l1: cand_cost.defect_l1,
+            cost,
+            candidate_cost: cand_cost,
+            max_defect: cand_terms.max_defect(),
+            defect_l1: cand_terms.defect_l1(),
             trust_weight: trust,
             rho,
             accepted: accept,
             step,
+            predicted,
+            actual,
+            objective: cand_terms.objective,
             linearize_s: std::mem::take(&mut lin_time),
             assemble_s,
             solve_s,
@@ -519,14 +755,14 @@ pub fn solve<M: Model>(
         history.push(rec);
         if accept {
             reference = candidate;
-            cost = cand_cost;
+            ref_terms = cand_terms;
             if rho < settings.rho1 {
                 trust *= settings.trust_grow;
             } else if rho > settings.rho2 {
                 trust /= settings.trust_shrink;
             }
             trust = trust.clamp(settings.trust_weight_min, settings.trust_weight_max);
-            if converged_step || no_progress {
+            if converged_step {
                 status = ScpStatus::Converged;
                 break;
             }
@@ -534,11 +770,11 @@ pub fn solve<M: Model>(
             lin = linearize_all(model, &reference, steps);
             lin_time += t1.elapsed().as_secs_f64();
         } else {
-            if converged_step || no_progress {
+            if converged_step {
                 status = ScpStatus::Converged;
                 break;
             }
-            if !cand_cost.total.is_finite() && !candidate.is_finite() {
+            if !candidate.is_finite() {
                 status = ScpStatus::NonFinite("subproblem produced a non-finite iterate".into());
                 break;
             }
@@ -558,9 +794,9 @@ pub fn solve<M: Model>(
             iterate: reference,
             history,
             converged: status == ScpStatus::Converged,
-            max_defect: cost.max_defect,
-            terminal_defect: cost.terminal,
-            max_ctcs: cost.max_ctcs,
+            max_defect: ref_terms.max_defect(),
+            terminal_defect: ref_terms.max_terminal(),
+            max_ctcs: ref_terms.max_ctcs,
             objective,
             wall_s: start.elapsed().as_secs_f64(),
         },

@@ -23,6 +23,12 @@ pub struct IterationRecord {
     pub accepted: bool,
     /// Largest scaled step component.
     pub step: f64,
+    /// Decrease of the merit the subproblem predicted, and the actual one
+    /// (rho = actual / predicted).
+    pub predicted: f64,
+    pub actual: f64,
+    /// Scaled objective of the candidate (no penalties).
+    pub objective: f64,
     pub linearize_s: f64,
     pub assemble_s: f64,
     pub solve_s: f64,

@@ -45,7 +45,11 @@ impl Iterate {
     }
 }
 
-/// Column indices of the subproblem's variables.
+/// Column indices of the subproblem's variables: per node the scaled state
+/// and control, the two scaled dilations, then (not in the trust region) the
+/// split virtual controls nu = nu+ - nu- of every dynamics defect component,
+/// the linearized CTCS end values, the split terminal slacks (soft terminal
+/// conditions only) and the split off-ray slacks (ray goal only).
 #[derive(Debug, Clone)]
 pub struct Layout {
     pub dims: Dims,
@@ -55,12 +59,15 @@ pub struct Layout {
     pub dilation_scale: f64,
     /// Number of terminal conditions.
     pub n_terminal: usize,
+    /// Terminal conditions are an L1 penalty (slack variables) rather than
+    /// exact rows.
+    pub soft_terminal: bool,
     /// P2 has a 3-component point slack.
     pub has_point_slack: bool,
 }
 
 impl Layout {
-    pub fn new<M: Model>(model: &M, nodes: usize, goal: &Goal) -> Self {
+    pub fn new<M: Model>(model: &M, nodes: usize, goal: &Goal, soft_terminal: bool) -> Self {
         Self {
             dims: model.dims(),
             nodes,
@@ -68,6 +75,7 @@ impl Layout {
             u_scale: model.control_scale(),
             dilation_scale: model.dilation_scale(),
             n_terminal: model.terminal_conditions().len(),
+            soft_terminal,
             has_point_slack: matches!(goal, Goal::Ray { .. }),
         }
     }
@@ -90,20 +98,39 @@ impl Layout {
     pub fn n_trajectory(&self) -> usize {
         self.nodes * self.node_width() + 2
     }
-    pub fn defect_slack(&self, k: usize, i: usize) -> usize {
-        self.n_trajectory() + k * self.dims.nx + i
+    /// (nu+, nu-) of defect component `i` of segment `k`.
+    pub fn virtual_control(&self, k: usize, i: usize) -> (usize, usize) {
+        let c = self.n_trajectory() + 2 * (k * self.dims.nx + i);
+        (c, c + 1)
     }
     pub fn ctcs_end(&self, k: usize, j: usize) -> usize {
-        self.n_trajectory() + self.segments() * self.dims.nx + k * self.dims.nc + j
+        self.n_trajectory() + 2 * self.segments() * self.dims.nx + k * self.dims.nc + j
     }
-    pub fn terminal_slack(&self, i: usize) -> usize {
-        self.n_trajectory() + self.segments() * (self.dims.nx + self.dims.nc) + i
+    fn after_ctcs(&self) -> usize {
+        self.n_trajectory() + self.segments() * (2 * self.dims.nx + self.dims.nc)
     }
-    pub fn point_slack(&self, i: usize) -> usize {
-        self.terminal_slack(self.n_terminal) + i
+    /// (t+, t-) of terminal condition `i`; only with `soft_terminal`.
+    pub fn terminal_slack(&self, i: usize) -> (usize, usize) {
+        debug_assert!(self.soft_terminal);
+        let c = self.after_ctcs() + 2 * i;
+        (c, c + 1)
+    }
+    fn after_terminal(&self) -> usize {
+        self.after_ctcs()
+            + if self.soft_terminal {
+                2 * self.n_terminal
+            } else {
+                0
+            }
+    }
+    /// (p+, p-) of off-ray component `a`; only for the ray goal.
+    pub fn point_slack(&self, a: usize) -> (usize, usize) {
+        debug_assert!(self.has_point_slack);
+        let c = self.after_terminal() + 2 * a;
+        (c, c + 1)
     }
     pub fn n_vars(&self) -> usize {
-        self.terminal_slack(self.n_terminal) + if self.has_point_slack { 3 } else { 0 }
+        self.after_terminal() + if self.has_point_slack { 6 } else { 0 }
     }
 
     /// Scaled trajectory vector of an iterate.

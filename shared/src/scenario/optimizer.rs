@@ -44,6 +44,20 @@ pub struct OptimizerSettings {
     pub trust_weight_min: f64,
     /// Ceiling of the proximal weight (beyond it the SCP has stalled).
     pub trust_weight_max: f64,
+    /// Terminal conditions as an L1 penalty (`w_terminal`) instead of exact
+    /// rows (the default: they are linear in the last node, so exact rows
+    /// carry no linearization error and the virtual controls absorb any
+    /// infeasibility at `w_defect`).
+    pub soft_terminal: bool,
+    /// Merit of the ratio test with per-row weights from the subproblem's
+    /// multipliers (`merit_multiplier_factor` |lambda|, within
+    /// [`merit_weight_min`, `w_defect`]) instead of `w_defect` on every
+    /// defect; see `optim::scp` for why. `false` is the paper's merit.
+    pub adaptive_merit: bool,
+    /// kappa >= 1 of the adaptive merit weights kappa |lambda|.
+    pub merit_multiplier_factor: f64,
+    /// Floor of the adaptive merit weights.
+    pub merit_weight_min: f64,
 }
 
 impl Default for OptimizerSettings {
@@ -67,6 +81,10 @@ impl Default for OptimizerSettings {
             reach_max_iterations: 60,
             trust_weight_min: 1e-3,
             trust_weight_max: 1e8,
+            soft_terminal: false,
+            adaptive_merit: true,
+            merit_multiplier_factor: 2.0,
+            merit_weight_min: 1e-2,
         }
     }
 }
@@ -98,8 +116,17 @@ impl OptimizerSettings {
             ("tol_reach", self.tol_reach),
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
+            ("merit_weight_min", self.merit_weight_min),
         ] {
             c.positive(&format!("{p}.{k}"), v);
+        }
+        let kappa = self.merit_multiplier_factor;
+        if c.finite(&format!("{p}.merit_multiplier_factor"), kappa) && kappa < 1.0 {
+            c.fail(
+                &format!("{p}.merit_multiplier_factor"),
+                kappa,
+                "must be at least 1 (the merit weights must exceed the multipliers)",
+            );
         }
         for (k, v) in [
             ("trust_grow", self.trust_grow),
