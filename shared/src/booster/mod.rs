@@ -351,7 +351,7 @@ impl Model for Booster {
         node: usize,
         nodes: usize,
         _x_ref: &[f64],
-        _u_ref: &[f64],
+        u_ref: &[f64],
     ) -> Vec<NodalConstraint> {
         let veh = &self.vehicle;
         let l = &self.limits;
@@ -366,6 +366,26 @@ impl Model for Booster {
                 "thrust_max",
                 Affine::constant(l.throttle_max),
                 vec![ut(0), ut(1), ut(2)],
+            ));
+            // |u_T| >= throttle_min is nonconvex; the half-space through the
+            // reference direction lies inside it (conservative), and keeps
+            // the node values off the CTCS floor so that the squared-hinge
+            // integrand only sees the chord between nodes.
+            let n = (0..3)
+                .map(|i| u_ref[ix::UT + i].powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let dir = if n > 1e-6 {
+                [0, 1, 2].map(|i| u_ref[ix::UT + i] / n)
+            } else {
+                [0.0, 0.0, 1.0]
+            };
+            out.push(NodalConstraint::NonNeg(
+                "throttle_min",
+                Affine::var(Var::U(ix::UT), dir[0])
+                    .plus(Var::U(ix::UT + 1), dir[1])
+                    .plus(Var::U(ix::UT + 2), dir[2])
+                    .offset(-l.throttle_min),
             ));
             out.push(NodalConstraint::Soc(
                 "gimbal",

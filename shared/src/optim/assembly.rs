@@ -245,9 +245,14 @@ pub struct ConvexProblem {
 impl ConvexProblem {
     /// A problem over `n` variables with diagonal quadratic cost.
     pub fn new(n: usize) -> Self {
+        // Iterative refinement of the KKT solves took 40% of the solve time
+        // (57 ms against 35 ms per booster subproblem, same interior-point
+        // iteration counts and SCP histories): the quasi-definite systems
+        // here are well conditioned after equilibration.
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .presolve_enable(false)
+            .iterative_refinement_enable(false)
             .max_iter(200)
             .build()
             .expect("valid Clarabel settings");

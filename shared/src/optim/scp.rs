@@ -46,10 +46,16 @@
 //!
 //! # Convergence
 //!
-//! Converged when an accepted (or rejected) step is below `tol` in every
-//! scaled trajectory component. A subproblem whose predicted decrease is not
-//! positive (numerical noise only, given the weights above) counts as a
-//! rejection.
+//! Converged when a step is below `tol` in every scaled trajectory component
+//! (the spec's test), or when an accepted step's predicted decrease is below
+//! `tol_decrease` times the merit. The second test exists because the
+//! prox-linear method is first order: near a curved optimum its progress is
+//! linear with a rate set by the curvature the trust term does not model, and
+//! on the booster the last per-mille of fuel takes hundreds of iterations with
+//! steps of 1e-3 (the fin-box CTCS, interpolated from tables with kinks, is
+//! the term whose prediction fails most there). A subproblem whose predicted
+//! decrease is not positive (solver noise only, given the weights above)
+//! counts as a rejection.
 
 use super::assembly::{ConeRows, ConvexProblem, SubproblemError};
 use super::linearize::{linearize_all, propagate_all, supported};
@@ -328,6 +334,21 @@ impl<'a, M: Model> Problem<'a, M> {
         }
     }
 
+    /// Diagonal of the subproblem's quadratic cost: the trust weight on the
+    /// trajectory variables, 2 w_l on the CTCS end values.
+    fn fill_quadratic(&self, p_diag: &mut [f64], trust: f64) {
+        let l = &self.layout;
+        p_diag.iter_mut().for_each(|v| *v = 0.0);
+        p_diag[..l.n_trajectory()]
+            .iter_mut()
+            .for_each(|v| *v = trust);
+        for k in 0..l.segments() {
+            for j in 0..l.dims.nc {
+                p_diag[l.ctcs_end(k, j)] = 2.0 * self.settings.w_ctcs;
+            }
+        }
+    }
+
     /// The paper's fixed weights.
     fn fixed_weights(&self) -> MeritWeights {
         let l = &self.layout;
@@ -519,6 +540,7 @@ fn check_settings(s: &ScpSettings) -> Result<(), ScpError> {
         ("w_terminal", s.w_terminal),
         ("w_point", s.w_point),
         ("tol", s.tol),
+        ("tol_decrease", s.tol_decrease),
         ("merit_weight_min", s.merit_weight_min),
     ];
     for (name, v) in positive {
@@ -554,15 +576,13 @@ fn check_settings(s: &ScpSettings) -> Result<(), ScpError> {
     Ok(())
 }
 
-/// Solves `goal` from `init` with the SCP. `observer` sees every iteration.
-pub fn solve<M: Model>(
-    model: &M,
+/// Validates the inputs and sets up the transcription and the reference.
+fn setup<'a, M: Model>(
+    model: &'a M,
     goal: &Goal,
     init: Iterate,
-    settings: &ScpSettings,
-    observer: &mut dyn FnMut(&IterationRecord),
-) -> Result<ScpOutcome, ScpError> {
-    let start = Instant::now();
+    settings: &'a ScpSettings,
+) -> Result<(Problem<'a, M>, Iterate), ScpError> {
     let d = model.dims();
     if !supported(model) {
         return Err(ScpError::Unsupported(format!(
@@ -584,6 +604,30 @@ pub fn solve<M: Model>(
     }
     if !init.is_finite() {
         return Err(ScpError::BadGuess("non-finite value".into()));
+    }
+    let x0 = model.initial_state();
+    if x0.len() != d.nx || x0.iter().any(|v| !v.is_finite()) {
+        return Err(ScpError::Unsupported(format!(
+            "initial state {x0:?} is not {} finite numbers",
+            d.nx
+        )));
+    }
+    let bounds = model.dilation_bounds();
+    for (p, (lo, hi)) in bounds.iter().enumerate() {
+        if !(lo.is_finite() && hi.is_finite() && *lo > 0.0 && lo <= hi) {
+            return Err(ScpError::Unsupported(format!(
+                "dilation bounds [{lo}, {hi}] s of phase {p}: need 0 < lo <= hi, finite"
+            )));
+        }
+    }
+    let scales_ok = |v: &[f64]| v.iter().all(|s| s.is_finite() && *s > 0.0);
+    if !scales_ok(&model.state_scale())
+        || !scales_ok(&model.control_scale())
+        || !scales_ok(&[model.dilation_scale()])
+    {
+        return Err(ScpError::Unsupported(
+            "state, control and dilation scales must be finite and positive".into(),
+        ));
     }
     if let Goal::Ray { direction, .. } | Goal::Support { direction } = goal {
         let n = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -609,13 +653,11 @@ pub fn solve<M: Model>(
         layout,
         settings,
         terminal: model.terminal_conditions(),
-        x0: model.initial_state(),
-        bounds: model.dilation_bounds(),
+        x0,
+        bounds,
         ignition: ignition_node(nodes),
         pos_idx,
     };
-    let l = &problem.layout;
-    let steps = settings.steps_per_segment.max(1);
     let mut reference = init;
     // The initial state is fixed: start from it.
     reference.x[0] = problem.x0.clone();
@@ -623,6 +665,66 @@ pub fn solve<M: Model>(
         reference.dilation[p] =
             reference.dilation[p].clamp(problem.bounds[p].0, problem.bounds[p].1);
     }
+    Ok((problem, reference))
+}
+
+/// The convex subproblem of the first SCP iteration about an initial guess,
+/// exactly as [`solve`] builds it (rows in the step from the reference), for
+/// inspection and tests.
+#[derive(Debug, Clone)]
+pub struct Subproblem {
+    pub layout: Layout,
+    /// The reference (the guess with the fixed initial state and clamped
+    /// dilations).
+    pub reference: Iterate,
+    pub rows: ConeRows,
+    /// Diagonal of the quadratic cost and the linear cost.
+    pub p_diag: Vec<f64>,
+    pub q: Vec<f64>,
+    /// Row of every dynamics defect component, segment-major.
+    pub defect_rows: Vec<usize>,
+}
+
+/// Builds the first subproblem of `solve(model, goal, init, settings)`.
+pub fn first_subproblem<M: Model>(
+    model: &M,
+    goal: &Goal,
+    init: Iterate,
+    settings: &ScpSettings,
+) -> Result<Subproblem, ScpError> {
+    let (problem, reference) = setup(model, goal, init, settings)?;
+    let l = &problem.layout;
+    let lin = linearize_all(model, &reference, settings.steps_per_segment.max(1));
+    let z_ref = l.pack(&reference);
+    let mut rows = ConeRows::default();
+    let mut index = RowIndex::default();
+    problem.rows(&reference, &z_ref, &lin, &mut rows, &mut index);
+    rows.shift_origin(&z_ref);
+    let mut p_diag = vec![0.0; l.n_vars()];
+    problem.fill_quadratic(&mut p_diag, settings.trust_weight_init);
+    Ok(Subproblem {
+        layout: l.clone(),
+        reference,
+        rows,
+        p_diag,
+        q: problem.objective_q(),
+        defect_rows: index.defect,
+    })
+}
+
+/// Solves `goal` from `init` with the SCP. `observer` sees every iteration.
+pub fn solve<M: Model>(
+    model: &M,
+    goal: &Goal,
+    init: Iterate,
+    settings: &ScpSettings,
+    observer: &mut dyn FnMut(&IterationRecord),
+) -> Result<ScpOutcome, ScpError> {
+    let start = Instant::now();
+    let d = model.dims();
+    let (problem, mut reference) = setup(model, goal, init, settings)?;
+    let l = &problem.layout;
+    let steps = settings.steps_per_segment.max(1);
     let q_base = problem.objective_q();
     let mut convex = ConvexProblem::new(l.n_vars());
     let mut rows = ConeRows::default();
@@ -650,15 +752,7 @@ pub fn solve<M: Model>(
         // predicts and the solver's tolerances apply to the step.
         rows.shift_origin(&z_ref);
         q.copy_from_slice(&q_base);
-        p_diag.iter_mut().for_each(|v| *v = 0.0);
-        for v in 0..l.n_trajectory() {
-            p_diag[v] = trust;
-        }
-        for k in 0..l.segments() {
-            for j in 0..d.nc {
-                p_diag[l.ctcs_end(k, j)] = 2.0 * settings.w_ctcs;
-            }
-        }
+        problem.fill_quadratic(&mut p_diag, trust);
         let assemble_s = ta.elapsed().as_secs_f64();
         let ts = Instant::now();
         let sub = convex.solve(&p_diag, &q, &rows);
@@ -732,7 +826,11 @@ pub fn solve<M: Model>(
             f64::NEG_INFINITY
         };
         let accept = cand_cost.is_finite() && rho >= settings.rho0;
-        let converged_step = step <= settings.tol;
+        // Stationary: the step is below tol, or the model sees no relative
+        // decrease worth another linearization (predicted >= r |step|^2, so
+        // this also bounds the trust-weighted step).
+        let converged_step = step <= settings.tol
+            || (accept && predicted <= settings.tol_decrease * cost.abs().max(1e-3));
         let rec = IterationRecord {
             iteration,
             cost,

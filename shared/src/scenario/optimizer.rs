@@ -36,6 +36,9 @@ pub struct OptimizerSettings {
     pub tol: f64,
     /// Step-size convergence tolerance inside reachability (scaled units).
     pub tol_reach: f64,
+    /// Converged also when an accepted step's predicted decrease of the
+    /// merit is below this fraction of the merit.
+    pub tol_decrease: f64,
     /// Iteration cap of the initialization solves.
     pub max_iterations: usize,
     /// Iteration cap of each reachability subproblem.
@@ -77,6 +80,7 @@ impl Default for OptimizerSettings {
             w_point: 1000.0,
             tol: 1e-5,
             tol_reach: 1e-3,
+            tol_decrease: 1e-4,
             max_iterations: 100,
             reach_max_iterations: 60,
             trust_weight_min: 1e-3,
@@ -114,6 +118,7 @@ impl OptimizerSettings {
             ("w_point", self.w_point),
             ("tol", self.tol),
             ("tol_reach", self.tol_reach),
+            ("tol_decrease", self.tol_decrease),
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
             ("merit_weight_min", self.merit_weight_min),
