@@ -36,6 +36,9 @@ pub struct OptimizerSettings {
     pub tol: f64,
     /// Step-size convergence tolerance inside reachability (scaled units).
     pub tol_reach: f64,
+    /// Converged also when an accepted step's predicted decrease of the
+    /// merit is below this fraction of the merit.
+    pub tol_decrease: f64,
     /// Iteration cap of the initialization solves.
     pub max_iterations: usize,
     /// Iteration cap of each reachability subproblem.
@@ -44,6 +47,20 @@ pub struct OptimizerSettings {
     pub trust_weight_min: f64,
     /// Ceiling of the proximal weight (beyond it the SCP has stalled).
     pub trust_weight_max: f64,
+    /// Terminal conditions as an L1 penalty (`w_terminal`) instead of exact
+    /// rows (the default: they are linear in the last node, so exact rows
+    /// carry no linearization error and the virtual controls absorb any
+    /// infeasibility at `w_defect`).
+    pub soft_terminal: bool,
+    /// Merit of the ratio test with per-row weights from the subproblem's
+    /// multipliers (`merit_multiplier_factor` |lambda|, within
+    /// [`merit_weight_min`, `w_defect`]) instead of `w_defect` on every
+    /// defect; see `optim::scp` for why. `false` is the paper's merit.
+    pub adaptive_merit: bool,
+    /// kappa >= 1 of the adaptive merit weights kappa |lambda|.
+    pub merit_multiplier_factor: f64,
+    /// Floor of the adaptive merit weights.
+    pub merit_weight_min: f64,
 }
 
 impl Default for OptimizerSettings {
@@ -63,10 +80,15 @@ impl Default for OptimizerSettings {
             w_point: 1000.0,
             tol: 1e-5,
             tol_reach: 1e-3,
+            tol_decrease: 1e-4,
             max_iterations: 100,
             reach_max_iterations: 60,
             trust_weight_min: 1e-3,
             trust_weight_max: 1e8,
+            soft_terminal: false,
+            adaptive_merit: true,
+            merit_multiplier_factor: 2.0,
+            merit_weight_min: 1e-2,
         }
     }
 }
@@ -96,10 +118,20 @@ impl OptimizerSettings {
             ("w_point", self.w_point),
             ("tol", self.tol),
             ("tol_reach", self.tol_reach),
+            ("tol_decrease", self.tol_decrease),
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
+            ("merit_weight_min", self.merit_weight_min),
         ] {
             c.positive(&format!("{p}.{k}"), v);
+        }
+        let kappa = self.merit_multiplier_factor;
+        if c.finite(&format!("{p}.merit_multiplier_factor"), kappa) && kappa < 1.0 {
+            c.fail(
+                &format!("{p}.merit_multiplier_factor"),
+                kappa,
+                "must be at least 1 (the merit weights must exceed the multipliers)",
+            );
         }
         for (k, v) in [
             ("trust_grow", self.trust_grow),
