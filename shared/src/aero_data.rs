@@ -156,7 +156,7 @@ impl AeroData {
             &[],
         )?;
         let rho0 = atmosphere.values[col::DENSITY][0];
-        if !(rho0 > 0.0) {
+        if rho0.is_nan() || rho0 <= 0.0 {
             return Err(TableError::Invalid {
                 table: "aero_ref.csv".into(),
                 reason: format!("density at the lowest altitude is {rho0}, must be positive"),

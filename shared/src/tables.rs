@@ -39,8 +39,8 @@ fn locate(axis: &[f64], x: f64) -> (usize, f64, f64) {
     if n == 1 {
         return (0, 0.0, 0.0);
     }
-    if !(x > axis[0]) {
-        // Also catches NaN: clamps to the first cell.
+    if x.is_nan() || x <= axis[0] {
+        // NaN clamps to the first cell too.
         return (0, 0.0, 0.0);
     }
     if x >= axis[n - 1] {
@@ -211,7 +211,7 @@ impl<const D: usize> GridTable<D> {
                 return Err(invalid(&self.name, format!("axis `{an}` is empty")));
             }
             for w in axis.windows(2) {
-                if !(w[1] > w[0]) {
+                if w[1].is_nan() || w[1] <= w[0] {
                     return Err(invalid(
                         &self.name,
                         format!(

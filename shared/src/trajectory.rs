@@ -80,7 +80,7 @@ impl Trajectory {
                 format!("`{}` is not `{FORMAT}`", self.format),
             ));
         }
-        if self.nodes < 3 || self.nodes % 2 == 0 {
+        if self.nodes < 3 || self.nodes.is_multiple_of(2) {
             return Err(bad(
                 "nodes",
                 format!("{} must be odd and at least 3", self.nodes),

@@ -30,7 +30,9 @@ const SUBPROBLEMS: usize = 120;
 fn lander_hull_converges_to_the_exact_reachable_set() {
     let scenario = Scenario::bundled("lander-3dof").expect("bundled lander");
     let mission = Mission::new(&scenario).expect("valid scenario");
-    let Vehicle::Lander(lander) = &mission.vehicle else { panic!("lander scenario") };
+    let Vehicle::Lander(lander) = &mission.vehicle else {
+        panic!("lander scenario")
+    };
     // Exact set, independently: support values on 240 directions at the
     // SCP's resolution (20 intervals per phase = 41 nodes).
     let mut exact = SupportProblem::new(lander.params(), 20).expect("support problem");
@@ -64,7 +66,11 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
     for v in run.hull.vertices() {
         for (d, h) in &supports {
             let dv = d[0] * v[0] + d[1] * v[1] + d[2] * v[2];
-            assert!(dv <= h + 0.5, "vertex {v:?} exceeds support {h} in direction {d:?} by {}", dv - h);
+            assert!(
+                dv <= h + 0.5,
+                "vertex {v:?} exceeds support {h} in direction {d:?} by {}",
+                dv - h
+            );
         }
     }
     assert!(

@@ -48,7 +48,8 @@ pub fn series(mission: &Mission, name: &str, samples: &[Sample]) -> TrajectorySe
     for smp in samples {
         s.t_s.push(smp.t);
         s.position_m.push([smp.x[1], smp.x[2], smp.x[3]]);
-        s.speed_m_s.push((smp.x[4].powi(2) + smp.x[5].powi(2) + smp.x[6].powi(2)).sqrt());
+        s.speed_m_s
+            .push((smp.x[4].powi(2) + smp.x[5].powi(2) + smp.x[6].powi(2)).sqrt());
         match &mission.vehicle {
             Vehicle::Booster(b) => {
                 let fc = b.flight_condition(&smp.x);
@@ -60,11 +61,13 @@ pub fn series(mission: &Mission, name: &str, samples: &[Sample]) -> TrajectorySe
                 s.fins.push([smp.u[3], smp.u[4]]);
                 let bx = aero::fin_box(&b.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
                 s.fin_limits.push([[bx[0].0, bx[0].1], [bx[1].0, bx[1].1]]);
-                s.omega_deg_s.push((smp.x[9].powi(2) + smp.x[10].powi(2)).sqrt().to_degrees());
+                s.omega_deg_s
+                    .push((smp.x[9].powi(2) + smp.x[10].powi(2)).sqrt().to_degrees());
             }
             Vehicle::Lander(l) => {
                 let p = l.params();
-                let thr = (smp.u[3].powi(2) + smp.u[4].powi(2) + smp.u[5].powi(2)).sqrt() / p.thrust_max_n;
+                let thr = (smp.u[3].powi(2) + smp.u[4].powi(2) + smp.u[5].powi(2)).sqrt()
+                    / p.thrust_max_n;
                 s.throttle.push(if smp.tau >= 0.5 { thr } else { f64::NAN });
             }
         }
@@ -80,7 +83,14 @@ pub fn reach_data(run: &ReachRun) -> ReachPlotData {
     let accepted: Vec<[f64; 3]> = points.to_vec();
     let mut extremal = Vec::new();
     let mut routes = Vec::new();
-    let names = ["max north", "min north", "max west", "min west", "max up", "min up"];
+    let names = [
+        "max north",
+        "min north",
+        "max west",
+        "min west",
+        "max up",
+        "min up",
+    ];
     let mut seen = Vec::new();
     for (k, name) in names.iter().enumerate() {
         let axis = k / 2;
@@ -97,13 +107,18 @@ pub fn reach_data(run: &ReachRun) -> ReachPlotData {
         }
         seen.push(id);
         if let Some(t) = run.certificates.get(id) {
-            extremal.push((name.to_string(), t.states.iter().map(|x| [x[1], x[2], x[3]]).collect()));
+            extremal.push((
+                name.to_string(),
+                t.states.iter().map(|x| [x[1], x[2], x[3]]).collect(),
+            ));
         }
         // Follow origins back to the first point.
         let mut chain = vec![points[id]];
         let mut cur = id;
         for _ in 0..points.len() {
-            let Some(rec) = run.records.iter().find(|r| r.hull_id == Some(cur)) else { break };
+            let Some(rec) = run.records.iter().find(|r| r.hull_id == Some(cur)) else {
+                break;
+            };
             match rec.origin_point {
                 Some(o) if o != cur && o < points.len() => {
                     chain.push(points[o]);
@@ -121,7 +136,11 @@ pub fn reach_data(run: &ReachRun) -> ReachPlotData {
         accepted_points: accepted,
         extremal_paths: extremal,
         routes,
-        volume_history: run.volume_history.iter().map(|v| (v.iteration, v.wall_s, v.volume_m3)).collect(),
+        volume_history: run
+            .volume_history
+            .iter()
+            .map(|v| (v.iteration, v.wall_s, v.volume_m3))
+            .collect(),
         subproblem_times_s: run.records.iter().skip(1).map(|r| r.wall_s).collect(),
     }
 }
@@ -138,7 +157,13 @@ pub fn reference_histories() -> Vec<(String, Vec<f64>)> {
             .collect()
     };
     vec![
-        ("reference min-fuel (paper)".into(), parse(REFERENCE_MIN_FUEL)),
-        ("reference min-time (paper)".into(), parse(REFERENCE_MIN_TIME)),
+        (
+            "reference min-fuel (paper)".into(),
+            parse(REFERENCE_MIN_FUEL),
+        ),
+        (
+            "reference min-time (paper)".into(),
+            parse(REFERENCE_MIN_TIME),
+        ),
     ]
 }

@@ -117,13 +117,27 @@ pub fn run(args: Args) -> Result<()> {
         match &verification {
             Ok((_, samples)) => {
                 let series = super::figures::series(&mission, &format!("{objective:?}"), samples);
-                crate::plots::trajectory_panel(plot, &[series], &super::figures::path_limits(&mission))?;
+                crate::plots::trajectory_panel(
+                    plot,
+                    &[series],
+                    &super::figures::path_limits(&mission),
+                )?;
                 let conv = plot.with_file_name(format!(
                     "{}-convergence.png",
                     plot.file_stem().and_then(|s| s.to_str()).unwrap_or("solve")
                 ));
-                let costs: Vec<f64> = sol.history.iter().filter(|r| r.accepted).map(|r| r.candidate_cost).collect();
-                let mut runs = vec![(format!("{objective:?} (accepted iterates)"), std::iter::once(sol.history.first().map(|r| r.cost).unwrap_or(f64::NAN)).chain(costs).collect())];
+                let costs: Vec<f64> = sol
+                    .history
+                    .iter()
+                    .filter(|r| r.accepted)
+                    .map(|r| r.candidate_cost)
+                    .collect();
+                let mut runs = vec![(
+                    format!("{objective:?} (accepted iterates)"),
+                    std::iter::once(sol.history.first().map(|r| r.cost).unwrap_or(f64::NAN))
+                        .chain(costs)
+                        .collect(),
+                )];
                 runs.retain(|r: &(String, Vec<f64>)| !r.1.is_empty());
                 crate::plots::convergence(&conv, &runs, &super::figures::reference_histories())?;
                 println!("wrote {} and {}", plot.display(), conv.display());

@@ -272,10 +272,8 @@ impl Model for Booster {
         let j = self.inertia(m);
 
         dx[ix::M] = mdot;
-        for i in 0..3 {
-            dx[ix::R + i] = v[i];
-            dx[ix::V + i] = acc[i];
-        }
+        dx[ix::R..ix::R + 3].copy_from_slice(&v);
+        dx[ix::V..ix::V + 3].copy_from_slice(&acc);
         dx[ix::THETA] = omega[0];
         dx[ix::THETA + 1] = omega[1];
         for i in 0..2 {

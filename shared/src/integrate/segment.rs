@@ -35,6 +35,7 @@ pub struct SegmentMap {
 }
 
 /// Integrates the augmented system over one segment with scalar type S.
+#[allow(clippy::too_many_arguments)]
 pub fn rk4<M: Model, S: Real>(
     model: &M,
     x: &[S],
