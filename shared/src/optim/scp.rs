@@ -76,6 +76,10 @@ pub enum ScpStatus {
     SolverFailure(String),
     /// A non-finite value appeared in the iterate or the cost.
     NonFinite(String),
+    /// The SCP stopped (stationary or at the iteration limit) with dynamics
+    /// virtual control above `feasibility_tol`: no feasible trajectory was
+    /// found near this one (an unreachable target, an impossible start).
+    Infeasible(String),
 }
 
 /// Inputs the SCP refuses.
@@ -279,9 +283,13 @@ impl<'a, M: Model> Problem<'a, M> {
         let mut t = self.node_terms(it);
         t.defect = Vec::with_capacity(ends.len() * nx);
         for (k, end) in ends.iter().enumerate() {
-            for i in 0..nx {
-                t.defect.push((it.x[k + 1][i] - end[i]) / l.x_scale[i]);
-            }
+            t.defect.extend(
+                it.x[k + 1]
+                    .iter()
+                    .zip(&end[..nx])
+                    .zip(&l.x_scale)
+                    .map(|((x, e), s)| (x - e) / s),
+            );
             for y in &end[nx..] {
                 t.ctcs_sq += y * y;
                 t.max_ctcs = t.max_ctcs.max(y.abs());
@@ -541,6 +549,7 @@ fn check_settings(s: &ScpSettings) -> Result<(), ScpError> {
         ("w_point", s.w_point),
         ("tol", s.tol),
         ("tol_decrease", s.tol_decrease),
+        ("feasibility_tol", s.feasibility_tol),
         ("merit_weight_min", s.merit_weight_min),
     ];
     for (name, v) in positive {
@@ -592,7 +601,7 @@ fn setup<'a, M: Model>(
     }
     check_settings(settings)?;
     let nodes = init.nodes();
-    if nodes < 5 || nodes % 2 == 0 || init.u.len() != nodes {
+    if nodes < 5 || nodes.is_multiple_of(2) || init.u.len() != nodes {
         return Err(ScpError::BadGuess(format!(
             "{nodes} nodes; need an odd number >= 5 with matching controls"
         )));
@@ -631,7 +640,7 @@ fn setup<'a, M: Model>(
     }
     if let Goal::Ray { direction, .. } | Goal::Support { direction } = goal {
         let n = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !((n - 1.0).abs() < 1e-9) {
+        if (n - 1.0).abs() >= 1e-9 || !n.is_finite() {
             return Err(ScpError::BadGoal(format!(
                 "direction {direction:?} is not a unit vector"
             )));
@@ -884,6 +893,36 @@ pub fn solve<M: Model>(
                 ));
                 break;
             }
+        }
+    }
+    if matches!(status, ScpStatus::Converged | ScpStatus::IterationLimit) {
+        let (worst, at) = ref_terms
+            .defect
+            .iter()
+            .enumerate()
+            .fold(
+                (0.0, 0),
+                |(m, a), (i, d)| if d.abs() > m { (d.abs(), i) } else { (m, a) },
+            );
+        let soft_terminal = if l.soft_terminal {
+            ref_terms.max_terminal()
+        } else {
+            0.0
+        };
+        if worst > settings.feasibility_tol {
+            status = ScpStatus::Infeasible(format!(
+                "after {} iterations the dynamics defect of segment {} state {} is {worst:.3e} (scaled), above feasibility_tol = {:e}",
+                history.len(),
+                at / d.nx,
+                at % d.nx,
+                settings.feasibility_tol
+            ));
+        } else if soft_terminal > settings.feasibility_tol {
+            status = ScpStatus::Infeasible(format!(
+                "after {} iterations the terminal defect is {soft_terminal:.3e} (scaled), above feasibility_tol = {:e}",
+                history.len(),
+                settings.feasibility_tol
+            ));
         }
     }
     let (_, objective) = problem.objective_of(&reference);

@@ -36,6 +36,10 @@ pub struct OptimizerSettings {
     pub tol: f64,
     /// Step-size convergence tolerance inside reachability (scaled units).
     pub tol_reach: f64,
+    /// Largest scaled dynamics (and soft terminal) defect of a solution the
+    /// SCP reports as feasible (spec 5.3's acceptance threshold); above it the
+    /// status is `Infeasible`.
+    pub feasibility_tol: f64,
     /// Converged also when an accepted step's predicted decrease of the
     /// merit is below this fraction of the merit.
     pub tol_decrease: f64,
@@ -81,6 +85,7 @@ impl Default for OptimizerSettings {
             tol: 1e-5,
             tol_reach: 1e-3,
             tol_decrease: 1e-4,
+            feasibility_tol: 1e-3,
             max_iterations: 100,
             reach_max_iterations: 60,
             trust_weight_min: 1e-3,
@@ -119,6 +124,7 @@ impl OptimizerSettings {
             ("tol", self.tol),
             ("tol_reach", self.tol_reach),
             ("tol_decrease", self.tol_decrease),
+            ("feasibility_tol", self.feasibility_tol),
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
             ("merit_weight_min", self.merit_weight_min),

@@ -1,0 +1,181 @@
+//! The SCP on the spec's reference booster scenario, and how it reports
+//! problems it cannot solve.
+
+use ignition_shared::booster::Booster;
+use ignition_shared::integrate::dopri::Tolerance;
+use ignition_shared::integrate::simulate::{simulate, ControlHistory};
+use ignition_shared::model::Model;
+use ignition_shared::optim::{guess, solve, Goal, ScpError, ScpOutcome, ScpSettings, ScpStatus};
+use ignition_shared::wire::Objective;
+
+fn run(booster: &Booster, settings: &ScpSettings, objective: Objective) -> ScpOutcome {
+    let init = guess::zero_control(
+        booster,
+        settings.nodes,
+        [40.0, 40.0],
+        settings.steps_per_segment,
+    );
+    solve(
+        booster,
+        &Goal::Objective(objective),
+        init,
+        settings,
+        &mut |r| {
+            assert!(
+                r.cost.is_finite() || !r.accepted,
+                "accepted a non-finite cost"
+            );
+        },
+    )
+    .unwrap()
+}
+
+fn all_finite(out: &ScpOutcome) -> bool {
+    out.solution.iterate.is_finite()
+        && out
+            .solution
+            .history
+            .iter()
+            .all(|r| r.trust_weight.is_finite())
+}
+
+/// Min fuel from the zero-control guess: within 100 iterations the defects
+/// are below the acceptance threshold (1e-3 scaled), and re-integrating the
+/// optimized controls from the initial state with the adaptive integrator
+/// lands within 20 m of the pad, slowly.
+#[test]
+fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
+    let booster = Booster::kerbin_reference();
+    let settings = ScpSettings::default();
+    let out = run(&booster, &settings, Objective::MinFuel);
+    assert!(
+        matches!(out.status, ScpStatus::Converged | ScpStatus::IterationLimit),
+        "{:?}",
+        out.status
+    );
+    let sol = &out.solution;
+    assert!(sol.history.len() <= 100);
+    assert!(sol.max_defect <= 1e-3, "max defect {}", sol.max_defect);
+    let fuel = sol.fuel(&booster);
+    let m = &booster.vehicle;
+    assert!(
+        fuel > 0.0 && fuel < m.m_wet_kg - m.m_dry_kg,
+        "fuel {fuel} kg"
+    );
+    let controls = ControlHistory {
+        u: sol.iterate.u.clone(),
+        tau_a: sol.iterate.dilation[0],
+        tau_p: sol.iterate.dilation[1],
+    };
+    let samples = simulate(
+        &booster,
+        &booster.initial_state(),
+        &controls,
+        2,
+        Tolerance::default(),
+    )
+    .unwrap();
+    let last = &samples.last().unwrap().x;
+    let miss = (last[1].powi(2) + last[2].powi(2) + last[3].powi(2)).sqrt();
+    let speed = (last[4].powi(2) + last[5].powi(2) + last[6].powi(2)).sqrt();
+    assert!(miss < 20.0, "lands {miss} m from the pad");
+    assert!(speed < 2.0, "lands at {speed} m/s");
+    // The same mass bookkeeping as the optimizer's nodes.
+    assert!((last[0] - sol.iterate.x.last().unwrap()[0]).abs() < 1.0);
+    // Thrust is zero before ignition, every powered node within the limits.
+    let ign = (settings.nodes - 1) / 2;
+    for (k, u) in sol.iterate.u.iter().enumerate() {
+        let thr = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        if k < ign {
+            assert!(thr < 1e-9, "node {k} thrust {thr}");
+        } else {
+            assert!(
+                thr <= 1.0 + 1e-6 && thr >= 0.5 - 1e-6,
+                "node {k} throttle {thr}"
+            );
+        }
+    }
+}
+
+/// A pad 200 km downrange cannot be reached: the SCP ends `Infeasible`
+/// (defects stay large), with a finite iterate.
+#[test]
+fn unreachable_pad_is_reported_not_converged_to_a_landing() {
+    let mut booster = Booster::kerbin_reference();
+    booster.x0[1] += 200_000.0;
+    let settings = ScpSettings {
+        max_iterations: 25,
+        ..Default::default()
+    };
+    let out = run(&booster, &settings, Objective::MinFuel);
+    assert!(all_finite(&out));
+    assert!(
+        matches!(out.status, ScpStatus::Infeasible(ref m) if m.contains("defect")),
+        "{:?} with defect {}",
+        out.status,
+        out.solution.max_defect
+    );
+    assert!(out.solution.max_defect > 1e-3);
+}
+
+/// Starting below the ground: no panic, no NaN, `Infeasible`.
+#[test]
+fn initial_state_below_ground_gives_a_status_not_a_panic() {
+    let mut booster = Booster::kerbin_reference();
+    booster.x0[3] = -2_000.0;
+    let settings = ScpSettings {
+        max_iterations: 25,
+        ..Default::default()
+    };
+    let out = run(&booster, &settings, Objective::MinFuel);
+    assert!(all_finite(&out));
+    assert!(
+        matches!(out.status, ScpStatus::Infeasible(_)),
+        "{:?} defect {}",
+        out.status,
+        out.solution.max_defect
+    );
+}
+
+/// Contradictory dilation bounds are refused up front, naming the bounds;
+/// a subproblem Clarabel cannot solve (an exact terminal state outside the
+/// glideslope cone, so the powered nodes' convex constraints are infeasible)
+/// ends in `SolverFailure`.
+#[test]
+fn bad_bounds_are_refused_and_solver_failure_is_a_status() {
+    let mut booster = Booster::kerbin_reference();
+    booster.dilation_bounds_s = [(50.0, 40.0), (2.0, 400.0)];
+    let settings = ScpSettings::default();
+    let init = guess::zero_control(&booster, settings.nodes, [40.0, 40.0], 8);
+    let err = solve(
+        &booster,
+        &Goal::Objective(Objective::MinFuel),
+        init,
+        &settings,
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(
+        matches!(err, ScpError::Unsupported(ref m) if m.contains("[50, 40]")),
+        "{err}"
+    );
+
+    let mut booster = Booster::kerbin_reference();
+    // Touchdown 1 km beside the pad at ground level: |r_xy| <= tan(60) r_z
+    // cannot hold at the last node.
+    booster.target[0] = 1_000.0;
+    let out = run(
+        &booster,
+        &ScpSettings {
+            max_iterations: 10,
+            ..Default::default()
+        },
+        Objective::MinFuel,
+    );
+    assert!(
+        matches!(out.status, ScpStatus::SolverFailure(_)),
+        "{:?}",
+        out.status
+    );
+    assert!(all_finite(&out));
+}
