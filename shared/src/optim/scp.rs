@@ -18,6 +18,12 @@
 //! linearization error; infeasibility is absorbed by the virtual controls) or
 //! an L1 penalty `w_n |x_N - target|` with `soft_terminal`.
 //!
+//! The trajectory variables enter the conic problem as the step from the
+//! reference (rows are shifted by `ConeRows::shift_origin`), so the conic
+//! objective is of the size of the decrease it predicts: centred on
+//! `z` itself, `r/2 |z|^2 - r z_ref.z` is O(10) and Clarabel's relative gap
+//! of 1e-8 left predicted decreases of 1e-7 (the lander's tail) in the noise.
+//!
 //! # The merit function of the ratio test (deviation from the paper)
 //!
 //! The paper measures actual and predicted decrease on
@@ -44,7 +50,7 @@
 //! |lambda| = w_m and keep the paper's weight. The subproblem itself still
 //! prices virtual control at `w_m`.
 //!
-//! # Convergence
+//! # Convergence and status
 //!
 //! Converged when a step is below `tol` in every scaled trajectory component
 //! (the spec's test), or when an accepted step's predicted decrease is below
@@ -55,7 +61,13 @@
 //! steps of 1e-3 (the fin-box CTCS, interpolated from tables with kinks, is
 //! the term whose prediction fails most there). A subproblem whose predicted
 //! decrease is not positive (solver noise only, given the weights above)
-//! counts as a rejection.
+//! counts as a rejection; the earlier loop accepted such a step when the
+//! actual change was negative too (rho > 0) and then declared convergence,
+//! which is how the lander "converged" at 218 kg.
+//!
+//! A run that stops (stationary or at the iteration limit) with a scaled
+//! dynamics defect above `feasibility_tol` (spec 5.3's 1e-3) ends
+//! [`ScpStatus::Infeasible`], naming the worst segment and state.
 
 use super::assembly::{ConeRows, ConvexProblem, SubproblemError};
 use super::linearize::{linearize_all, propagate_all, supported};
