@@ -56,7 +56,7 @@ impl Mission {
         Ok(Self {
             scenario: scenario.clone(),
             vehicle,
-            settings: scp_settings(scenario.optimizer()),
+            settings: scenario.optimizer().clone(),
             optimizer: scenario.optimizer().clone(),
             acceptance: scenario.acceptance().clone(),
             dilation_guess: [ph.tau_a_guess_s, ph.tau_p_guess_s],
@@ -112,27 +112,4 @@ pub fn lander_model(s: &LanderScenario) -> Result<Lander, ScenarioError> {
             reason: e.reason.to_string(),
         }])
     })
-}
-
-/// SCP settings of a scenario's optimizer section.
-pub fn scp_settings(o: &OptimizerSettings) -> ScpSettings {
-    ScpSettings {
-        nodes: o.nodes,
-        steps_per_segment: o.steps_per_segment,
-        trust_weight_init: o.trust_weight_init,
-        trust_grow: o.trust_grow,
-        trust_shrink: o.trust_shrink,
-        rho0: o.rho0,
-        rho1: o.rho1,
-        rho2: o.rho2,
-        w_defect: o.w_defect,
-        w_terminal: o.w_terminal,
-        w_ctcs: o.w_ctcs,
-        w_point: o.w_point,
-        tol: o.tol,
-        max_iterations: o.max_iterations,
-        trust_weight_min: o.trust_weight_min,
-        trust_weight_max: o.trust_weight_max,
-        ..ScpSettings::default()
-    }
 }

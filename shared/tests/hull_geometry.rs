@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! Convex hull checks against exact formulas and an independent brute-force hull.
 
 use ignition_shared::reach::hull::{Hull, HullError, HullSummary, Point};

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! Expansion samplers on convex bodies whose subproblems have exact answers:
 //! a ball (support point c + r d, ray/sphere intersection) and a box.
 

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The lossless-convexification reference: tightness, agreement with the
 //! Lander's own equations, grid convergence and the support function of the
 //! reachable ignition set.

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The lander's equations: exact derivatives against finite differences,
 //! finiteness at zero thrust and speed, and the Model bookkeeping.
 

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The model's data and physics against independent references: the data
 //! README's relations, the body forces at table points, the csc-folded lift,
 //! ISO 2533, energy conservation, and finiteness at the singular-looking
@@ -452,7 +453,6 @@ fn seeded(values: &[f64], first: usize) -> Vec<D22> {
 fn dual_finite(d: &D22) -> bool {
     d.re.is_finite()
         && d.eps
-            .clone()
             .unwrap_generic(Const::<22>, U1)
             .iter()
             .all(|e| e.is_finite())

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! Reachability on the convex case: the 3-DoF lander with fixed phase
 //! durations, whose reachable ignition set is computed independently here
 //! from support-function SOCPs (lossless convexification, Clarabel).

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! Scenario files: every validation rule, parse errors with positions, table
 //! errors, round trips and the bundled files' values against the spec.
 

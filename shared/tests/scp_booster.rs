@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The SCP on the spec's reference booster scenario, and how it reports
 //! problems it cannot solve.
 
@@ -90,7 +91,7 @@ fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
             assert!(thr < 1e-9, "node {k} thrust {thr}");
         } else {
             assert!(
-                thr <= 1.0 + 1e-6 && thr >= 0.5 - 1e-6,
+                (0.5 - 1e-6..=1.0 + 1e-6).contains(&thr),
                 "node {k} throttle {thr}"
             );
         }

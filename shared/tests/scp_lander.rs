@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The SCP on the 3-DoF lander against its exact lossless-convexification
 //! optimum, and the conic subproblem's sparse assembly against a dense build.
 

@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops mirror the math in numeric checks
 //! The shooting map's dual-number Jacobians against central finite
 //! differences, over the flight envelope, and the map's accuracy against the
 //! tight adaptive integrator.

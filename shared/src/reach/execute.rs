@@ -133,6 +133,8 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         }
         ScpStatus::SolverFailure(m) => Some((Outcome::NumericalFailure, m.clone())),
         ScpStatus::NonFinite(m) => Some((Outcome::NumericalFailure, m.clone())),
+        // Stopped with dynamics defects left: dynamically infeasible.
+        ScpStatus::Infeasible(m) => Some((Outcome::DefectTooLarge, m.clone())),
     };
     let verification = verify_default(model, &sol.iterate, mission.acceptance.verify_rtol);
     let (outcome_kind, message) = match (&status_outcome, &verification) {
