@@ -1,34 +1,17 @@
+//! Volume growth of the lander's hull against subproblem count (convex case).
 use ignition_shared::mission::Mission;
 use ignition_shared::reach::engine::{run_reach, ReachConfig};
 use ignition_shared::reach::sampler::SamplerKind;
 use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::Objective;
 fn main() {
-    let sc = Scenario::bundled("lander-3dof").unwrap();
+    let Scenario::Lander(mut l) = Scenario::bundled("lander-3dof").unwrap() else { panic!() };
+    if std::env::var("NODES_ONLY").is_ok() { l.thrust_min_ctcs_scale = 0.0; }
+    let sc = Scenario::Lander(l);
     let mission = Mission::new(&sc).unwrap();
-    let cfg = ReachConfig {
-        iterations: 20,
-        sampler: SamplerKind::Facet,
-        seed: 1,
-        threads: 2,
-        objective: Objective::MinFuel,
-    };
-    let run = run_reach(&mission, &cfg, &mut |p, r| {
-        println!(
-            "{}/{} acc {} rej {} vol {:.3e} gap {:.3} {:?} {:?} it={} {:.2}s {:?}",
-            p.done,
-            p.target,
-            p.accepted,
-            p.rejected,
-            p.volume_m3,
-            p.gap,
-            r.outcome,
-            r.point,
-            r.scp_iterations,
-            r.wall_s,
-            r.message
-        )
-    })
-    .unwrap();
+    let n: usize = std::env::args().nth(1).and_then(|v| v.parse().ok()).unwrap_or(400);
+    let sampler: SamplerKind = std::env::args().nth(2).unwrap_or("facet".into()).parse().unwrap();
+    let cfg = ReachConfig { iterations: n, sampler, seed: 7, threads: 2, objective: Objective::MinFuel };
+    let run = run_reach(&mission, &cfg, &mut |p, _| if p.done % 20 == 0 { println!("{} {:.6e} gap {:.4} acc {} rej {} t {:.0}s", p.done, p.volume_m3, p.gap, p.accepted, p.rejected, p.elapsed_s) }).unwrap();
     println!("{:?}", run.outcome_counts());
 }

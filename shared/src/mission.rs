@@ -104,6 +104,7 @@ pub fn lander_model(s: &LanderScenario) -> Result<Lander, ScenarioError> {
             mass_kg: s.scaling.mass_kg,
             dilation_s: s.scaling.dilation_s,
         },
+        thrust_min_ctcs_scale: s.thrust_min_ctcs_scale,
     };
     Lander::new(params).map_err(|e| {
         ScenarioError::Invalid(vec![FieldError {

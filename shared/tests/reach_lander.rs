@@ -29,7 +29,14 @@ const SUBPROBLEMS: usize = 120;
 
 #[test]
 fn lander_hull_converges_to_the_exact_reachable_set() {
-    let scenario = Scenario::bundled("lander-3dof").expect("bundled lander");
+    // The exact set below enforces the thrust floor at the grid points, as
+    // lossless convexification does; the SCP gets the same problem (no
+    // inter-sample CTCS floor), so the two sets are the same set.
+    let Scenario::Lander(mut lander_scenario) = Scenario::bundled("lander-3dof").expect("bundled lander") else {
+        panic!("lander scenario")
+    };
+    lander_scenario.thrust_min_ctcs_scale = 0.0;
+    let scenario = Scenario::Lander(lander_scenario);
     let mission = Mission::new(&scenario).expect("valid scenario");
     let Vehicle::Lander(lander) = &mission.vehicle else {
         panic!("lander scenario")

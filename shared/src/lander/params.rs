@@ -60,6 +60,14 @@ pub struct LanderParams {
     pub tau_min_s: f64,
     pub tau_max_s: f64,
     pub scales: LanderScales,
+    /// CTCS scale of the inter-sample minimum-thrust constraint; 0 enforces
+    /// the floor at the nodes only (the lossless-convexification problem).
+    #[serde(default = "default_ctcs_scale")]
+    pub thrust_min_ctcs_scale: f64,
+}
+
+fn default_ctcs_scale() -> f64 {
+    super::CTCS_THRUST_MIN_SCALE
 }
 
 /// A lander parameter that cannot describe a physical, solvable problem.
@@ -134,6 +142,7 @@ impl LanderParams {
                 mass_kg: 1000.0,
                 dilation_s: 10.0,
             },
+            thrust_min_ctcs_scale: super::CTCS_THRUST_MIN_SCALE,
         }
     }
 
@@ -169,6 +178,13 @@ impl LanderParams {
             ));
         }
         positive("divert_accel_max_m_s2", self.divert_accel_max_m_s2)?;
+        if !(self.thrust_min_ctcs_scale.is_finite() && self.thrust_min_ctcs_scale >= 0.0) {
+            return Err(bad(
+                "thrust_min_ctcs_scale",
+                self.thrust_min_ctcs_scale,
+                "must be finite and non-negative",
+            ));
+        }
         if !(self.glideslope_deg > 0.0 && self.glideslope_deg < 90.0) {
             return Err(bad(
                 "glideslope_deg",

@@ -78,6 +78,13 @@ pub struct LanderScenario {
     pub acceptance: Acceptance,
     #[serde(default)]
     pub scaling: LanderScales,
+    /// CTCS scale of the inter-sample minimum-thrust constraint (0: nodes only).
+    #[serde(default = "default_thrust_min_ctcs_scale")]
+    pub thrust_min_ctcs_scale: f64,
+}
+
+fn default_thrust_min_ctcs_scale() -> f64 {
+    crate::lander::CTCS_THRUST_MIN_SCALE
 }
 
 impl LanderScenario {
