@@ -1,0 +1,23 @@
+# One image for both roles of the reachability service:
+#   docker run -p 8080:8080 -v ignition-data:/var/lib/ignition/data \
+#     -e IGNITION_SERVER__WORKER_TOKEN=secret IMAGE            (server)
+#   docker run IMAGE work --server http://HOST:8080 --token secret --threads 8   (worker)
+
+FROM rust:1-slim-bookworm AS build
+WORKDIR /src
+COPY . .
+RUN cargo build --release --locked --bin ignition
+
+FROM debian:bookworm-slim
+RUN useradd --system --create-home --home-dir /var/lib/ignition ignition \
+    && mkdir -p /var/lib/ignition/data && chown ignition /var/lib/ignition/data
+COPY --from=build /src/target/release/ignition /usr/local/bin/ignition
+COPY configs/ /etc/ignition/
+USER ignition
+WORKDIR /var/lib/ignition
+ENV IGNITION_SERVER__BIND=0.0.0.0:8080 \
+    IGNITION_SERVER__DATABASE=/var/lib/ignition/data/ignition.sqlite
+EXPOSE 8080
+VOLUME ["/var/lib/ignition/data"]
+ENTRYPOINT ["ignition"]
+CMD ["serve", "--config", "/etc/ignition/server.toml"]

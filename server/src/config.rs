@@ -1,0 +1,307 @@
+//! Server settings, layered: built-in defaults, then a TOML file
+//! (`configs/server.toml`), then environment variables
+//! `IGNITION_SERVER__<KEY>` (key upper-cased), then command-line overrides.
+//! Every key of the file can be set at every layer; a key that does not
+//! exist is an error at every layer, so a typo never goes unnoticed.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// Prefix of the environment variables that override server settings.
+pub const ENV_PREFIX: &str = "IGNITION_SERVER__";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerConfig {
+    /// Address the HTTP listener binds (port 0 picks a free port).
+    pub bind: String,
+    /// SQLite database file; created with its schema when missing.
+    pub database: PathBuf,
+    /// Bearer token workers must present on /v1/tasks routes.
+    pub worker_token: String,
+    /// Largest accepted request body, bytes; larger bodies get 413.
+    pub body_limit_bytes: u64,
+    /// How long a claimed task stays leased without a heartbeat, s.
+    pub lease_seconds: u64,
+    /// Claims of one task before it is declared dead (jobs may override).
+    pub max_attempts: u32,
+    /// Outstanding tasks per job = factor x capacity of connected workers.
+    pub outstanding_factor: u32,
+    /// A worker counts as connected this long after its last request, s.
+    pub worker_timeout_seconds: u64,
+    /// Period of the expired-lease sweeper, ms.
+    pub sweep_interval_ms: u64,
+    /// Longest a claim may wait for work before answering empty, ms.
+    pub max_claim_wait_ms: u64,
+    /// Read-only connections beside the single writer.
+    pub reader_connections: u32,
+    /// Largest `iterations` a job may ask for.
+    pub max_iterations: u64,
+    /// Largest page size of list endpoints.
+    pub max_page_size: u64,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        ServerConfig {
+            bind: "127.0.0.1:8080".into(),
+            database: PathBuf::from("ignition.sqlite"),
+            worker_token: String::new(),
+            body_limit_bytes: 8 * 1024 * 1024,
+            lease_seconds: 60,
+            max_attempts: 3,
+            outstanding_factor: 2,
+            worker_timeout_seconds: 30,
+            sweep_interval_ms: 1000,
+            max_claim_wait_ms: 30_000,
+            reader_connections: 4,
+            max_iterations: 1_000_000,
+            max_page_size: 10_000,
+        }
+    }
+}
+
+/// Why settings cannot be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config file {path} is not valid TOML: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{origin}: unknown setting `{key}`")]
+    UnknownKey { origin: String, key: String },
+    #[error("{origin}: setting `{key}` = `{value}`: {reason}")]
+    Invalid {
+        origin: String,
+        key: String,
+        value: String,
+        reason: String,
+    },
+}
+
+impl ServerConfig {
+    /// Defaults, then `file`, then `IGNITION_SERVER__*` variables, then
+    /// `overrides` (key, value) pairs as the CLI passes them.
+    pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<Self, ConfigError> {
+        let config: ServerConfig = load_layered(file, ENV_PREFIX, std::env::vars(), overrides)?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn bind_addr(&self) -> Result<SocketAddr, ConfigError> {
+        self.bind.parse().map_err(|e: std::net::AddrParseError| ConfigError::Invalid {
+            origin: "settings".into(),
+            key: "bind".into(),
+            value: self.bind.clone(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Checks the values no type can express.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |key: &str, value: String, reason: &str| ConfigError::Invalid {
+            origin: "settings".into(),
+            key: key.into(),
+            value,
+            reason: reason.into(),
+        };
+        self.bind_addr()?;
+        if self.worker_token.is_empty() {
+            return Err(bad("worker_token", String::new(), "must be set: workers authenticate with it"));
+        }
+        let positive = [
+            ("body_limit_bytes", self.body_limit_bytes),
+            ("lease_seconds", self.lease_seconds),
+            ("max_attempts", self.max_attempts as u64),
+            ("outstanding_factor", self.outstanding_factor as u64),
+            ("worker_timeout_seconds", self.worker_timeout_seconds),
+            ("sweep_interval_ms", self.sweep_interval_ms),
+            ("reader_connections", self.reader_connections as u64),
+            ("max_iterations", self.max_iterations),
+            ("max_page_size", self.max_page_size),
+        ];
+        for (key, v) in positive {
+            if v == 0 {
+                return Err(bad(key, "0".into(), "must be at least 1"));
+            }
+        }
+        if self.database.as_os_str().is_empty() {
+            return Err(bad("database", String::new(), "must name a file"));
+        }
+        Ok(())
+    }
+}
+
+/// Layers `file`, the variables of `env` starting with `env_prefix`, and
+/// `overrides` over `T::default()`. String values from the environment and
+/// the command line take the type of the default they replace.
+pub fn load_layered<T>(
+    file: Option<&Path>,
+    env_prefix: &str,
+    env: impl Iterator<Item = (String, String)>,
+    overrides: &[(String, String)],
+) -> Result<T, ConfigError>
+where
+    T: Serialize + DeserializeOwned + Default,
+{
+    let defaults = toml::Table::try_from(T::default()).map_err(|e| ConfigError::Invalid {
+        origin: "defaults".into(),
+        key: String::new(),
+        value: String::new(),
+        reason: e.to_string(),
+    })?;
+    let mut merged = defaults.clone();
+    if let Some(path) = file {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        for (key, value) in table {
+            let Some(default) = defaults.get(&key) else {
+                return Err(ConfigError::UnknownKey { origin, key });
+            };
+            if std::mem::discriminant(default) != std::mem::discriminant(&value)
+                && !(matches!(default, toml::Value::Float(_)) && value.is_integer())
+            {
+                return Err(ConfigError::Invalid {
+                    origin,
+                    key,
+                    value: value.to_string(),
+                    reason: format!("expected a {}", default.type_str()),
+                });
+            }
+            merged.insert(key, value);
+        }
+    }
+    let mut env_pairs: Vec<(String, String)> = env
+        .filter_map(|(k, v)| k.strip_prefix(env_prefix).map(|key| (key.to_ascii_lowercase(), v)))
+        .collect();
+    env_pairs.sort();
+    for (key, value) in env_pairs {
+        let origin = format!("environment variable {env_prefix}{}", key.to_ascii_uppercase());
+        set_typed(&defaults, &mut merged, &origin, &key, &value)?;
+    }
+    for (key, value) in overrides {
+        let key = key.replace('-', "_");
+        set_typed(&defaults, &mut merged, "command line", &key, value)?;
+    }
+    toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| ConfigError::Invalid {
+        origin: "settings".into(),
+        key: String::new(),
+        value: String::new(),
+        reason: e.to_string(),
+    })
+}
+
+fn set_typed(
+    defaults: &toml::Table,
+    merged: &mut toml::Table,
+    origin: &str,
+    key: &str,
+    value: &str,
+) -> Result<(), ConfigError> {
+    let Some(default) = defaults.get(key) else {
+        return Err(ConfigError::UnknownKey {
+            origin: origin.into(),
+            key: key.into(),
+        });
+    };
+    let invalid = |reason: String| ConfigError::Invalid {
+        origin: origin.into(),
+        key: key.into(),
+        value: value.into(),
+        reason,
+    };
+    let typed = match default {
+        toml::Value::String(_) => toml::Value::String(value.into()),
+        toml::Value::Integer(_) => toml::Value::Integer(
+            value
+                .trim()
+                .parse()
+                .map_err(|e: std::num::ParseIntError| invalid(format!("expected an integer: {e}")))?,
+        ),
+        toml::Value::Float(_) => toml::Value::Float(
+            value
+                .trim()
+                .parse()
+                .map_err(|e: std::num::ParseFloatError| invalid(format!("expected a number: {e}")))?,
+        ),
+        toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
+            "true" | "1" | "yes" => true,
+            "false" | "0" | "no" => false,
+            _ => return Err(invalid("expected true or false".into())),
+        }),
+        other => return Err(invalid(format!("a {} cannot be set from text", other.type_str()))),
+    };
+    merged.insert(key.into(), typed);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_file(name: &str, text: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("ignition-config-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("server.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    #[test]
+    fn layers_apply_in_order_file_env_overrides() {
+        let path = temp_file("order", "lease_seconds = 10\nmax_attempts = 5\nworker_token = \"file\"\n");
+        let env = vec![
+            ("IGNITION_SERVER__MAX_ATTEMPTS".to_string(), "7".to_string()),
+            ("IGNITION_SERVER__WORKER_TOKEN".to_string(), "env".to_string()),
+            ("UNRELATED".to_string(), "x".to_string()),
+        ];
+        let overrides = vec![("worker-token".to_string(), "flag".to_string())];
+        let c: ServerConfig = load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
+        assert_eq!(c.lease_seconds, 10);
+        assert_eq!(c.max_attempts, 7);
+        assert_eq!(c.worker_token, "flag");
+        assert_eq!(c.body_limit_bytes, ServerConfig::default().body_limit_bytes);
+    }
+
+    #[test]
+    fn unknown_and_mistyped_keys_are_errors() {
+        let path = temp_file("unknown", "lease_secs = 10\n");
+        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap_err();
+        assert!(matches!(e, ConfigError::UnknownKey { ref key, .. } if key == "lease_secs"), "{e}");
+        let path = temp_file("mistyped", "lease_seconds = \"ten\"\n");
+        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap_err();
+        assert!(matches!(e, ConfigError::Invalid { ref key, .. } if key == "lease_seconds"), "{e}");
+        let env = vec![("IGNITION_SERVER__LEASE_SECONDS".to_string(), "-3".to_string())];
+        let e = load_layered::<ServerConfig>(None, ENV_PREFIX, env.into_iter(), &[]).unwrap_err();
+        assert!(matches!(e, ConfigError::Invalid { ref value, .. } if value == "-3"), "{e}");
+    }
+
+    #[test]
+    fn validation_requires_token_and_positive_values() {
+        let mut c = ServerConfig::default();
+        assert!(c.validate().is_err(), "an empty token must be refused");
+        c.worker_token = "t".into();
+        c.validate().unwrap();
+        c.lease_seconds = 0;
+        assert!(matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "lease_seconds"));
+    }
+
+    #[test]
+    fn shipped_config_file_loads() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/server.toml");
+        let c: ServerConfig = load_layered(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap();
+        assert_eq!(c.lease_seconds, ServerConfig::default().lease_seconds);
+    }
+}

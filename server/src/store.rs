@@ -1,0 +1,145 @@
+//! The SQLite store: one writer connection behind an async mutex (every
+//! state change is a short `BEGIN IMMEDIATE` transaction on it) and a pool of
+//! read-only connections for the query endpoints. WAL mode lets readers run
+//! beside the writer; `synchronous = NORMAL` in WAL keeps every committed
+//! transaction across a killed process.
+
+use crate::config::ServerConfig;
+use crate::runtime::JobRuntime;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{ConnectOptions, Connection, SqliteConnection};
+use std::collections::HashMap;
+use std::sync::Mutex as SyncMutex;
+use std::time::{Duration, Instant};
+use tokio::sync::{Mutex, MutexGuard, Notify};
+
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("../migrations");
+
+/// The writer connection and the in-memory state derived from what it wrote.
+pub struct Writer {
+    pub conn: SqliteConnection,
+    /// Hull and sampler of each active job, rebuilt from the points table
+    /// when missing. Dropped whenever a write fails, so it never runs ahead
+    /// of the database.
+    pub runtimes: HashMap<String, JobRuntime>,
+}
+
+pub struct Store {
+    pub reader: SqlitePool,
+    writer: Mutex<Writer>,
+    /// Woken when tasks become claimable (long-polling claims wait on it).
+    pub work_available: Notify,
+    /// Threads of each worker and when it was last heard from.
+    workers: SyncMutex<HashMap<String, (u32, Instant)>>,
+    worker_timeout: Duration,
+}
+
+impl Store {
+    pub async fn open(config: &ServerConfig) -> anyhow::Result<Store> {
+        if let Some(dir) = config.database.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let options = SqliteConnectOptions::new()
+            .filename(&config.database)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(10));
+        let mut conn = options.connect().await?;
+        MIGRATOR.run(&mut conn).await?;
+        let reader = SqlitePoolOptions::new()
+            .max_connections(config.reader_connections)
+            .acquire_timeout(Duration::from_secs(10))
+            .connect_with(options.read_only(true))
+            .await?;
+        Ok(Store {
+            reader,
+            writer: Mutex::new(Writer {
+                conn,
+                runtimes: HashMap::new(),
+            }),
+            work_available: Notify::new(),
+            workers: SyncMutex::new(HashMap::new()),
+            worker_timeout: Duration::from_secs(config.worker_timeout_seconds),
+        })
+    }
+
+    pub async fn writer(&self) -> MutexGuard<'_, Writer> {
+        self.writer.lock().await
+    }
+
+    pub fn worker_seen(&self, worker_id: &str, threads: Option<u32>) {
+        let mut workers = self.workers.lock().unwrap_or_else(|p| p.into_inner());
+        let now = Instant::now();
+        match workers.get_mut(worker_id) {
+            Some(entry) => {
+                if let Some(t) = threads {
+                    entry.0 = t;
+                }
+                entry.1 = now;
+            }
+            None => {
+                workers.insert(worker_id.to_string(), (threads.unwrap_or(1), now));
+            }
+        }
+    }
+
+    /// (workers, threads) heard from within the worker timeout.
+    pub fn connected(&self) -> (usize, u64) {
+        let mut workers = self.workers.lock().unwrap_or_else(|p| p.into_inner());
+        let timeout = self.worker_timeout;
+        workers.retain(|_, (_, seen)| seen.elapsed() <= timeout);
+        (workers.len(), workers.values().map(|(t, _)| *t as u64).sum())
+    }
+
+    pub async fn ping(&self) -> Result<(), sqlx::Error> {
+        self.reader.acquire().await?.ping().await
+    }
+}
+
+/// Unix time in milliseconds.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as i64)
+        .unwrap_or(0)
+}
+
+/// RFC 3339 UTC text of a unix-millisecond time.
+pub fn rfc3339(ms: i64) -> String {
+    let secs = ms.div_euclid(1000);
+    let millis = ms.rem_euclid(1000);
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{millis:03}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rfc3339;
+
+    #[test]
+    fn rfc3339_matches_known_instants() {
+        assert_eq!(rfc3339(0), "1970-01-01T00:00:00.000Z");
+        // 2000-02-29T12:34:56.789Z: a leap day of a century leap year.
+        assert_eq!(rfc3339(951_827_696_789), "2000-02-29T12:34:56.789Z");
+        // 2024-12-31T23:59:59.999Z
+        assert_eq!(rfc3339(1_735_689_599_999), "2024-12-31T23:59:59.999Z");
+    }
+}
