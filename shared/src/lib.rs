@@ -6,6 +6,7 @@ pub mod booster;
 pub mod env;
 pub mod model;
 pub mod scalar;
+pub mod scenario;
 pub mod tables;
 pub mod trajectory;
 pub mod wire;
