@@ -4,10 +4,15 @@
 pub mod aero_data;
 pub mod booster;
 pub mod env;
+pub mod integrate;
+pub mod lander;
+pub mod mission;
 pub mod model;
+pub mod optim;
 pub mod reach;
 pub mod scalar;
 pub mod scenario;
 pub mod tables;
 pub mod trajectory;
+pub mod verify;
 pub mod wire;
