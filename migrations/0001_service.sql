@@ -24,7 +24,6 @@ CREATE TABLE jobs (
     dead          INTEGER NOT NULL DEFAULT 0,
     volume        REAL NOT NULL DEFAULT 0,
     gap           REAL,
-    sampler_state TEXT,                   -- JSON of the sampler after the last task it made
     created_at    INTEGER NOT NULL,
     started_at    INTEGER,
     finished_at   INTEGER,

@@ -381,7 +381,7 @@ pub async fn delete(ctx: &ApiContext, id: &str) -> ApiResult<()> {
 
 /// Runs `f` on the job's runtime: the live one of an active job, or one
 /// rebuilt from its points for a finished job (not kept).
-async fn with_runtime<T>(ctx: &ApiContext, id: &str, f: impl FnOnce(&JobRuntime) -> T) -> ApiResult<T> {
+async fn with_runtime<T>(ctx: &ApiContext, id: &str, f: impl FnOnce(&mut JobRuntime) -> T) -> ApiResult<T> {
     let status: String = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
         .bind(id)
         .fetch_optional(&ctx.store.reader)
@@ -389,11 +389,11 @@ async fn with_runtime<T>(ctx: &ApiContext, id: &str, f: impl FnOnce(&JobRuntime)
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     let mut guard = ctx.store.writer().await;
     let Writer { conn, runtimes } = &mut *guard;
-    if let Some(rt) = runtimes.get(id) {
+    if let Some(rt) = runtimes.get_mut(id) {
         return Ok(f(rt));
     }
-    let rt = JobRuntime::load(conn, id).await?;
-    let value = f(&rt);
+    let mut rt = JobRuntime::load(conn, id).await?;
+    let value = f(&mut rt);
     if status == "queued" || status == "running" {
         runtimes.insert(id.to_string(), rt);
     }
@@ -404,6 +404,7 @@ async fn with_runtime<T>(ctx: &ApiContext, id: &str, f: impl FnOnce(&JobRuntime)
 /// volume and the sampler's gap estimate.
 pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Value> {
     with_runtime(ctx, id, |rt| {
+        let gap = rt.gap();
         let vertices: Vec<Value> = rt
             .vertex_pids()
             .into_iter()
@@ -413,7 +414,7 @@ pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Value> {
             "job_id": id,
             "points": rt.points.len(),
             "volume": rt.volume(),
-            "gap": rt.gap(),
+            "gap": gap,
             "vertices": vertices,
             "facets": rt.facet_pids(),
             "summary": rt.hull.summary(),

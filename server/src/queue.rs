@@ -218,11 +218,11 @@ async fn top_up(
             continue;
         }
         let rt = runtime(tx, runtimes, &job_id).await?;
-        let mut made = Vec::with_capacity(n as usize);
-        for _ in 0..n {
-            made.push(rt.next_task());
+        let made: Vec<_> = (0..n).map_while(|_| rt.next_task()).collect();
+        let n = made.len() as i64;
+        if n == 0 {
+            continue;
         }
-        let sampler_state = rt.sampler_state();
         for (i, (spec, warm_point)) in made.into_iter().enumerate() {
             sqlx::query(
                 "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at)
@@ -236,11 +236,8 @@ async fn top_up(
             .execute(&mut *tx)
             .await?;
         }
-        sqlx::query(
-            "UPDATE jobs SET tasks_created = tasks_created + ?, sampler_state = ?, updated_at = ? WHERE id = ?",
-        )
+        sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
         .bind(n)
-        .bind(sampler_state)
         .bind(now)
         .bind(&job_id)
         .execute(&mut *tx)
@@ -564,7 +561,7 @@ pub async fn submit_result(ctx: &ApiContext, task_id: i64, token: &str, result: 
         if let Some(worker) = &lease.worker_id {
             ctx.store.worker_seen(worker, None);
         }
-        if lease.token.as_deref() == Some(token) && (lease.state == "done" || lease.state == "dead") {
+        if lease.token.as_deref() == Some(token) && lease.state == "done" {
             Ok(ResultAck {
                 applied: false,
                 reason: Some("already_recorded"),
@@ -694,12 +691,6 @@ async fn apply_result(
             .execute(&mut *tx)
             .await?;
     }
-    let sampler_state = rt.sampler_state();
-    sqlx::query("UPDATE jobs SET sampler_state = ? WHERE id = ?")
-        .bind(sampler_state)
-        .bind(job_id)
-        .execute(&mut *tx)
-        .await?;
     if lease.seq == 0 && result.outcome != Outcome::Accepted {
         let detail = message.as_deref().unwrap_or("no message");
         fail_job(tx, job_id, &format!("initial solve {}: {detail}", result.outcome.as_str()), now).await?;

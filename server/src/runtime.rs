@@ -1,7 +1,9 @@
 //! The in-memory state of one active job: its hull (rebuilt from the points
-//! table in acceptance order, so hull point ids are the job's pids) and its
-//! sampler (restored from the JSON stored after its last change, or seeded
-//! from the job's seed and the number of tasks made so far).
+//! table in acceptance order) and its sampler. The sampler lives in memory
+//! while the process runs; after a restart it is re-derived from the
+//! database: seeded with the job's seed plus the number of tasks made so far
+//! (so it does not repeat the directions it already handed out) and given
+//! back every support value recorded, in the order they were recorded.
 
 use crate::http::error::ApiError;
 use ignition_shared::reach::hull::Hull;
@@ -38,7 +40,7 @@ fn reseed(seed: u64, tasks_created: u64) -> u64 {
 impl JobRuntime {
     /// Rebuilds the runtime of `job_id` from what the database holds.
     pub async fn load(conn: &mut SqliteConnection, job_id: &str) -> Result<JobRuntime, ApiError> {
-        let job = sqlx::query("SELECT sampler, seed, tasks_created, sampler_state FROM jobs WHERE id = ?")
+        let job = sqlx::query("SELECT sampler, seed, tasks_created FROM jobs WHERE id = ?")
             .bind(job_id)
             .fetch_optional(&mut *conn)
             .await?
@@ -46,12 +48,23 @@ impl JobRuntime {
         let sampler_name: String = job.get(0);
         let seed: i64 = job.get(1);
         let tasks_created: i64 = job.get(2);
-        let state: Option<String> = job.get(3);
         let kind = parse_sampler(&sampler_name)
             .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("job {job_id} has unknown sampler {sampler_name}")))?;
-        let sampler = state
-            .and_then(|s| serde_json::from_str::<Sampler>(&s).ok())
-            .unwrap_or_else(|| Sampler::new(kind, reseed(seed as u64, tasks_created as u64)));
+        let mut sampler = Sampler::new(kind, reseed(seed as u64, tasks_created as u64));
+        let records = sqlx::query(
+            "SELECT spec, support_value FROM tasks
+             WHERE job_id = ? AND state = 'done' AND support_value IS NOT NULL
+             ORDER BY finished_at, id",
+        )
+        .bind(job_id)
+        .fetch_all(&mut *conn)
+        .await?;
+        for row in records {
+            let spec: String = row.get(0);
+            if let Ok(TaskSpec::Support { direction }) = serde_json::from_str(&spec) {
+                let _ = sampler.record_support(direction, row.get(1));
+            }
+        }
         let rows = sqlx::query("SELECT x, y, z FROM points WHERE job_id = ? ORDER BY pid")
             .bind(job_id)
             .fetch_all(&mut *conn)
@@ -90,35 +103,39 @@ impl JobRuntime {
         self.hull_pids[hull_index]
     }
 
-    /// The next expansion task: its spec and the pid it warm-starts from.
-    pub fn next_task(&mut self) -> (TaskSpec, Option<u64>) {
+    /// The next expansion task: its spec and the pid it warm-starts from
+    /// (None while the hull holds no point to start from).
+    pub fn next_task(&mut self) -> Option<(TaskSpec, Option<u64>)> {
         match self.sampler.next(&self.hull) {
-            Expansion::Ray {
+            Ok(Expansion::Ray {
+                origin_point,
                 origin,
                 direction,
-                warm_point,
-                ..
-            } => (TaskSpec::Ray { origin, direction }, Some(self.pid(warm_point))),
-            Expansion::Support {
-                direction, warm_point, ..
-            } => (TaskSpec::Support { direction }, Some(self.pid(warm_point))),
+            }) => Some((TaskSpec::Ray { origin, direction }, Some(self.pid(origin_point)))),
+            Ok(Expansion::Support {
+                warm_point, direction, ..
+            }) => Some((TaskSpec::Support { direction }, Some(self.pid(warm_point)))),
+            Err(e) => {
+                tracing::warn!(error = %e, "sampler produced no task");
+                None
+            }
         }
     }
 
     pub fn record_support(&mut self, direction: [f64; 3], value: f64) {
-        self.sampler.record_support(direction, value);
+        if let Err(e) = self.sampler.record_support(direction, value) {
+            tracing::warn!(error = %e, "support value not recorded");
+        }
     }
 
     pub fn volume(&self) -> f64 {
         self.hull.volume()
     }
 
-    pub fn gap(&self) -> Option<f64> {
-        self.sampler.gap(&self.hull)
-    }
-
-    pub fn sampler_state(&self) -> Option<String> {
-        serde_json::to_string(&self.sampler).ok()
+    /// The sampler's convergence measure; None while it is unbounded (hull
+    /// not yet full-dimensional, or facets never probed).
+    pub fn gap(&mut self) -> Option<f64> {
+        self.sampler.gap(&self.hull).ok().filter(|g| g.is_finite())
     }
 
     /// Pids of the hull's vertices.

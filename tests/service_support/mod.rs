@@ -94,8 +94,9 @@ pub fn read_listening_line(child: &mut Child, timeout: Duration) -> String {
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
             if !sent {
-                if let Some(rest) = line.trim().strip_prefix("listening on ") {
-                    let _ = tx.send(rest.to_string());
+                // The test harness may print its own text before it on the line.
+                if let Some((_, rest)) = line.split_once("listening on ") {
+                    let _ = tx.send(rest.trim().to_string());
                     sent = true;
                 }
             }
