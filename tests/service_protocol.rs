@@ -24,7 +24,9 @@ fn spec_kind(task: &Value) -> &str {
 
 /// Each test gets its own time bound.
 async fn bounded<F: std::future::Future<Output = ()>>(secs: u64, f: F) {
-    tokio::time::timeout(Duration::from_secs(secs), f).await.expect("test timed out");
+    tokio::time::timeout(Duration::from_secs(secs), f)
+        .await
+        .expect("test timed out");
 }
 
 #[tokio::test]
@@ -32,7 +34,9 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
     bounded(60, async {
         let dir = temp_dir("flow");
         let c = Client::new(&start(config(&dir)).await);
-        let id = c.submit(json!({"iterations": 6, "sampler": "random", "seed": 3})).await;
+        let id = c
+            .submit(json!({"iterations": 6, "sampler": "random", "seed": 3}))
+            .await;
         let job = c.job(&id).await;
         assert_eq!(job["status"], "queued");
         assert_eq!(job["progress"]["target"], 6);
@@ -44,11 +48,20 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         assert_eq!(first[0]["task"]["spec"]["objective"]["kind"], "min-fuel");
         assert_eq!(first[0]["attempt"], 1);
         assert!(first[0]["task"]["warm_start"].is_null());
-        assert!(c.claim("w1", 4).await.is_empty(), "nothing else before the first point");
+        assert!(
+            c.claim("w1", 4).await.is_empty(),
+            "nothing else before the first point"
+        );
         assert_eq!(c.job(&id).await["status"], "running");
 
         // A tetrahedron, then a point beyond its slanted face.
-        let points = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]];
+        let points = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 1.0, 1.0],
+        ];
         let (status, ack) = c.result(&first[0], &accepted(points[0])).await;
         assert_eq!(status, StatusCode::OK, "{ack}");
         assert_eq!(ack["applied"], true);
@@ -58,7 +71,11 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         let mut task_ids = vec![first[0]["task_id"].as_i64().unwrap()];
         while next < points.len() {
             let tasks = c.claim("w1", 1).await;
-            assert_eq!(tasks.len(), 1, "a task is always available while the target is not reached");
+            assert_eq!(
+                tasks.len(),
+                1,
+                "a task is always available while the target is not reached"
+            );
             let t = &tasks[0];
             assert_eq!(spec_kind(t), "ray");
             // Warm start: the stored certificate of the point it expands from.
@@ -82,11 +99,20 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         let job = c.job(&id).await;
         assert_eq!(job["status"], "done");
         let p = &job["progress"];
-        assert_eq!((p["done"].as_i64(), p["accepted"].as_i64()), (Some(6), Some(5)));
+        assert_eq!(
+            (p["done"].as_i64(), p["accepted"].as_i64()),
+            (Some(6), Some(5))
+        );
         assert_eq!(p["rejected"]["not_converged"], 1);
         assert_eq!(p["rejected"]["landing_miss"], 0);
-        assert_eq!((p["rejected_total"].as_i64(), p["dead"].as_i64()), (Some(1), Some(0)));
-        assert_eq!((p["in_flight"].as_i64(), p["queued"].as_i64()), (Some(0), Some(0)));
+        assert_eq!(
+            (p["rejected_total"].as_i64(), p["dead"].as_i64()),
+            (Some(1), Some(0))
+        );
+        assert_eq!(
+            (p["in_flight"].as_i64(), p["queued"].as_i64()),
+            (Some(0), Some(0))
+        );
         // conv{0, e1, e2, e3, (1,1,1)} = unit-corner tetrahedron (1/6) plus
         // tetrahedron (e1, e2, e3, (1,1,1)) of volume |det|/6 = 2/6.
         let volume = job["volume"].as_f64().unwrap();
@@ -95,19 +121,38 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
 
         let (status, hull) = c.get(&format!("/v1/jobs/{id}/hull")).await;
         assert_eq!(status, StatusCode::OK);
-        let mut vertex_pids: Vec<i64> = hull["vertices"].as_array().unwrap().iter().map(|v| v["pid"].as_i64().unwrap()).collect();
+        let mut vertex_pids: Vec<i64> = hull["vertices"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v["pid"].as_i64().unwrap())
+            .collect();
         vertex_pids.sort();
         assert_eq!(vertex_pids, [0, 1, 2, 3, 4]);
-        assert_eq!(hull["facets"].as_array().unwrap().len(), 6, "5 vertices in convex position: 2V - 4 facets");
+        assert_eq!(
+            hull["facets"].as_array().unwrap().len(),
+            6,
+            "5 vertices in convex position: 2V - 4 facets"
+        );
         assert!((hull["volume"].as_f64().unwrap() - 0.5).abs() < 1e-12);
-        let (status, ct, obj) = c.get_text(&format!("/v1/jobs/{id}/hull?format=obj"), None).await;
+        let (status, ct, obj) = c
+            .get_text(&format!("/v1/jobs/{id}/hull?format=obj"), None)
+            .await;
         assert_eq!(status, StatusCode::OK);
         assert!(ct.starts_with("text/plain"), "{ct}");
-        assert_eq!(obj.lines().filter(|l| l.starts_with("f ")).count(), 6, "{obj}");
-        let (_, _, obj_by_accept) = c.get_text(&format!("/v1/jobs/{id}/hull"), Some("text/plain")).await;
+        assert_eq!(
+            obj.lines().filter(|l| l.starts_with("f ")).count(),
+            6,
+            "{obj}"
+        );
+        let (_, _, obj_by_accept) = c
+            .get_text(&format!("/v1/jobs/{id}/hull"), Some("text/plain"))
+            .await;
         assert_eq!(obj_by_accept, obj);
 
-        let (status, page) = c.get(&format!("/v1/jobs/{id}/points?limit=2&offset=1")).await;
+        let (status, page) = c
+            .get(&format!("/v1/jobs/{id}/points?limit=2&offset=1"))
+            .await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(page["total"], 5);
         let items = page["items"].as_array().unwrap();
@@ -116,15 +161,26 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         assert_eq!(items[0]["point"], json!(points[1]));
         assert_eq!(items[0]["task_id"], task_ids[1]);
         assert_eq!(items[1]["on_hull"], true);
-        let (_, ct, csv) = c.get_text(&format!("/v1/jobs/{id}/points?format=csv"), None).await;
+        let (_, ct, csv) = c
+            .get_text(&format!("/v1/jobs/{id}/points?format=csv"), None)
+            .await;
         assert!(ct.starts_with("text/csv"));
         let rows: Vec<&str> = csv.lines().collect();
         assert_eq!(rows[0], "pid,task_id,x,y,z,on_hull,warm_point,created_at");
         assert_eq!(rows.len(), 6);
-        assert!(rows[5].starts_with(&format!("4,{},1,1,1,true,", task_ids[4])), "{}", rows[5]);
+        assert!(
+            rows[5].starts_with(&format!("4,{},1,1,1,true,", task_ids[4])),
+            "{}",
+            rows[5]
+        );
 
         let (_, history) = c.get(&format!("/v1/jobs/{id}/volume-history")).await;
-        let volumes: Vec<f64> = history["items"].as_array().unwrap().iter().map(|h| h["volume"].as_f64().unwrap()).collect();
+        let volumes: Vec<f64> = history["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|h| h["volume"].as_f64().unwrap())
+            .collect();
         let expected = [0.0, 0.0, 0.0, 1.0 / 6.0, 0.5];
         assert_eq!(volumes.len(), expected.len());
         for (v, e) in volumes.iter().zip(expected) {
@@ -142,7 +198,12 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         assert_eq!(list["total"], 1);
         assert_eq!(list["items"][0]["id"], id.as_str());
 
-        let (status, scenario) = c.get(&format!("/v1/scenarios/{}", job["scenario"]["hash"].as_str().unwrap())).await;
+        let (status, scenario) = c
+            .get(&format!(
+                "/v1/scenarios/{}",
+                job["scenario"]["hash"].as_str().unwrap()
+            ))
+            .await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(scenario["name"], "lander-3dof");
     })
@@ -157,16 +218,24 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
         let id = c.submit(json!({"iterations": 3})).await;
         let task = c.claim("w1", 1).await.remove(0);
 
-        let (status, body) = c.result_with_token(&task, "not-the-token", &accepted([1.0, 2.0, 3.0])).await;
+        let (status, body) = c
+            .result_with_token(&task, "not-the-token", &accepted([1.0, 2.0, 3.0]))
+            .await;
         assert_eq!(status, StatusCode::CONFLICT, "{body}");
-        assert_eq!((body["applied"].as_bool(), body["reason"].as_str()), (Some(false), Some("stale_attempt")));
+        assert_eq!(
+            (body["applied"].as_bool(), body["reason"].as_str()),
+            (Some(false), Some("stale_attempt"))
+        );
 
         // Validation: the certificate must end where the result says.
         let mut wrong = accepted([1.0, 2.0, 3.0]);
         wrong.trajectory.as_mut().unwrap().ignition_point = [1.0, 2.0, 4.0];
         let (status, body) = c.result(&task, &wrong).await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-        assert_eq!(body["fields"][0]["field"], "result.trajectory.ignition_point");
+        assert_eq!(
+            body["fields"][0]["field"],
+            "result.trajectory.ignition_point"
+        );
         let mut even = accepted([1.0, 2.0, 3.0]);
         even.trajectory.as_mut().unwrap().nodes = 4;
         let (status, _) = c.result(&task, &even).await;
@@ -178,17 +247,34 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
         assert_eq!(c.job(&id).await["progress"]["done"], 0);
 
         let (status, ack) = c.result(&task, &accepted([1.0, 2.0, 3.0])).await;
-        assert_eq!((status, ack["applied"].as_bool()), (StatusCode::OK, Some(true)), "{ack}");
+        assert_eq!(
+            (status, ack["applied"].as_bool()),
+            (StatusCode::OK, Some(true)),
+            "{ack}"
+        );
         let (status, ack) = c.result(&task, &accepted([9.0, 9.0, 9.0])).await;
         assert_eq!(status, StatusCode::OK, "{ack}");
-        assert_eq!((ack["applied"].as_bool(), ack["reason"].as_str()), (Some(false), Some("already_recorded")));
+        assert_eq!(
+            (ack["applied"].as_bool(), ack["reason"].as_str()),
+            (Some(false), Some("already_recorded"))
+        );
         let job = c.job(&id).await;
-        assert_eq!((job["progress"]["done"].as_i64(), job["progress"]["accepted"].as_i64()), (Some(1), Some(1)));
+        assert_eq!(
+            (
+                job["progress"]["done"].as_i64(),
+                job["progress"]["accepted"].as_i64()
+            ),
+            (Some(1), Some(1))
+        );
         let (_, page) = c.get(&format!("/v1/jobs/{id}/points")).await;
         assert_eq!(page["total"], 1);
         assert_eq!(page["items"][0]["point"], json!([1.0, 2.0, 3.0]));
         let (status, _) = c
-            .post("/v1/tasks/999999/result", &json!({"attempt_token": "x", "result": accepted([0.0; 3])}), Some(TOKEN))
+            .post(
+                "/v1/tasks/999999/result",
+                &json!({"attempt_token": "x", "result": accepted([0.0; 3])}),
+                Some(TOKEN),
+            )
             .await;
         assert_eq!(status, StatusCode::NOT_FOUND);
     })
@@ -203,7 +289,9 @@ async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishe
         cfg.lease_seconds = 1;
         cfg.sweep_interval_ms = 100;
         let c = Client::new(&start(cfg).await);
-        let id = c.submit(json!({"iterations": 3, "max_attempts": 2, "sampler": "random"})).await;
+        let id = c
+            .submit(json!({"iterations": 3, "max_attempts": 2, "sampler": "random"}))
+            .await;
         let initial = c.claim("w1", 1).await.remove(0);
         assert_eq!(c.heartbeat(&initial).await.0, StatusCode::OK);
         c.result(&initial, &accepted([0.0, 0.0, 0.0])).await;
@@ -222,15 +310,24 @@ async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishe
         let (status, body) = c.heartbeat(&a).await;
         assert_eq!(status, StatusCode::CONFLICT, "{body}");
         let again = c.claim_wait("w2", 1, 2000).await;
-        let a2 = again.iter().find(|t| t["task_id"] == a["task_id"]).expect("the expired task is offered again");
+        let a2 = again
+            .iter()
+            .find(|t| t["task_id"] == a["task_id"])
+            .expect("the expired task is offered again");
         assert_eq!(a2["attempt"], 2);
         assert_ne!(a2["attempt_token"], a["attempt_token"]);
         let (status, body) = c.result(&a, &accepted([1.0, 0.0, 0.0])).await;
-        assert_eq!(status, StatusCode::CONFLICT, "the first attempt's result is stale: {body}");
+        assert_eq!(
+            status,
+            StatusCode::CONFLICT,
+            "the first attempt's result is stale: {body}"
+        );
 
         // The second attempt expires too: past max_attempts the task is dead.
         tokio::time::sleep(Duration::from_millis(1500)).await;
-        let job = c.wait_job(&id, Duration::from_secs(10), |j| j["progress"]["dead"] == 1).await;
+        let job = c
+            .wait_job(&id, Duration::from_secs(10), |j| j["progress"]["dead"] == 1)
+            .await;
         assert_eq!(job["status"], "running");
         let (status, body) = c.result(a2, &accepted([1.0, 0.0, 0.0])).await;
         assert_eq!(status, StatusCode::CONFLICT, "{body}");
@@ -247,9 +344,18 @@ async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishe
                 }
             }
         }
-        let job = c.wait_job(&id, Duration::from_secs(10), |j| j["status"] == "done").await;
+        let job = c
+            .wait_job(&id, Duration::from_secs(10), |j| j["status"] == "done")
+            .await;
         let p = &job["progress"];
-        assert_eq!((p["done"].as_i64(), p["dead"].as_i64(), p["accepted"].as_i64()), (Some(3), Some(1), Some(1)));
+        assert_eq!(
+            (
+                p["done"].as_i64(),
+                p["dead"].as_i64(),
+                p["accepted"].as_i64()
+            ),
+            (Some(3), Some(1), Some(1))
+        );
         assert_eq!(p["rejected"]["landing_miss"], 1);
         let (_, _, metrics) = c.get_text("/metrics", None).await;
         let rescued: u64 = metrics
@@ -275,7 +381,13 @@ async fn failed_initial_solve_fails_the_job_with_its_message() {
         assert_eq!(ack["job_status"], "failed");
         let job = c.job(&id).await;
         assert_eq!(job["status"], "failed");
-        assert!(job["message"].as_str().unwrap().contains("numerical_failure"), "{job}");
+        assert!(
+            job["message"]
+                .as_str()
+                .unwrap()
+                .contains("numerical_failure"),
+            "{job}"
+        );
         assert!(c.claim("w1", 4).await.is_empty());
     })
     .await;
@@ -291,23 +403,50 @@ async fn cancel_stops_tasks_and_delete_removes_the_job() {
         c.result(&t, &accepted([0.0, 0.0, 0.0])).await;
         let running = c.claim("w1", 1).await.remove(0);
 
-        let (status, body) = c.post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None).await;
-        assert_eq!((status, body["status"].as_str()), (StatusCode::OK, Some("cancelled")), "{body}");
+        let (status, body) = c
+            .post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None)
+            .await;
+        assert_eq!(
+            (status, body["status"].as_str()),
+            (StatusCode::OK, Some("cancelled")),
+            "{body}"
+        );
         let (status, hb) = c.heartbeat(&running).await;
-        assert_eq!((status, hb["cancelled"].as_bool()), (StatusCode::OK, Some(true)), "{hb}");
+        assert_eq!(
+            (status, hb["cancelled"].as_bool()),
+            (StatusCode::OK, Some(true)),
+            "{hb}"
+        );
         let (status, body) = c.result(&running, &accepted([1.0, 1.0, 1.0])).await;
         assert_eq!(status, StatusCode::CONFLICT, "{body}");
-        assert!(c.claim("w1", 8).await.is_empty(), "a cancelled job hands out nothing");
+        assert!(
+            c.claim("w1", 8).await.is_empty(),
+            "a cancelled job hands out nothing"
+        );
         let job = c.job(&id).await;
         assert_eq!(job["status"], "cancelled");
         assert_eq!(job["progress"]["accepted"], 1, "points stay");
-        let (status, _) = c.post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None).await;
+        let (status, _) = c
+            .post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None)
+            .await;
         assert_eq!(status, StatusCode::OK, "cancel is idempotent");
 
-        assert_eq!(c.delete(&format!("/v1/jobs/{id}")).await, StatusCode::NO_CONTENT);
-        assert_eq!(c.get(&format!("/v1/jobs/{id}")).await.0, StatusCode::NOT_FOUND);
-        assert_eq!(c.get(&format!("/v1/jobs/{id}/points")).await.0, StatusCode::NOT_FOUND);
-        assert_eq!(c.delete(&format!("/v1/jobs/{id}")).await, StatusCode::NOT_FOUND);
+        assert_eq!(
+            c.delete(&format!("/v1/jobs/{id}")).await,
+            StatusCode::NO_CONTENT
+        );
+        assert_eq!(
+            c.get(&format!("/v1/jobs/{id}")).await.0,
+            StatusCode::NOT_FOUND
+        );
+        assert_eq!(
+            c.get(&format!("/v1/jobs/{id}/points")).await.0,
+            StatusCode::NOT_FOUND
+        );
+        assert_eq!(
+            c.delete(&format!("/v1/jobs/{id}")).await,
+            StatusCode::NOT_FOUND
+        );
         let (status, _) = c.heartbeat(&running).await;
         assert_eq!(status, StatusCode::NOT_FOUND);
     })
@@ -322,27 +461,42 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
         cfg.body_limit_bytes = 64 * 1024;
         let c = Client::new(&start(cfg).await);
 
-        let (status, body) = c.post_raw("/v1/jobs", "{\"scenario\": {".into(), None).await;
+        let (status, body) = c
+            .post_raw("/v1/jobs", "{\"scenario\": {".into(), None)
+            .await;
         assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
         assert_eq!(body["error"], "malformed");
 
         let (status, body) = c
-            .post("/v1/jobs", &json!({"scenario": {"bundled": "lander-3dof"}, "colour": 1}), None)
+            .post(
+                "/v1/jobs",
+                &json!({"scenario": {"bundled": "lander-3dof"}, "colour": 1}),
+                None,
+            )
             .await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
         assert_eq!(body["fields"][0]["field"], "colour");
 
         let (status, body) = c
-            .post("/v1/tasks/claim", &json!({"worker_id": "w", "capacity": 1, "speed": 2}), Some(TOKEN))
+            .post(
+                "/v1/tasks/claim",
+                &json!({"worker_id": "w", "capacity": 1, "speed": 2}),
+                Some(TOKEN),
+            )
             .await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
 
-        let big = format!("{{\"scenario\": {{\"bundled\": \"{}\"}}}}", "x".repeat(100 * 1024));
+        let big = format!(
+            "{{\"scenario\": {{\"bundled\": \"{}\"}}}}",
+            "x".repeat(100 * 1024)
+        );
         let (status, body) = c.post_raw("/v1/jobs", big, None).await;
         assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
 
         // Every bad field at once: scenario values and settings.
-        let mut scenario = ignition_shared::scenario::Scenario::bundled("lander-3dof").unwrap().to_json_value();
+        let mut scenario = ignition_shared::scenario::Scenario::bundled("lander-3dof")
+            .unwrap()
+            .to_json_value();
         scenario["m_dry_kg"] = json!(-5.0);
         scenario["isp_s"] = json!(0.0);
         let (status, body) = c
@@ -353,28 +507,76 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
             )
             .await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
-        let fields: Vec<&str> = body["fields"].as_array().unwrap().iter().map(|f| f["field"].as_str().unwrap()).collect();
-        for expected in ["scenario.m_dry_kg", "scenario.isp_s", "settings.iterations", "settings.sampler"] {
-            assert!(fields.contains(&expected), "{expected} missing from {fields:?}");
+        let fields: Vec<&str> = body["fields"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["field"].as_str().unwrap())
+            .collect();
+        for expected in [
+            "scenario.m_dry_kg",
+            "scenario.isp_s",
+            "settings.iterations",
+            "settings.sampler",
+        ] {
+            assert!(
+                fields.contains(&expected),
+                "{expected} missing from {fields:?}"
+            );
         }
 
-        let (status, body) = c.post("/v1/jobs", &json!({"scenario": {"bundled": "mars"}}), None).await;
+        let (status, body) = c
+            .post("/v1/jobs", &json!({"scenario": {"bundled": "mars"}}), None)
+            .await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
         assert_eq!(body["fields"][0]["field"], "scenario.bundled");
 
         assert_eq!(c.get("/v1/jobs/no-such-job").await.0, StatusCode::NOT_FOUND);
-        assert_eq!(c.get("/v1/jobs/no-such-job/hull").await.0, StatusCode::NOT_FOUND);
+        assert_eq!(
+            c.get("/v1/jobs/no-such-job/hull").await.0,
+            StatusCode::NOT_FOUND
+        );
         assert_eq!(c.get("/v1/scenarios/0000").await.0, StatusCode::NOT_FOUND);
         assert_eq!(c.get("/v1/nowhere").await.0, StatusCode::NOT_FOUND);
-        assert_eq!(c.get("/v1/jobs?limit=0").await.0, StatusCode::UNPROCESSABLE_ENTITY);
-        assert_eq!(c.get("/v1/jobs?page=2").await.0, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(
+            c.get("/v1/jobs?limit=0").await.0,
+            StatusCode::UNPROCESSABLE_ENTITY
+        );
+        assert_eq!(
+            c.get("/v1/jobs?page=2").await.0,
+            StatusCode::UNPROCESSABLE_ENTITY
+        );
 
         let claim = json!({"worker_id": "w", "capacity": 1});
-        assert_eq!(c.post("/v1/tasks/claim", &claim, None).await.0, StatusCode::UNAUTHORIZED);
-        assert_eq!(c.post("/v1/tasks/claim", &claim, Some("wrong")).await.0, StatusCode::UNAUTHORIZED);
-        assert_eq!(c.post("/v1/tasks/1/heartbeat", &json!({"attempt_token": "x"}), None).await.0, StatusCode::UNAUTHORIZED);
-        assert_eq!(c.post("/v1/tasks/claim", &claim, Some(TOKEN)).await.0, StatusCode::OK);
-        let (status, _) = c.post("/v1/tasks/claim", &json!({"worker_id": "", "capacity": 0}), Some(TOKEN)).await;
+        assert_eq!(
+            c.post("/v1/tasks/claim", &claim, None).await.0,
+            StatusCode::UNAUTHORIZED
+        );
+        assert_eq!(
+            c.post("/v1/tasks/claim", &claim, Some("wrong")).await.0,
+            StatusCode::UNAUTHORIZED
+        );
+        assert_eq!(
+            c.post(
+                "/v1/tasks/1/heartbeat",
+                &json!({"attempt_token": "x"}),
+                None
+            )
+            .await
+            .0,
+            StatusCode::UNAUTHORIZED
+        );
+        assert_eq!(
+            c.post("/v1/tasks/claim", &claim, Some(TOKEN)).await.0,
+            StatusCode::OK
+        );
+        let (status, _) = c
+            .post(
+                "/v1/tasks/claim",
+                &json!({"worker_id": "", "capacity": 0}),
+                Some(TOKEN),
+            )
+            .await;
         assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     })
     .await;
@@ -424,9 +626,18 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/metrics", "get"),
             ("/v1/openapi.json", "get"),
         ] {
-            assert!(paths[path][method].is_object(), "{method} {path} undocumented");
+            assert!(
+                paths[path][method].is_object(),
+                "{method} {path} undocumented"
+            );
         }
-        assert_eq!(paths.values().map(|p| p.as_object().unwrap().len()).sum::<usize>(), 18);
+        assert_eq!(
+            paths
+                .values()
+                .map(|p| p.as_object().unwrap().len())
+                .sum::<usize>(),
+            18
+        );
     })
     .await;
 }
@@ -440,14 +651,22 @@ async fn release_returns_a_lease_without_using_an_attempt() {
         let t = c.claim("w1", 1).await.remove(0);
         let id = t["task_id"].as_i64().unwrap();
         let (status, body) = c
-            .post(&format!("/v1/tasks/{id}/release"), &json!({"attempt_token": t["attempt_token"]}), Some(TOKEN))
+            .post(
+                &format!("/v1/tasks/{id}/release"),
+                &json!({"attempt_token": t["attempt_token"]}),
+                Some(TOKEN),
+            )
             .await;
         assert_eq!(status, StatusCode::OK, "{body}");
         let again = c.claim("w2", 1).await.remove(0);
         assert_eq!(again["task_id"], id);
         assert_eq!(again["attempt"], 1, "a released lease costs no attempt");
         let (status, _) = c
-            .post(&format!("/v1/tasks/{id}/release"), &json!({"attempt_token": t["attempt_token"]}), Some(TOKEN))
+            .post(
+                &format!("/v1/tasks/{id}/release"),
+                &json!({"attempt_token": t["attempt_token"]}),
+                Some(TOKEN),
+            )
             .await;
         assert_eq!(status, StatusCode::CONFLICT);
     })

@@ -17,7 +17,10 @@ use std::time::{Duration, Instant};
 const TOKEN: &str = "bench-token";
 
 fn env_or(name: &str, default: u64) -> u64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn first_point() -> TaskResult {
@@ -61,14 +64,23 @@ fn small_result() -> TaskResult {
 }
 
 async fn post(client: &reqwest::Client, url: String, body: &Value) -> Value {
-    let r = client.post(url).bearer_auth(TOKEN).json(body).send().await.expect("request");
+    let r = client
+        .post(url)
+        .bearer_auth(TOKEN)
+        .json(body)
+        .send()
+        .await
+        .expect("request");
     assert!(r.status().is_success(), "{}", r.status());
     r.json().await.expect("json answer")
 }
 
 /// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
 async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
-    let http = reqwest::Client::builder().tcp_nodelay(true).build().unwrap();
+    let http = reqwest::Client::builder()
+        .tcp_nodelay(true)
+        .build()
+        .unwrap();
     let created = post(
         &http,
         format!("{url}/v1/jobs"),
@@ -115,7 +127,14 @@ async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
         h.await.unwrap();
     }
     let elapsed = start.elapsed().as_secs_f64();
-    let status = http.get(format!("{url}/v1/jobs/{job}")).send().await.unwrap().json::<Value>().await.unwrap();
+    let status = http
+        .get(format!("{url}/v1/jobs/{job}"))
+        .send()
+        .await
+        .unwrap()
+        .json::<Value>()
+        .await
+        .unwrap();
     assert_eq!(status["status"], "done", "{status}");
     assert_eq!(status["progress"]["done"], tasks + 1);
     tasks as f64 / elapsed

@@ -94,12 +94,14 @@ impl ServerConfig {
     }
 
     pub fn bind_addr(&self) -> Result<SocketAddr, ConfigError> {
-        self.bind.parse().map_err(|e: std::net::AddrParseError| ConfigError::Invalid {
-            origin: "settings".into(),
-            key: "bind".into(),
-            value: self.bind.clone(),
-            reason: e.to_string(),
-        })
+        self.bind
+            .parse()
+            .map_err(|e: std::net::AddrParseError| ConfigError::Invalid {
+                origin: "settings".into(),
+                key: "bind".into(),
+                value: self.bind.clone(),
+                reason: e.to_string(),
+            })
     }
 
     /// Checks the values no type can express.
@@ -112,7 +114,11 @@ impl ServerConfig {
         };
         self.bind_addr()?;
         if self.worker_token.is_empty() {
-            return Err(bad("worker_token", String::new(), "must be set: workers authenticate with it"));
+            return Err(bad(
+                "worker_token",
+                String::new(),
+                "must be set: workers authenticate with it",
+            ));
         }
         let positive = [
             ("body_limit_bytes", self.body_limit_bytes),
@@ -162,10 +168,12 @@ where
             path: path.to_path_buf(),
             source,
         })?;
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
         for (key, value) in table {
             let Some(default) = defaults.get(&key) else {
                 return Err(ConfigError::UnknownKey { origin, key });
@@ -184,23 +192,31 @@ where
         }
     }
     let mut env_pairs: Vec<(String, String)> = env
-        .filter_map(|(k, v)| k.strip_prefix(env_prefix).map(|key| (key.to_ascii_lowercase(), v)))
+        .filter_map(|(k, v)| {
+            k.strip_prefix(env_prefix)
+                .map(|key| (key.to_ascii_lowercase(), v))
+        })
         .collect();
     env_pairs.sort();
     for (key, value) in env_pairs {
-        let origin = format!("environment variable {env_prefix}{}", key.to_ascii_uppercase());
+        let origin = format!(
+            "environment variable {env_prefix}{}",
+            key.to_ascii_uppercase()
+        );
         set_typed(&defaults, &mut merged, &origin, &key, &value)?;
     }
     for (key, value) in overrides {
         let key = key.replace('-', "_");
         set_typed(&defaults, &mut merged, "command line", &key, value)?;
     }
-    toml::Value::Table(merged).try_into().map_err(|e: toml::de::Error| ConfigError::Invalid {
-        origin: "settings".into(),
-        key: String::new(),
-        value: String::new(),
-        reason: e.to_string(),
-    })
+    toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Invalid {
+            origin: "settings".into(),
+            key: String::new(),
+            value: String::new(),
+            reason: e.to_string(),
+        })
 }
 
 fn set_typed(
@@ -222,27 +238,32 @@ fn set_typed(
         value: value.into(),
         reason,
     };
-    let typed = match default {
-        toml::Value::String(_) => toml::Value::String(value.into()),
-        toml::Value::Integer(_) => toml::Value::Integer(
-            value
-                .trim()
-                .parse()
-                .map_err(|e: std::num::ParseIntError| invalid(format!("expected an integer: {e}")))?,
-        ),
-        toml::Value::Float(_) => toml::Value::Float(
-            value
-                .trim()
-                .parse()
-                .map_err(|e: std::num::ParseFloatError| invalid(format!("expected a number: {e}")))?,
-        ),
-        toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
-            "true" | "1" | "yes" => true,
-            "false" | "0" | "no" => false,
-            _ => return Err(invalid("expected true or false".into())),
-        }),
-        other => return Err(invalid(format!("a {} cannot be set from text", other.type_str()))),
-    };
+    let typed =
+        match default {
+            toml::Value::String(_) => toml::Value::String(value.into()),
+            // Every integer setting is a count or a duration: never negative.
+            toml::Value::Integer(_) => toml::Value::Integer(
+                value
+                    .trim()
+                    .parse::<u64>()
+                    .map(|v| v.min(i64::MAX as u64) as i64)
+                    .map_err(|e| invalid(format!("expected a non-negative integer: {e}")))?,
+            ),
+            toml::Value::Float(_) => toml::Value::Float(value.trim().parse().map_err(
+                |e: std::num::ParseFloatError| invalid(format!("expected a number: {e}")),
+            )?),
+            toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
+                "true" | "1" | "yes" => true,
+                "false" | "0" | "no" => false,
+                _ => return Err(invalid("expected true or false".into())),
+            }),
+            other => {
+                return Err(invalid(format!(
+                    "a {} cannot be set from text",
+                    other.type_str()
+                )))
+            }
+        };
     merged.insert(key.into(), typed);
     Ok(())
 }
@@ -252,7 +273,8 @@ mod tests {
     use super::*;
 
     fn temp_file(name: &str, text: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("ignition-config-{}-{name}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("ignition-config-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("server.toml");
         std::fs::write(&path, text).unwrap();
@@ -261,14 +283,21 @@ mod tests {
 
     #[test]
     fn layers_apply_in_order_file_env_overrides() {
-        let path = temp_file("order", "lease_seconds = 10\nmax_attempts = 5\nworker_token = \"file\"\n");
+        let path = temp_file(
+            "order",
+            "lease_seconds = 10\nmax_attempts = 5\nworker_token = \"file\"\n",
+        );
         let env = vec![
             ("IGNITION_SERVER__MAX_ATTEMPTS".to_string(), "7".to_string()),
-            ("IGNITION_SERVER__WORKER_TOKEN".to_string(), "env".to_string()),
+            (
+                "IGNITION_SERVER__WORKER_TOKEN".to_string(),
+                "env".to_string(),
+            ),
             ("UNRELATED".to_string(), "x".to_string()),
         ];
         let overrides = vec![("worker-token".to_string(), "flag".to_string())];
-        let c: ServerConfig = load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
+        let c: ServerConfig =
+            load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
         assert_eq!(c.lease_seconds, 10);
         assert_eq!(c.max_attempts, 7);
         assert_eq!(c.worker_token, "flag");
@@ -278,14 +307,28 @@ mod tests {
     #[test]
     fn unknown_and_mistyped_keys_are_errors() {
         let path = temp_file("unknown", "lease_secs = 10\n");
-        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap_err();
-        assert!(matches!(e, ConfigError::UnknownKey { ref key, .. } if key == "lease_secs"), "{e}");
+        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[])
+            .unwrap_err();
+        assert!(
+            matches!(e, ConfigError::UnknownKey { ref key, .. } if key == "lease_secs"),
+            "{e}"
+        );
         let path = temp_file("mistyped", "lease_seconds = \"ten\"\n");
-        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap_err();
-        assert!(matches!(e, ConfigError::Invalid { ref key, .. } if key == "lease_seconds"), "{e}");
-        let env = vec![("IGNITION_SERVER__LEASE_SECONDS".to_string(), "-3".to_string())];
+        let e = load_layered::<ServerConfig>(Some(&path), ENV_PREFIX, std::iter::empty(), &[])
+            .unwrap_err();
+        assert!(
+            matches!(e, ConfigError::Invalid { ref key, .. } if key == "lease_seconds"),
+            "{e}"
+        );
+        let env = vec![(
+            "IGNITION_SERVER__LEASE_SECONDS".to_string(),
+            "-3".to_string(),
+        )];
         let e = load_layered::<ServerConfig>(None, ENV_PREFIX, env.into_iter(), &[]).unwrap_err();
-        assert!(matches!(e, ConfigError::Invalid { ref value, .. } if value == "-3"), "{e}");
+        assert!(
+            matches!(e, ConfigError::Invalid { ref value, .. } if value == "-3"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -295,13 +338,16 @@ mod tests {
         c.worker_token = "t".into();
         c.validate().unwrap();
         c.lease_seconds = 0;
-        assert!(matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "lease_seconds"));
+        assert!(
+            matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "lease_seconds")
+        );
     }
 
     #[test]
     fn shipped_config_file_loads() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/server.toml");
-        let c: ServerConfig = load_layered(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap();
+        let c: ServerConfig =
+            load_layered(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap();
         assert_eq!(c.lease_seconds, ServerConfig::default().lease_seconds);
     }
 }

@@ -38,7 +38,11 @@ pub const DEFAULT_ITERATIONS: u64 = 100;
 pub const DEFAULT_SAMPLER: &str = "facet";
 const MAX_ATTEMPTS_LIMIT: u64 = 100;
 
-fn parse_settings(value: &Value, max_iterations: u64, default_attempts: u32) -> Result<JobSettings, Vec<FieldError>> {
+fn parse_settings(
+    value: &Value,
+    max_iterations: u64,
+    default_attempts: u32,
+) -> Result<JobSettings, Vec<FieldError>> {
     let mut settings = JobSettings {
         iterations: DEFAULT_ITERATIONS.min(max_iterations),
         sampler: DEFAULT_SAMPLER.into(),
@@ -50,23 +54,28 @@ fn parse_settings(value: &Value, max_iterations: u64, default_attempts: u32) -> 
         Value::Null => &empty,
         Value::Object(map) => map,
         other => {
-            return Err(vec![FieldError::new("settings", other, "must be an object")]);
+            return Err(vec![FieldError::new(
+                "settings",
+                other,
+                "must be an object",
+            )]);
         }
     };
     let mut errors = Vec::new();
-    let integer = |key: &str, v: &Value, lo: u64, hi: u64, errors: &mut Vec<FieldError>| -> Option<u64> {
-        match v.as_u64() {
-            Some(n) if (lo..=hi).contains(&n) => Some(n),
-            _ => {
-                errors.push(FieldError::new(
-                    format!("settings.{key}"),
-                    v,
-                    format!("must be an integer from {lo} to {hi}"),
-                ));
-                None
+    let integer =
+        |key: &str, v: &Value, lo: u64, hi: u64, errors: &mut Vec<FieldError>| -> Option<u64> {
+            match v.as_u64() {
+                Some(n) if (lo..=hi).contains(&n) => Some(n),
+                _ => {
+                    errors.push(FieldError::new(
+                        format!("settings.{key}"),
+                        v,
+                        format!("must be an integer from {lo} to {hi}"),
+                    ));
+                    None
+                }
             }
-        }
-    };
+        };
     for (key, v) in map {
         match key.as_str() {
             "iterations" => {
@@ -124,7 +133,11 @@ fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> 
             )]);
         }
         let Some(name) = name.as_str() else {
-            return Err(vec![FieldError::new("scenario.bundled", name, "must be a string")]);
+            return Err(vec![FieldError::new(
+                "scenario.bundled",
+                name,
+                "must be a string",
+            )]);
         };
         return match Scenario::bundled(name) {
             Some(s) => Ok((s, name.to_string())),
@@ -155,7 +168,11 @@ fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> 
 /// Validates and stores a job with its initial task; returns its id.
 pub async fn create(ctx: &ApiContext, body: CreateJob) -> ApiResult<String> {
     let scenario = parse_scenario(&body.scenario);
-    let settings = parse_settings(&body.settings, ctx.config.max_iterations, ctx.config.max_attempts);
+    let settings = parse_settings(
+        &body.settings,
+        ctx.config.max_iterations,
+        ctx.config.max_attempts,
+    );
     let ((scenario, name), settings) = match (scenario, settings) {
         (Ok(s), Ok(t)) => (s, t),
         (s, t) => {
@@ -221,10 +238,12 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Value> {
     for outcome in Outcome::ALL.iter().filter(|o| **o != Outcome::Accepted) {
         rejected.insert(outcome.as_str().into(), 0.into());
     }
-    let outcomes = sqlx::query("SELECT outcome, COUNT(*) FROM tasks WHERE job_id = ? AND state = 'done' GROUP BY outcome")
-        .bind(id)
-        .fetch_all(pool)
-        .await?;
+    let outcomes = sqlx::query(
+        "SELECT outcome, COUNT(*) FROM tasks WHERE job_id = ? AND state = 'done' GROUP BY outcome",
+    )
+    .bind(id)
+    .fetch_all(pool)
+    .await?;
     let mut rejected_total = 0i64;
     for o in outcomes {
         let outcome: Option<String> = o.get(0);
@@ -307,7 +326,12 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Value> {
 }
 
 /// One page of jobs, newest first.
-pub async fn list(pool: &SqlitePool, offset: u64, limit: u64, status: Option<&str>) -> ApiResult<Value> {
+pub async fn list(
+    pool: &SqlitePool,
+    offset: u64,
+    limit: u64,
+    status: Option<&str>,
+) -> ApiResult<Value> {
     let ids: Vec<String> = sqlx::query_scalar(
         "SELECT id FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY seq DESC LIMIT ?2 OFFSET ?3",
     )
@@ -316,10 +340,11 @@ pub async fn list(pool: &SqlitePool, offset: u64, limit: u64, status: Option<&st
     .bind(offset as i64)
     .fetch_all(pool)
     .await?;
-    let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE (?1 IS NULL OR status = ?1)")
-        .bind(status)
-        .fetch_one(pool)
-        .await?;
+    let total: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE (?1 IS NULL OR status = ?1)")
+            .bind(status)
+            .fetch_one(pool)
+            .await?;
     let mut items = Vec::with_capacity(ids.len());
     for id in ids {
         match view(pool, &id).await {
@@ -371,7 +396,10 @@ pub async fn cancel(ctx: &ApiContext, id: &str) -> ApiResult<String> {
 
 pub async fn delete(ctx: &ApiContext, id: &str) -> ApiResult<()> {
     write_tx!(ctx, |tx, runtimes| {
-        let deleted = sqlx::query("DELETE FROM jobs WHERE id = ?").bind(id).execute(&mut *tx).await?;
+        let deleted = sqlx::query("DELETE FROM jobs WHERE id = ?")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
         if deleted.rows_affected() == 0 {
             return Err(ApiError::NotFound(format!("job {id}")));
         }
@@ -381,7 +409,11 @@ pub async fn delete(ctx: &ApiContext, id: &str) -> ApiResult<()> {
 
 /// Runs `f` on the job's runtime: the live one of an active job, or one
 /// rebuilt from its points for a finished job (not kept).
-async fn with_runtime<T>(ctx: &ApiContext, id: &str, f: impl FnOnce(&mut JobRuntime) -> T) -> ApiResult<T> {
+async fn with_runtime<T>(
+    ctx: &ApiContext,
+    id: &str,
+    f: impl FnOnce(&mut JobRuntime) -> T,
+) -> ApiResult<T> {
     let status: String = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
         .bind(id)
         .fetch_optional(&ctx.store.reader)
@@ -444,7 +476,12 @@ pub struct PointRow {
     pub created_at: String,
 }
 
-pub async fn points(ctx: &ApiContext, id: &str, offset: u64, limit: u64) -> ApiResult<(Vec<PointRow>, i64)> {
+pub async fn points(
+    ctx: &ApiContext,
+    id: &str,
+    offset: u64,
+    limit: u64,
+) -> ApiResult<(Vec<PointRow>, i64)> {
     let on_hull = vertex_pids(ctx, id).await?;
     let pool = &ctx.store.reader;
     let rows = sqlx::query(
@@ -527,7 +564,9 @@ async fn ensure_job(pool: &SqlitePool, id: &str) -> ApiResult<()> {
         .bind(id)
         .fetch_optional(pool)
         .await?;
-    found.map(|_| ()).ok_or_else(|| ApiError::NotFound(format!("job {id}")))
+    found
+        .map(|_| ())
+        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))
 }
 
 #[cfg(test)]
@@ -542,7 +581,12 @@ mod tests {
         fields.sort();
         assert_eq!(
             fields,
-            ["settings.colour", "settings.iterations", "settings.sampler", "settings.seed"]
+            [
+                "settings.colour",
+                "settings.iterations",
+                "settings.sampler",
+                "settings.seed"
+            ]
         );
     }
 
@@ -558,7 +602,12 @@ mod tests {
                 max_attempts: 4
             }
         );
-        let s = parse_settings(&json!({"iterations": 7, "sampler": "random", "seed": 9}), 1000, 4).unwrap();
+        let s = parse_settings(
+            &json!({"iterations": 7, "sampler": "random", "seed": 9}),
+            1000,
+            4,
+        )
+        .unwrap();
         assert_eq!((s.iterations, s.sampler.as_str(), s.seed), (7, "random", 9));
         assert!(parse_settings(&json!({"iterations": 1001}), 1000, 4).is_err());
     }

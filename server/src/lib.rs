@@ -39,7 +39,9 @@ async fn run(
     queue::sweep(&ctx).await?;
     let sweeper = tokio::spawn(queue::run_sweeper(ctx.clone()));
     let app = http::router(ctx);
-    let served = axum::serve(listener, app).with_graceful_shutdown(shutdown).await;
+    let served = axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown)
+        .await;
     sweeper.abort();
     served?;
     Ok(())
@@ -47,7 +49,10 @@ async fn run(
 
 /// Serves until `shutdown` resolves. Prints `listening on http://ADDR` on
 /// stdout once the port is bound, so harnesses can read the address.
-pub async fn serve(config: ServerConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> anyhow::Result<()> {
+pub async fn serve(
+    config: ServerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
     let (listener, ctx) = start(config).await?;
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
@@ -58,7 +63,9 @@ pub async fn serve(config: ServerConfig, shutdown: impl Future<Output = ()> + Se
 /// Starts the server in the background (bind port 0 for a free port) and
 /// returns the bound address once it accepts connections. Aborting the
 /// handle stops it.
-pub async fn spawn(config: ServerConfig) -> anyhow::Result<(SocketAddr, JoinHandle<anyhow::Result<()>>)> {
+pub async fn spawn(
+    config: ServerConfig,
+) -> anyhow::Result<(SocketAddr, JoinHandle<anyhow::Result<()>>)> {
     let (listener, ctx) = start(config).await?;
     let addr = listener.local_addr()?;
     let handle = tokio::spawn(run(listener, ctx, std::future::pending()));

@@ -51,17 +51,26 @@ impl Histogram {
             }
         }
         self.count.fetch_add(1, Ordering::Relaxed);
-        self.sum_us.fetch_add((seconds * 1e6).max(0.0) as u64, Ordering::Relaxed);
+        self.sum_us
+            .fetch_add((seconds * 1e6).max(0.0) as u64, Ordering::Relaxed);
     }
 
     fn write(&self, out: &mut String, name: &str, help: &str) {
         let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} histogram");
         for (bound, bucket) in LATENCY_BUCKETS.iter().zip(&self.buckets) {
-            let _ = writeln!(out, "{name}_bucket{{le=\"{bound}\"}} {}", bucket.load(Ordering::Relaxed));
+            let _ = writeln!(
+                out,
+                "{name}_bucket{{le=\"{bound}\"}} {}",
+                bucket.load(Ordering::Relaxed)
+            );
         }
         let count = self.count.load(Ordering::Relaxed);
         let _ = writeln!(out, "{name}_bucket{{le=\"+Inf\"}} {count}");
-        let _ = writeln!(out, "{name}_sum {}", self.sum_us.load(Ordering::Relaxed) as f64 / 1e6);
+        let _ = writeln!(
+            out,
+            "{name}_sum {}",
+            self.sum_us.load(Ordering::Relaxed) as f64 / 1e6
+        );
         let _ = writeln!(out, "{name}_count {count}");
     }
 }
@@ -92,13 +101,39 @@ impl Metrics {
             let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} gauge\n{name} {v}");
         };
         let counter = |out: &mut String, name: &str, help: &str, v: u64| {
-            let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}");
+            let _ = writeln!(
+                out,
+                "# HELP {name} {help}\n# TYPE {name} counter\n{name} {v}"
+            );
         };
-        gauge(&mut out, "ignition_queue_depth", "Tasks waiting to be claimed.", g.queued.to_string());
-        gauge(&mut out, "ignition_leases_out", "Tasks leased to workers now.", g.leased.to_string());
-        gauge(&mut out, "ignition_connected_workers", "Workers heard from within the worker timeout.", g.connected_workers.to_string());
-        gauge(&mut out, "ignition_connected_threads", "Threads of the connected workers.", g.connected_threads.to_string());
-        let _ = writeln!(out, "# HELP ignition_jobs Jobs by status.\n# TYPE ignition_jobs gauge");
+        gauge(
+            &mut out,
+            "ignition_queue_depth",
+            "Tasks waiting to be claimed.",
+            g.queued.to_string(),
+        );
+        gauge(
+            &mut out,
+            "ignition_leases_out",
+            "Tasks leased to workers now.",
+            g.leased.to_string(),
+        );
+        gauge(
+            &mut out,
+            "ignition_connected_workers",
+            "Workers heard from within the worker timeout.",
+            g.connected_workers.to_string(),
+        );
+        gauge(
+            &mut out,
+            "ignition_connected_threads",
+            "Threads of the connected workers.",
+            g.connected_threads.to_string(),
+        );
+        let _ = writeln!(
+            out,
+            "# HELP ignition_jobs Jobs by status.\n# TYPE ignition_jobs gauge"
+        );
         for (status, n) in &g.jobs_by_status {
             let _ = writeln!(out, "ignition_jobs{{status=\"{status}\"}} {n}");
         }
@@ -109,10 +144,30 @@ impl Metrics {
         for (outcome, n) in &g.outcomes {
             let _ = writeln!(out, "ignition_task_results{{outcome=\"{outcome}\"}} {n}");
         }
-        counter(&mut out, "ignition_tasks_claimed_total", "Leases handed out by this process.", self.claimed_tasks.get());
-        counter(&mut out, "ignition_results_applied_total", "Results applied by this process.", self.results_applied.get());
-        counter(&mut out, "ignition_rescued_leases_total", "Expired leases taken back by this process.", self.rescued_leases.get());
-        counter(&mut out, "ignition_dead_tasks_total", "Tasks declared dead by this process.", self.dead_tasks.get());
+        counter(
+            &mut out,
+            "ignition_tasks_claimed_total",
+            "Leases handed out by this process.",
+            self.claimed_tasks.get(),
+        );
+        counter(
+            &mut out,
+            "ignition_results_applied_total",
+            "Results applied by this process.",
+            self.results_applied.get(),
+        );
+        counter(
+            &mut out,
+            "ignition_rescued_leases_total",
+            "Expired leases taken back by this process.",
+            self.rescued_leases.get(),
+        );
+        counter(
+            &mut out,
+            "ignition_dead_tasks_total",
+            "Tasks declared dead by this process.",
+            self.dead_tasks.get(),
+        );
         self.task_latency.write(
             &mut out,
             "ignition_task_latency_seconds",

@@ -41,7 +41,9 @@ pub fn document() -> Value {
         if route.auth {
             operation["security"] = json!([{ "workerToken": [] }]);
         }
-        let entry = paths.entry(route.path.to_string()).or_insert_with(|| json!({}));
+        let entry = paths
+            .entry(route.path.to_string())
+            .or_insert_with(|| json!({}));
         entry[route.method] = operation;
     }
     json!({
@@ -70,7 +72,8 @@ fn operation_id(method: &str, path: &str) -> String {
 }
 
 fn schemas() -> Value {
-    let point = json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 });
+    let point =
+        json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 });
     json!({
         "CreateJob": {
             "type": "object", "additionalProperties": false, "required": ["scenario"],
@@ -197,7 +200,10 @@ mod tests {
         let schemas = doc["components"]["schemas"].as_object().unwrap();
         for piece in text.split("#/components/schemas/").skip(1) {
             let name: String = piece.chars().take_while(|c| c.is_alphanumeric()).collect();
-            assert!(schemas.contains_key(&name), "schema {name} referenced but not defined");
+            assert!(
+                schemas.contains_key(&name),
+                "schema {name} referenced but not defined"
+            );
         }
     }
 }

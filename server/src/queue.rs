@@ -67,7 +67,8 @@ macro_rules! write_tx {
             let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await?;
             let value = {
                 let $tx: &mut sqlx::SqliteConnection = &mut tx;
-                let $runtimes: &mut std::collections::HashMap<String, $crate::runtime::JobRuntime> = runtimes;
+                let $runtimes: &mut std::collections::HashMap<String, $crate::runtime::JobRuntime> =
+                    runtimes;
                 $body
             };
             tx.commit().await?;
@@ -107,7 +108,12 @@ async fn finish_if_complete(tx: &mut SqliteConnection, job_id: &str, now: i64) -
     Ok(())
 }
 
-pub(crate) async fn fail_job(tx: &mut SqliteConnection, job_id: &str, message: &str, now: i64) -> ApiResult<()> {
+pub(crate) async fn fail_job(
+    tx: &mut SqliteConnection,
+    job_id: &str,
+    message: &str,
+    now: i64,
+) -> ApiResult<()> {
     sqlx::query(
         "UPDATE jobs SET status = 'failed', message = ?1, finished_at = ?2, updated_at = ?2
          WHERE id = ?3 AND status IN ('queued', 'running')",
@@ -152,12 +158,14 @@ async fn requeue_expired(ctx: &ApiContext, tx: &mut SqliteConnection, now: i64) 
                 .await?;
         } else if attempts >= max_attempts {
             let message = format!("lease expired on each of {attempts} attempts");
-            sqlx::query("UPDATE tasks SET state = 'dead', message = ?, finished_at = ? WHERE id = ?")
-                .bind(&message)
-                .bind(now)
-                .bind(task_id)
-                .execute(&mut *tx)
-                .await?;
+            sqlx::query(
+                "UPDATE tasks SET state = 'dead', message = ?, finished_at = ? WHERE id = ?",
+            )
+            .bind(&message)
+            .bind(now)
+            .bind(task_id)
+            .execute(&mut *tx)
+            .await?;
             sqlx::query(
                 "UPDATE jobs SET dead = dead + 1, tasks_finished = tasks_finished + 1, updated_at = ?
                  WHERE id = ?",
@@ -198,53 +206,74 @@ async fn top_up(
     runtimes: &mut HashMap<String, JobRuntime>,
     now: i64,
 ) -> ApiResult<u64> {
-    let desired = desired_outstanding(ctx);
-    let jobs = sqlx::query(
-        "SELECT j.id, j.iterations, j.tasks_created,
-                (SELECT COUNT(*) FROM tasks t WHERE t.job_id = j.id AND t.state IN ('queued', 'leased'))
-         FROM jobs j
-         WHERE j.status IN ('queued', 'running') AND j.accepted > 0 AND j.tasks_created < j.iterations",
+    let jobs: Vec<(String, i64, i64, i64)> = sqlx::query_as(
+        "SELECT id, iterations, tasks_created, tasks_finished FROM jobs
+         WHERE status IN ('queued', 'running') AND accepted > 0 AND tasks_created < iterations",
     )
     .fetch_all(&mut *tx)
     .await?;
     let mut created = 0;
-    for row in jobs {
-        let job_id: String = row.get(0);
-        let iterations: i64 = row.get(1);
-        let tasks_created: i64 = row.get(2);
-        let outstanding: i64 = row.get(3);
-        let n = (desired - outstanding).min(iterations - tasks_created);
-        if n <= 0 {
-            continue;
-        }
-        let rt = runtime(tx, runtimes, &job_id).await?;
-        let made: Vec<_> = (0..n).map_while(|_| rt.next_task()).collect();
-        let n = made.len() as i64;
-        if n == 0 {
-            continue;
-        }
-        for (i, (spec, warm_point)) in made.into_iter().enumerate() {
-            sqlx::query(
-                "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at)
-                 VALUES (?, ?, ?, ?, 'queued', ?)",
-            )
-            .bind(&job_id)
-            .bind(tasks_created + i as i64)
-            .bind(serde_json::to_string(&spec)?)
-            .bind(warm_point.map(|p| p as i64))
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        }
-        sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
-        .bind(n)
-        .bind(now)
-        .bind(&job_id)
-        .execute(&mut *tx)
+    for (job_id, iterations, tasks_created, tasks_finished) in jobs {
+        created += top_up_job(
+            ctx,
+            tx,
+            runtimes,
+            &job_id,
+            iterations,
+            tasks_created,
+            tasks_finished,
+            now,
+        )
         .await?;
-        created += n as u64;
     }
     Ok(created)
+}
+
+/// Tops up one active job from its counters: every task of an active job
+/// that is not finished is queued or leased, so created - finished is what
+/// is outstanding.
+#[allow(clippy::too_many_arguments)]
+async fn top_up_job(
+    ctx: &ApiContext,
+    tx: &mut SqliteConnection,
+    runtimes: &mut HashMap<String, JobRuntime>,
+    job_id: &str,
+    iterations: i64,
+    tasks_created: i64,
+    tasks_finished: i64,
+    now: i64,
+) -> ApiResult<u64> {
+    let outstanding = tasks_created - tasks_finished;
+    let n = (desired_outstanding(ctx) - outstanding).min(iterations - tasks_created);
+    if n <= 0 {
+        return Ok(0);
+    }
+    let rt = runtime(tx, runtimes, job_id).await?;
+    let made: Vec<_> = (0..n).map_while(|_| rt.next_task()).collect();
+    if made.is_empty() {
+        return Ok(0);
+    }
+    let n = made.len() as i64;
+    for (i, (spec, warm_point)) in made.into_iter().enumerate() {
+        sqlx::query(
+            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at)
+             VALUES (?, ?, ?, ?, 'queued', ?)",
+        )
+        .bind(job_id)
+        .bind(tasks_created + i as i64)
+        .bind(serde_json::to_string(&spec)?)
+        .bind(warm_point.map(|p| p as i64))
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
+    }
+    sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
+        .bind(n)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+    Ok(n as u64)
 }
 
 /// One pass of the sweeper: expired leases back to the queue, queues topped up.
@@ -297,21 +326,38 @@ pub async fn claim(
     }
 }
 
-async fn claim_once(ctx: &ApiContext, worker_id: &str, capacity: u32) -> ApiResult<Vec<ClaimedTask>> {
+/// Queued tasks of active jobs, oldest first.
+async fn queued(tx: &mut SqliteConnection, limit: u32) -> ApiResult<Vec<sqlx::sqlite::SqliteRow>> {
+    Ok(sqlx::query(
+        "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash, j.status, p.trajectory
+         FROM tasks t JOIN jobs j ON j.id = t.job_id
+         LEFT JOIN points p ON p.job_id = t.job_id AND p.pid = t.warm_point
+         WHERE t.state = 'queued' AND j.status IN ('queued', 'running')
+         ORDER BY t.id LIMIT ?",
+    )
+    .bind(limit as i64)
+    .fetch_all(&mut *tx)
+    .await?)
+}
+
+async fn claim_once(
+    ctx: &ApiContext,
+    worker_id: &str,
+    capacity: u32,
+) -> ApiResult<Vec<ClaimedTask>> {
     let now = now_ms();
     let lease_ms = ctx.config.lease_seconds as i64 * 1000;
+    let check_leases = ctx.store.due_for_lease_check(now);
     let claimed = write_tx!(ctx, |tx, runtimes| {
-        requeue_expired(ctx, tx, now).await?;
-        top_up(ctx, tx, runtimes, now).await?;
-        let rows = sqlx::query(
-            "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash
-             FROM tasks t JOIN jobs j ON j.id = t.job_id
-             WHERE t.state = 'queued' AND j.status IN ('queued', 'running')
-             ORDER BY t.id LIMIT ?",
-        )
-        .bind(capacity as i64)
-        .fetch_all(&mut *tx)
-        .await?;
+        if check_leases {
+            requeue_expired(ctx, tx, now).await?;
+        }
+        let mut rows = queued(tx, capacity).await?;
+        // Results top the queues up; a claim does too when it finds them
+        // short (a new worker, or the first expansion of a job).
+        if rows.len() < capacity as usize && top_up(ctx, tx, runtimes, now).await? > 0 {
+            rows = queued(tx, capacity).await?;
+        }
         let mut claimed = Vec::with_capacity(rows.len());
         for row in rows {
             let task_id: i64 = row.get(0);
@@ -320,6 +366,7 @@ async fn claim_once(ctx: &ApiContext, worker_id: &str, capacity: u32) -> ApiResu
             let warm_point: Option<i64> = row.get(3);
             let attempts: i64 = row.get(4);
             let scenario_hash: String = row.get(5);
+            let job_status: String = row.get(6);
             let token = uuid::Uuid::new_v4().to_string();
             let lease_deadline = now + lease_ms;
             sqlx::query(
@@ -334,24 +381,25 @@ async fn claim_once(ctx: &ApiContext, worker_id: &str, capacity: u32) -> ApiResu
             .bind(task_id)
             .execute(&mut *tx)
             .await?;
-            sqlx::query(
-                "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?1), updated_at = ?1
-                 WHERE id = ?2 AND status = 'queued'",
-            )
-            .bind(now)
-            .bind(&job_id)
-            .execute(&mut *tx)
-            .await?;
-            let warm_start = match warm_point {
-                Some(pid) => {
-                    let text: String = sqlx::query_scalar("SELECT trajectory FROM points WHERE job_id = ? AND pid = ?")
-                        .bind(&job_id)
-                        .bind(pid)
-                        .fetch_one(&mut *tx)
-                        .await?;
-                    Some(serde_json::from_str::<Trajectory>(&text)?)
+            if job_status == "queued" {
+                sqlx::query(
+                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?1), updated_at = ?1
+                     WHERE id = ?2 AND status = 'queued'",
+                )
+                .bind(now)
+                .bind(&job_id)
+                .execute(&mut *tx)
+                .await?;
+            }
+            let warm_text: Option<String> = row.get(7);
+            let warm_start = match (warm_point, warm_text) {
+                (Some(_), Some(text)) => Some(serde_json::from_str::<Trajectory>(&text)?),
+                (Some(pid), None) => {
+                    return Err(ApiError::Internal(anyhow::anyhow!(
+                        "task {task_id} warm-starts from missing point {pid}"
+                    )))
                 }
-                None => None,
+                (None, _) => None,
             };
             claimed.push(ClaimedTask {
                 task_id,
@@ -418,17 +466,27 @@ impl Lease {
     /// Why `token` does not hold this lease now, if it does not.
     fn refusal(&self, token: &str, now: i64) -> Option<ApiError> {
         if self.token.as_deref() != Some(token) {
-            return Some(conflict("stale_attempt", "the attempt token is not the task's current one"));
+            return Some(conflict(
+                "stale_attempt",
+                "the attempt token is not the task's current one",
+            ));
         }
         if !self.job_active() {
-            return Some(conflict("job_finished", format!("the job is {}", self.job_status)));
+            return Some(conflict(
+                "job_finished",
+                format!("the job is {}", self.job_status),
+            ));
         }
         match self.state.as_str() {
-            "leased" if self.deadline.is_some_and(|d| d < now) => {
-                Some(conflict("lease_expired", "the lease expired before this request"))
-            }
+            "leased" if self.deadline.is_some_and(|d| d < now) => Some(conflict(
+                "lease_expired",
+                "the lease expired before this request",
+            )),
             "leased" => None,
-            "queued" => Some(conflict("lease_expired", "the lease expired and the task was requeued")),
+            "queued" => Some(conflict(
+                "lease_expired",
+                "the lease expired and the task was requeued",
+            )),
             other => Some(conflict("task_finished", format!("the task is {other}"))),
         }
     }
@@ -442,7 +500,9 @@ pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult
         if let Some(worker) = &lease.worker_id {
             ctx.store.worker_seen(worker, None);
         }
-        if lease.token.as_deref() == Some(token) && (!lease.job_active() || lease.state == "cancelled") {
+        if lease.token.as_deref() == Some(token)
+            && (!lease.job_active() || lease.state == "cancelled")
+        {
             HeartbeatAck {
                 cancelled: true,
                 lease_deadline: None,
@@ -491,11 +551,19 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
     let finite3 = |p: &[f64; 3]| p.iter().all(|v| v.is_finite());
     if let Some(p) = &result.ignition_point {
         if !finite3(p) {
-            errors.push(FieldError::new("result.ignition_point", format!("{p:?}"), "must be finite"));
+            errors.push(FieldError::new(
+                "result.ignition_point",
+                format!("{p:?}"),
+                "must be finite",
+            ));
         }
     }
     if !(result.stats.wall_s.is_finite() && result.stats.wall_s >= 0.0) {
-        errors.push(FieldError::new("result.stats.wall_s", result.stats.wall_s, "must be finite and >= 0"));
+        errors.push(FieldError::new(
+            "result.stats.wall_s",
+            result.stats.wall_s,
+            "must be finite and >= 0",
+        ));
     }
     if let Some(v) = result.support_value {
         if !v.is_finite() {
@@ -504,12 +572,24 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
     }
     if result.outcome == Outcome::Accepted {
         match (&result.ignition_point, &result.trajectory) {
-            (None, _) => errors.push(FieldError::new("result.ignition_point", "null", "an accepted result needs its point")),
-            (_, None) => errors.push(FieldError::new("result.trajectory", "null", "an accepted result needs its certificate")),
+            (None, _) => errors.push(FieldError::new(
+                "result.ignition_point",
+                "null",
+                "an accepted result needs its point",
+            )),
+            (_, None) => errors.push(FieldError::new(
+                "result.trajectory",
+                "null",
+                "an accepted result needs its certificate",
+            )),
             (Some(p), Some(traj)) => validate_trajectory(p, traj, &mut errors),
         }
         if matches!(spec, TaskSpec::Support { .. }) && result.support_value.is_none() {
-            errors.push(FieldError::new("result.support_value", "null", "an accepted support task reports its value"));
+            errors.push(FieldError::new(
+                "result.support_value",
+                "null",
+                "an accepted support task reports its value",
+            ));
         }
     }
     if errors.is_empty() {
@@ -525,8 +605,16 @@ fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<Fie
         errors.push(FieldError::new("result.trajectory", "", e.to_string()));
         return;
     }
-    if traj.states.first().is_some_and(|row| row.len() != traj.x0.len()) {
-        errors.push(FieldError::new("result.trajectory.states", "", "rows must be as long as x0"));
+    if traj
+        .states
+        .first()
+        .is_some_and(|row| row.len() != traj.x0.len())
+    {
+        errors.push(FieldError::new(
+            "result.trajectory.states",
+            "",
+            "rows must be as long as x0",
+        ));
     }
     if traj.t.len() != traj.nodes {
         errors.push(FieldError::new(
@@ -535,7 +623,11 @@ fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<Fie
             format!("must hold one time per node ({})", traj.nodes),
         ));
     } else if traj.t.iter().any(|v| !v.is_finite()) || traj.t.windows(2).any(|w| w[1] < w[0]) {
-        errors.push(FieldError::new("result.trajectory.t", "", "times must be finite and non-decreasing"));
+        errors.push(FieldError::new(
+            "result.trajectory.t",
+            "",
+            "times must be finite and non-decreasing",
+        ));
     }
     let scale = point.iter().fold(1.0f64, |m, v| m.max(v.abs()));
     let far = point
@@ -554,7 +646,12 @@ fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<Fie
 /// Applies a worker's result once: the task row, and for an accepted point
 /// the points table, the hull and the volume history, all in one
 /// transaction. A repeated or stale result changes nothing.
-pub async fn submit_result(ctx: &ApiContext, task_id: i64, token: &str, result: TaskResult) -> ApiResult<ResultAck> {
+pub async fn submit_result(
+    ctx: &ApiContext,
+    task_id: i64,
+    token: &str,
+    result: TaskResult,
+) -> ApiResult<ResultAck> {
     let now = now_ms();
     let ack = write_tx!(ctx, |tx, runtimes| {
         let lease = lease(tx, task_id).await?;
@@ -570,7 +667,13 @@ pub async fn submit_result(ctx: &ApiContext, task_id: i64, token: &str, result: 
             })
         } else {
             if let Some(refusal) = lease.refusal(token, now) {
-                if matches!(refusal, ApiError::Conflict { reason: "lease_expired", .. }) {
+                if matches!(
+                    refusal,
+                    ApiError::Conflict {
+                        reason: "lease_expired",
+                        ..
+                    }
+                ) {
                     requeue_expired(ctx, tx, now).await?;
                     top_up(ctx, tx, runtimes, now).await?;
                     // The requeue is committed even though the result is refused.
@@ -580,9 +683,7 @@ pub async fn submit_result(ctx: &ApiContext, task_id: i64, token: &str, result: 
             }
             let spec: TaskSpec = serde_json::from_str(&lease.spec)?;
             validate_result(&spec, &result).map_err(ApiError::Invalid)?;
-            let ack = apply_result(ctx, tx, runtimes, task_id, &lease, &spec, &result, now).await?;
-            top_up(ctx, tx, runtimes, now).await?;
-            Ok(ack)
+            Ok(apply_result(ctx, tx, runtimes, task_id, &lease, &spec, &result, now).await?)
         }
     })?;
     let ack = match ack {
@@ -610,7 +711,10 @@ async fn apply_result(
     now: i64,
 ) -> ApiResult<ResultAck> {
     let job_id = lease.job_id.as_str();
-    let message: Option<String> = result.message.as_ref().map(|m| m.chars().take(4000).collect());
+    let message: Option<String> = result
+        .message
+        .as_ref()
+        .map(|m| m.chars().take(4000).collect());
     sqlx::query(
         "UPDATE tasks SET state = 'done', outcome = ?, message = ?, support_value = ?, scp_iterations = ?,
                 wall_s = ?, finished_at = ?
@@ -625,28 +729,52 @@ async fn apply_result(
     .bind(task_id)
     .execute(&mut *tx)
     .await?;
-    sqlx::query("UPDATE jobs SET tasks_finished = tasks_finished + 1, updated_at = ? WHERE id = ?")
-        .bind(now)
-        .bind(job_id)
-        .execute(&mut *tx)
-        .await?;
     if let Some(leased_at) = lease.leased_at {
-        ctx.metrics.task_latency.observe((now - leased_at).max(0) as f64 / 1000.0);
+        ctx.metrics
+            .task_latency
+            .observe((now - leased_at).max(0) as f64 / 1000.0);
     }
     ctx.metrics.results_applied.inc();
-    let mut point_id = None;
     let rt = runtime(tx, runtimes, job_id).await?;
     if let (TaskSpec::Support { direction }, Some(value)) = (spec, result.support_value) {
         rt.record_support(*direction, value);
     }
-    if result.outcome == Outcome::Accepted {
+    let accepted = result.outcome == Outcome::Accepted;
+    let point = if accepted {
         let (Some(p), Some(traj)) = (result.ignition_point, &result.trajectory) else {
             unreachable!("validated: accepted results carry point and trajectory")
         };
         let pid = rt.points.len() as i64;
         rt.add_point(p);
-        let volume = rt.volume();
-        let gap = rt.gap();
+        Some((pid, p, traj))
+    } else {
+        None
+    };
+    let volume = rt.volume();
+    let gap = rt.gap();
+    let initial_failed = lease.seq == 0 && !accepted;
+    // One statement for the job's counters, hull numbers and, when this was
+    // its last task, its completion.
+    let (finished, mut job_status, iterations, tasks_created): (i64, String, i64, i64) = sqlx::query_as(
+        "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?1, volume = ?2, gap = ?3,
+                updated_at = ?4,
+                status = CASE WHEN ?5 = 0 AND status IN ('queued', 'running') AND tasks_finished + 1 >= iterations
+                              THEN 'done' ELSE status END,
+                finished_at = CASE WHEN ?5 = 0 AND status IN ('queued', 'running') AND tasks_finished + 1 >= iterations
+                                   THEN ?4 ELSE finished_at END
+         WHERE id = ?6
+         RETURNING tasks_finished, status, iterations, tasks_created",
+    )
+    .bind(accepted as i64)
+    .bind(volume)
+    .bind(gap)
+    .bind(now)
+    .bind(initial_failed as i64)
+    .bind(job_id)
+    .fetch_one(&mut *tx)
+    .await?;
+    let mut point_id = None;
+    if let Some((pid, p, traj)) = point {
         sqlx::query(
             "INSERT INTO points (job_id, pid, task_id, x, y, z, trajectory, created_at)
              VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
@@ -661,10 +789,6 @@ async fn apply_result(
         .bind(now)
         .execute(&mut *tx)
         .await?;
-        let finished: i64 = sqlx::query_scalar("SELECT tasks_finished FROM jobs WHERE id = ?")
-            .bind(job_id)
-            .fetch_one(&mut *tx)
-            .await?;
         sqlx::query(
             "INSERT INTO volume_history (job_id, pid, tasks_finished, volume, gap, at) VALUES (?, ?, ?, ?, ?, ?)",
         )
@@ -676,31 +800,31 @@ async fn apply_result(
         .bind(now)
         .execute(&mut *tx)
         .await?;
-        sqlx::query("UPDATE jobs SET accepted = accepted + 1, volume = ?, gap = ? WHERE id = ?")
-            .bind(volume)
-            .bind(gap)
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
         point_id = Some(pid);
-    } else {
-        let gap = rt.gap();
-        sqlx::query("UPDATE jobs SET gap = ? WHERE id = ?")
-            .bind(gap)
-            .bind(job_id)
-            .execute(&mut *tx)
-            .await?;
     }
-    if lease.seq == 0 && result.outcome != Outcome::Accepted {
+    if initial_failed {
         let detail = message.as_deref().unwrap_or("no message");
-        fail_job(tx, job_id, &format!("initial solve {}: {detail}", result.outcome.as_str()), now).await?;
-    } else {
-        finish_if_complete(tx, job_id, now).await?;
-    }
-    let job_status: String = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
-        .bind(job_id)
-        .fetch_one(&mut *tx)
+        fail_job(
+            tx,
+            job_id,
+            &format!("initial solve {}: {detail}", result.outcome.as_str()),
+            now,
+        )
         .await?;
+        job_status = "failed".into();
+    } else if job_status == "running" {
+        top_up_job(
+            ctx,
+            tx,
+            runtimes,
+            job_id,
+            iterations,
+            tasks_created,
+            finished,
+            now,
+        )
+        .await?;
+    }
     Ok(ResultAck {
         applied: true,
         reason: None,

@@ -48,8 +48,11 @@ impl JobRuntime {
         let sampler_name: String = job.get(0);
         let seed: i64 = job.get(1);
         let tasks_created: i64 = job.get(2);
-        let kind = parse_sampler(&sampler_name)
-            .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("job {job_id} has unknown sampler {sampler_name}")))?;
+        let kind = parse_sampler(&sampler_name).ok_or_else(|| {
+            ApiError::Internal(anyhow::anyhow!(
+                "job {job_id} has unknown sampler {sampler_name}"
+            ))
+        })?;
         let mut sampler = Sampler::new(kind, reseed(seed as u64, tasks_created as u64));
         let records = sqlx::query(
             "SELECT spec, support_value FROM tasks
@@ -111,9 +114,14 @@ impl JobRuntime {
                 origin_point,
                 origin,
                 direction,
-            }) => Some((TaskSpec::Ray { origin, direction }, Some(self.pid(origin_point)))),
+            }) => Some((
+                TaskSpec::Ray { origin, direction },
+                Some(self.pid(origin_point)),
+            )),
             Ok(Expansion::Support {
-                warm_point, direction, ..
+                warm_point,
+                direction,
+                ..
             }) => Some((TaskSpec::Support { direction }, Some(self.pid(warm_point)))),
             Err(e) => {
                 tracing::warn!(error = %e, "sampler produced no task");
@@ -140,7 +148,11 @@ impl JobRuntime {
 
     /// Pids of the hull's vertices.
     pub fn vertex_pids(&self) -> Vec<u64> {
-        self.hull.vertex_ids().into_iter().map(|i| self.pid(i)).collect()
+        self.hull
+            .vertex_ids()
+            .into_iter()
+            .map(|i| self.pid(i))
+            .collect()
     }
 
     /// Corners of each facet as pids, outward by the right-hand rule.

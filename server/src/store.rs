@@ -6,9 +6,12 @@
 
 use crate::config::ServerConfig;
 use crate::runtime::JobRuntime;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+};
 use sqlx::{ConnectOptions, Connection, SqliteConnection};
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Mutex as SyncMutex;
 use std::time::{Duration, Instant};
 use tokio::sync::{Mutex, MutexGuard, Notify};
@@ -32,11 +35,21 @@ pub struct Store {
     /// Threads of each worker and when it was last heard from.
     workers: SyncMutex<HashMap<String, (u32, Instant)>>,
     worker_timeout: Duration,
+    /// When a claim last looked for expired leases (unix ms).
+    last_lease_check: AtomicI64,
 }
+
+/// Claims look for expired leases at most this often; the sweeper covers
+/// the time between.
+const CLAIM_LEASE_CHECK_MS: i64 = 100;
 
 impl Store {
     pub async fn open(config: &ServerConfig) -> anyhow::Result<Store> {
-        if let Some(dir) = config.database.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Some(dir) = config
+            .database
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+        {
             std::fs::create_dir_all(dir)?;
         }
         let options = SqliteConnectOptions::new()
@@ -62,6 +75,7 @@ impl Store {
             work_available: Notify::new(),
             workers: SyncMutex::new(HashMap::new()),
             worker_timeout: Duration::from_secs(config.worker_timeout_seconds),
+            last_lease_check: AtomicI64::new(0),
         })
     }
 
@@ -90,7 +104,20 @@ impl Store {
         let mut workers = self.workers.lock().unwrap_or_else(|p| p.into_inner());
         let timeout = self.worker_timeout;
         workers.retain(|_, (_, seen)| seen.elapsed() <= timeout);
-        (workers.len(), workers.values().map(|(t, _)| *t as u64).sum())
+        (
+            workers.len(),
+            workers.values().map(|(t, _)| *t as u64).sum(),
+        )
+    }
+
+    /// Whether a claim at `now` should look for expired leases.
+    pub fn due_for_lease_check(&self, now: i64) -> bool {
+        let last = self.last_lease_check.load(Ordering::Relaxed);
+        now - last >= CLAIM_LEASE_CHECK_MS
+            && self
+                .last_lease_check
+                .compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed)
+                .is_ok()
     }
 
     pub async fn ping(&self) -> Result<(), sqlx::Error> {

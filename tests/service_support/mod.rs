@@ -60,14 +60,26 @@ impl ServerProcess {
         let path = dir.join("server.toml");
         std::fs::write(&path, toml::to_string(config).unwrap()).unwrap();
         let mut child = Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "child_server_process", "--ignored", "--nocapture", "--test-threads=1"])
+            .args([
+                "--exact",
+                "child_server_process",
+                "--ignored",
+                "--nocapture",
+                "--test-threads=1",
+            ])
             .env(CHILD_CONFIG_ENV, &path)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
             .expect("server process starts");
-        let url = read_listening_line(&mut child, Duration::from_secs(30));
-        ServerProcess { child, url }
+        match read_listening_line(&mut child, Duration::from_secs(30)) {
+            Some(url) => ServerProcess { child, url },
+            None => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("the server process did not print its address");
+            }
+        }
     }
 
     /// SIGKILL: no shutdown code runs.
@@ -86,7 +98,7 @@ impl Drop for ServerProcess {
 
 /// Reads the child's stdout up to `listening on http://ADDR`; the rest of
 /// its output is drained on a thread so the pipe never fills.
-pub fn read_listening_line(child: &mut Child, timeout: Duration) -> String {
+pub fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<String> {
     let stdout = child.stdout.take().expect("piped stdout");
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -102,7 +114,7 @@ pub fn read_listening_line(child: &mut Child, timeout: Duration) -> String {
             }
         }
     });
-    rx.recv_timeout(timeout).expect("the server prints its address")
+    rx.recv_timeout(timeout).ok()
 }
 
 /// Runs the server when this binary was started as a child server.
@@ -131,16 +143,27 @@ pub struct Client {
 impl Client {
     pub fn new(url: &str) -> Client {
         Client {
-            http: reqwest::Client::builder().timeout(Duration::from_secs(30)).build().unwrap(),
+            http: reqwest::Client::builder()
+                .timeout(Duration::from_secs(30))
+                .build()
+                .unwrap(),
             url: url.to_string(),
         }
     }
 
     pub async fn get(&self, path: &str) -> (StatusCode, Value) {
-        let r = self.http.get(format!("{}{path}", self.url)).send().await.unwrap();
+        let r = self
+            .http
+            .get(format!("{}{path}", self.url))
+            .send()
+            .await
+            .unwrap();
         let status = r.status();
         let text = r.text().await.unwrap();
-        (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
+        (
+            status,
+            serde_json::from_str(&text).unwrap_or(Value::String(text)),
+        )
     }
 
     pub async fn get_text(&self, path: &str, accept: Option<&str>) -> (StatusCode, String, String) {
@@ -162,7 +185,12 @@ impl Client {
         self.post_raw(path, body.to_string(), token).await
     }
 
-    pub async fn post_raw(&self, path: &str, body: String, token: Option<&str>) -> (StatusCode, Value) {
+    pub async fn post_raw(
+        &self,
+        path: &str,
+        body: String,
+        token: Option<&str>,
+    ) -> (StatusCode, Value) {
         let mut req = self
             .http
             .post(format!("{}{path}", self.url))
@@ -174,16 +202,28 @@ impl Client {
         let r = req.send().await.unwrap();
         let status = r.status();
         let text = r.text().await.unwrap();
-        (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
+        (
+            status,
+            serde_json::from_str(&text).unwrap_or(Value::String(text)),
+        )
     }
 
     pub async fn delete(&self, path: &str) -> StatusCode {
-        self.http.delete(format!("{}{path}", self.url)).send().await.unwrap().status()
+        self.http
+            .delete(format!("{}{path}", self.url))
+            .send()
+            .await
+            .unwrap()
+            .status()
     }
 
     pub async fn submit(&self, settings: Value) -> String {
         let (status, body) = self
-            .post("/v1/jobs", &json!({ "scenario": { "bundled": "lander-3dof" }, "settings": settings }), None)
+            .post(
+                "/v1/jobs",
+                &json!({ "scenario": { "bundled": "lander-3dof" }, "settings": settings }),
+                None,
+            )
             .await;
         assert_eq!(status, StatusCode::CREATED, "{body}");
         body["id"].as_str().unwrap().to_string()
@@ -206,10 +246,16 @@ impl Client {
     }
 
     pub async fn result(&self, task: &Value, result: &TaskResult) -> (StatusCode, Value) {
-        self.result_with_token(task, task["attempt_token"].as_str().unwrap(), result).await
+        self.result_with_token(task, task["attempt_token"].as_str().unwrap(), result)
+            .await
     }
 
-    pub async fn result_with_token(&self, task: &Value, token: &str, result: &TaskResult) -> (StatusCode, Value) {
+    pub async fn result_with_token(
+        &self,
+        task: &Value,
+        token: &str,
+        result: &TaskResult,
+    ) -> (StatusCode, Value) {
         let id = task["task_id"].as_i64().unwrap();
         self.post(
             &format!("/v1/tasks/{id}/result"),
@@ -236,14 +282,22 @@ impl Client {
     }
 
     /// Polls the job until `done(job)` holds, failing after `timeout`.
-    pub async fn wait_job(&self, id: &str, timeout: Duration, done: impl Fn(&Value) -> bool) -> Value {
+    pub async fn wait_job(
+        &self,
+        id: &str,
+        timeout: Duration,
+        done: impl Fn(&Value) -> bool,
+    ) -> Value {
         let start = Instant::now();
         loop {
             let job = self.job(id).await;
             if done(&job) {
                 return job;
             }
-            assert!(start.elapsed() < timeout, "job did not get there in {timeout:?}: {job:#}");
+            assert!(
+                start.elapsed() < timeout,
+                "job did not get there in {timeout:?}: {job:#}"
+            );
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }
@@ -257,7 +311,15 @@ pub fn trajectory(p: [f64; 3]) -> Trajectory {
     let states: Vec<Vec<f64>> = (0..nodes)
         .map(|k| {
             let s = k as f64 / (nodes - 1) as f64;
-            vec![2000.0 - 100.0 * s, p[0] * s, p[1] * s, p[2] * s, 1.0, 2.0, 3.0]
+            vec![
+                2000.0 - 100.0 * s,
+                p[0] * s,
+                p[1] * s,
+                p[2] * s,
+                1.0,
+                2.0,
+                3.0,
+            ]
         })
         .collect();
     Trajectory {

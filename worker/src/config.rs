@@ -140,7 +140,11 @@ impl WorkerConfig {
     /// Delay before retry number `failures` (1-based), doubling and capped.
     pub fn backoff(&self, failures: u32) -> Duration {
         let factor = 1u64 << failures.saturating_sub(1).min(20);
-        Duration::from_millis(self.backoff_initial_ms.saturating_mul(factor).min(self.backoff_max_ms))
+        Duration::from_millis(
+            self.backoff_initial_ms
+                .saturating_mul(factor)
+                .min(self.backoff_max_ms),
+        )
     }
 
     pub fn server_url(&self, path: &str) -> String {
@@ -174,10 +178,12 @@ where
             path: path.to_path_buf(),
             source,
         })?;
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
         for (key, value) in table {
             let Some(default) = defaults.get(&key) else {
                 return Err(ConfigError::UnknownKey { origin, key });
@@ -194,15 +200,27 @@ where
         }
     }
     let mut env_pairs: Vec<(String, String)> = env
-        .filter_map(|(k, v)| k.strip_prefix(env_prefix).map(|key| (key.to_ascii_lowercase(), v)))
+        .filter_map(|(k, v)| {
+            k.strip_prefix(env_prefix)
+                .map(|key| (key.to_ascii_lowercase(), v))
+        })
         .collect();
     env_pairs.sort();
     for (key, value) in env_pairs {
-        let origin = format!("environment variable {env_prefix}{}", key.to_ascii_uppercase());
+        let origin = format!(
+            "environment variable {env_prefix}{}",
+            key.to_ascii_uppercase()
+        );
         set_typed(&defaults, &mut merged, &origin, &key, &value)?;
     }
     for (key, value) in overrides {
-        set_typed(&defaults, &mut merged, "command line", &key.replace('-', "_"), value)?;
+        set_typed(
+            &defaults,
+            &mut merged,
+            "command line",
+            &key.replace('-', "_"),
+            value,
+        )?;
     }
     toml::Value::Table(merged)
         .try_into()
@@ -230,18 +248,25 @@ fn set_typed(
     };
     let typed = match default {
         toml::Value::String(_) => toml::Value::String(value.into()),
+        // Every integer setting is a count or a duration: never negative.
         toml::Value::Integer(_) => toml::Value::Integer(
             value
                 .trim()
-                .parse()
-                .map_err(|e: std::num::ParseIntError| invalid(format!("expected an integer: {e}")))?,
+                .parse::<u64>()
+                .map(|v| v.min(i64::MAX as u64) as i64)
+                .map_err(|e| invalid(format!("expected a non-negative integer: {e}")))?,
         ),
         toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
             "true" | "1" | "yes" => true,
             "false" | "0" | "no" => false,
             _ => return Err(invalid("expected true or false".into())),
         }),
-        other => return Err(invalid(format!("a {} cannot be set from text", other.type_str()))),
+        other => {
+            return Err(invalid(format!(
+                "a {} cannot be set from text",
+                other.type_str()
+            )))
+        }
     };
     merged.insert(key.into(), typed);
     Ok(())
@@ -253,20 +278,38 @@ mod tests {
 
     #[test]
     fn layers_apply_in_order_and_typos_fail() {
-        let dir = std::env::temp_dir().join(format!("ignition-worker-config-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("ignition-worker-config-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("worker.toml");
         std::fs::write(&path, "threads = 3\ntoken = \"file\"\n").unwrap();
         let env = vec![("IGNITION_WORKER__THREADS".to_string(), "5".to_string())];
         let overrides = vec![("token".to_string(), "flag".to_string())];
-        let c: WorkerConfig = load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
+        let c: WorkerConfig =
+            load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
         assert_eq!((c.threads, c.token.as_str()), (5, "flag"));
-        let e = load_layered::<WorkerConfig>(None, ENV_PREFIX, std::iter::empty(), &[("thread".into(), "2".into())])
-            .unwrap_err();
-        assert!(matches!(e, ConfigError::UnknownKey { ref key, .. } if key == "thread"), "{e}");
-        let e = load_layered::<WorkerConfig>(None, ENV_PREFIX, std::iter::empty(), &[("threads".into(), "x".into())])
-            .unwrap_err();
-        assert!(matches!(e, ConfigError::Invalid { ref key, .. } if key == "threads"), "{e}");
+        let e = load_layered::<WorkerConfig>(
+            None,
+            ENV_PREFIX,
+            std::iter::empty(),
+            &[("thread".into(), "2".into())],
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, ConfigError::UnknownKey { ref key, .. } if key == "thread"),
+            "{e}"
+        );
+        let e = load_layered::<WorkerConfig>(
+            None,
+            ENV_PREFIX,
+            std::iter::empty(),
+            &[("threads".into(), "x".into())],
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, ConfigError::Invalid { ref key, .. } if key == "threads"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -284,7 +327,8 @@ mod tests {
     #[test]
     fn shipped_config_file_loads() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/worker.toml");
-        let c: WorkerConfig = load_layered(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap();
+        let c: WorkerConfig =
+            load_layered(Some(&path), ENV_PREFIX, std::iter::empty(), &[]).unwrap();
         c.validate().unwrap();
     }
 }

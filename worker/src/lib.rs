@@ -25,7 +25,8 @@ use tokio::sync::watch;
 /// Runs one task. Implementations poll `cancel` and return early (any
 /// outcome) once it is set: the job was cancelled or the worker is stopping.
 pub trait Executor: Send + Sync {
-    fn execute(&self, scenario: &Scenario, task: &ExpansionTask, cancel: &AtomicBool) -> TaskResult;
+    fn execute(&self, scenario: &Scenario, task: &ExpansionTask, cancel: &AtomicBool)
+        -> TaskResult;
 }
 
 /// A task as the server leases it.
@@ -107,7 +108,9 @@ pub async fn run(
     let threads = config.effective_threads();
     let worker_id = config.effective_worker_id();
     let client = reqwest::Client::builder()
-        .timeout(Duration::from_millis(config.request_timeout_ms + config.claim_wait_ms))
+        .timeout(Duration::from_millis(
+            config.request_timeout_ms + config.claim_wait_ms,
+        ))
         .connect_timeout(Duration::from_millis(config.request_timeout_ms.min(10_000)))
         .tcp_nodelay(true)
         .build()?;
@@ -138,11 +141,17 @@ pub async fn run(
     tracing::info!("shutting down: no new claims, finishing running tasks");
     let _ = stop_tx.send(true);
     let grace = Duration::from_secs(shared.config.shutdown_grace_seconds);
-    let drained = tokio::time::timeout(grace, async { while slots.join_next().await.is_some() {} }).await;
+    let drained =
+        tokio::time::timeout(grace, async { while slots.join_next().await.is_some() {} }).await;
     if drained.is_err() {
         tracing::warn!("grace period over: cancelling running tasks and releasing their leases");
         shared.abandon.store(true, Ordering::SeqCst);
-        for cancel in shared.running.lock().unwrap_or_else(|p| p.into_inner()).values() {
+        for cancel in shared
+            .running
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .values()
+        {
             cancel.store(true, Ordering::SeqCst);
         }
         while slots.join_next().await.is_some() {}
@@ -240,7 +249,8 @@ async fn run_task(shared: &Arc<Shared>, leased: LeasedTask) {
     let task = leased.task.clone();
     let flag = cancel.clone();
     let started = std::time::Instant::now();
-    let outcome = tokio::task::spawn_blocking(move || executor.execute(&scenario, &task, &flag)).await;
+    let outcome =
+        tokio::task::spawn_blocking(move || executor.execute(&scenario, &task, &flag)).await;
     let _ = done_tx.send(true);
     let _ = heartbeats.await;
     shared
@@ -256,14 +266,22 @@ async fn run_task(shared: &Arc<Shared>, leased: LeasedTask) {
         }
     };
     if server_stop.load(Ordering::SeqCst) {
-        tracing::info!(task = leased.task_id, "task stopped by the server; result dropped");
+        tracing::info!(
+            task = leased.task_id,
+            "task stopped by the server; result dropped"
+        );
         return;
     }
     if shared.abandon.load(Ordering::SeqCst) {
         release(shared, &leased).await;
         return;
     }
-    tracing::debug!(task = leased.task_id, outcome = result.outcome.as_str(), secs = started.elapsed().as_secs_f64(), "task finished");
+    tracing::debug!(
+        task = leased.task_id,
+        outcome = result.outcome.as_str(),
+        secs = started.elapsed().as_secs_f64(),
+        "task finished"
+    );
     post_result(shared, &leased, result).await;
 }
 
@@ -297,7 +315,9 @@ async fn heartbeat_loop(
                 cancel.store(true, Ordering::SeqCst);
                 return;
             }
-            Err(Failure::Transient(e)) => tracing::warn!(task_id, error = %e, "heartbeat failed; will retry"),
+            Err(Failure::Transient(e)) => {
+                tracing::warn!(task_id, error = %e, "heartbeat failed; will retry")
+            }
         }
     }
 }
@@ -349,7 +369,12 @@ async fn release(shared: &Shared, leased: &LeasedTask) {
 /// The scenario of `hash`, from the cache or the server (retried until it
 /// answers; None if it does not know the hash or shutdown begins).
 async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
-    if let Some(s) = shared.scenarios.lock().unwrap_or_else(|p| p.into_inner()).get(hash) {
+    if let Some(s) = shared
+        .scenarios
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .get(hash)
+    {
         return Some(s.clone());
     }
     let url = shared.config.server_url(&format!("/v1/scenarios/{hash}"));

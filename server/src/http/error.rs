@@ -39,7 +39,10 @@ pub enum ApiError {
     #[error("{0} not found")]
     NotFound(String),
     #[error("{reason}")]
-    Conflict { reason: &'static str, message: String },
+    Conflict {
+        reason: &'static str,
+        message: String,
+    },
     #[error("database unavailable")]
     Unavailable,
     #[error("internal error")]
@@ -55,7 +58,11 @@ fn summarize(fields: &[FieldError]) -> String {
 }
 
 impl ApiError {
-    pub fn invalid(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
+    pub fn invalid(
+        field: impl Into<String>,
+        value: impl ToString,
+        reason: impl Into<String>,
+    ) -> Self {
         ApiError::Invalid(vec![FieldError::new(field, value, reason)])
     }
 
@@ -122,9 +129,10 @@ impl IntoResponse for ApiError {
         }
         let mut response = (status, Json(body)).into_response();
         if status == StatusCode::UNAUTHORIZED {
-            response
-                .headers_mut()
-                .insert("www-authenticate", axum::http::HeaderValue::from_static("Bearer"));
+            response.headers_mut().insert(
+                "www-authenticate",
+                axum::http::HeaderValue::from_static("Bearer"),
+            );
         }
         response
     }

@@ -11,7 +11,10 @@ use axum::Json;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
-pub async fn create(State(ctx): State<ApiContext>, ApiJson(body): ApiJson<CreateJob>) -> ApiResult<Response> {
+pub async fn create(
+    State(ctx): State<ApiContext>,
+    ApiJson(body): ApiJson<CreateJob>,
+) -> ApiResult<Response> {
     let id = jobs::create(&ctx, body).await?;
     let location = format!("/v1/jobs/{id}");
     Ok((
@@ -33,24 +36,39 @@ pub struct ListQuery {
 
 const STATUSES: [&str; 5] = ["queued", "running", "done", "failed", "cancelled"];
 
-pub async fn list(State(ctx): State<ApiContext>, ApiQuery(q): ApiQuery<ListQuery>) -> ApiResult<Json<Value>> {
+pub async fn list(
+    State(ctx): State<ApiContext>,
+    ApiQuery(q): ApiQuery<ListQuery>,
+) -> ApiResult<Json<Value>> {
     let limit = page_limit(&ctx, q.limit)?;
     if let Some(s) = q.status.as_deref().filter(|s| !STATUSES.contains(s)) {
-        return Err(ApiError::invalid("status", s, format!("must be one of {}", STATUSES.join(", "))));
+        return Err(ApiError::invalid(
+            "status",
+            s,
+            format!("must be one of {}", STATUSES.join(", ")),
+        ));
     }
-    Ok(Json(jobs::list(&ctx.store.reader, q.offset, limit, q.status.as_deref()).await?))
+    Ok(Json(
+        jobs::list(&ctx.store.reader, q.offset, limit, q.status.as_deref()).await?,
+    ))
 }
 
 pub async fn show(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
     Ok(Json(jobs::view(&ctx.store.reader, &id).await?))
 }
 
-pub async fn cancel(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+pub async fn cancel(
+    State(ctx): State<ApiContext>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<Value>> {
     let status = jobs::cancel(&ctx, &id).await?;
     Ok(Json(json!({ "id": id, "status": status })))
 }
 
-pub async fn remove(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<StatusCode> {
+pub async fn remove(
+    State(ctx): State<ApiContext>,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
     jobs::delete(&ctx, &id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -108,21 +126,33 @@ pub async fn points(
         Ok((
             [
                 (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
-                (header::HeaderName::from_static("x-total-count"), total.to_string()),
+                (
+                    header::HeaderName::from_static("x-total-count"),
+                    total.to_string(),
+                ),
             ],
             jobs::points_csv(&rows),
         )
             .into_response())
     } else {
-        Ok(Json(json!({ "items": rows, "total": total, "offset": q.offset, "limit": limit })).into_response())
+        Ok(
+            Json(json!({ "items": rows, "total": total, "offset": q.offset, "limit": limit }))
+                .into_response(),
+        )
     }
 }
 
-pub async fn volume_history(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+pub async fn volume_history(
+    State(ctx): State<ApiContext>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<Value>> {
     Ok(Json(jobs::volume_history(&ctx.store.reader, &id).await?))
 }
 
-pub async fn trajectory(State(ctx): State<ApiContext>, Path((id, pid)): Path<(String, String)>) -> ApiResult<Response> {
+pub async fn trajectory(
+    State(ctx): State<ApiContext>,
+    Path((id, pid)): Path<(String, String)>,
+) -> ApiResult<Response> {
     let pid: i64 = pid
         .parse()
         .map_err(|_| ApiError::NotFound(format!("point {pid} of job {id}")))?;

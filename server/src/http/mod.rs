@@ -317,13 +317,16 @@ pub fn router(ctx: ApiContext) -> Router {
     for (path, handler) in worker {
         worker_router = worker_router.route(path, handler);
     }
-    let worker_router = worker_router.route_layer(middleware::from_fn_with_state(ctx.clone(), require_token));
+    let worker_router =
+        worker_router.route_layer(middleware::from_fn_with_state(ctx.clone(), require_token));
     let limit = usize::try_from(ctx.config.body_limit_bytes).unwrap_or(usize::MAX);
     public_router
         .merge(worker_router)
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
-        .layer(tower_http::catch_panic::CatchPanicLayer::custom(panic_response))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            panic_response,
+        ))
         .with_state(ctx)
 }
 
@@ -349,7 +352,9 @@ async fn require_token(State(ctx): State<ApiContext>, request: Request, next: Ne
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(str::trim);
     match presented {
-        Some(token) if same_secret(token.as_bytes(), ctx.config.worker_token.as_bytes()) => next.run(request).await,
+        Some(token) if same_secret(token.as_bytes(), ctx.config.worker_token.as_bytes()) => {
+            next.run(request).await
+        }
         _ => ApiError::Unauthorized.into_response(),
     }
 }
@@ -398,7 +403,13 @@ impl<T: DeserializeOwned, S: Send + Sync> FromRequestParts<S> for ApiQuery<T> {
     async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, ApiError> {
         axum::extract::Query::<T>::try_from_uri(&parts.uri)
             .map(|q| ApiQuery(q.0))
-            .map_err(|e| ApiError::Invalid(vec![FieldError::new("query", parts.uri.query().unwrap_or(""), e.body_text())]))
+            .map_err(|e| {
+                ApiError::Invalid(vec![FieldError::new(
+                    "query",
+                    parts.uri.query().unwrap_or(""),
+                    e.body_text(),
+                )])
+            })
     }
 }
 

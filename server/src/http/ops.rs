@@ -24,9 +24,11 @@ pub async fn readyz(State(ctx): State<ApiContext>) -> ApiResult<Json<Value>> {
 
 pub async fn metrics(State(ctx): State<ApiContext>) -> ApiResult<Response> {
     let pool = &ctx.store.reader;
-    let states = sqlx::query("SELECT state, COUNT(*) FROM tasks WHERE state IN ('queued', 'leased') GROUP BY state")
-        .fetch_all(pool)
-        .await?;
+    let states = sqlx::query(
+        "SELECT state, COUNT(*) FROM tasks WHERE state IN ('queued', 'leased') GROUP BY state",
+    )
+    .fetch_all(pool)
+    .await?;
     let (mut queued, mut leased) = (0, 0);
     for row in states {
         let state: String = row.get(0);
@@ -36,12 +38,13 @@ pub async fn metrics(State(ctx): State<ApiContext>) -> ApiResult<Response> {
             leased = row.get(1);
         }
     }
-    let jobs_by_status = sqlx::query("SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status")
-        .fetch_all(pool)
-        .await?
-        .into_iter()
-        .map(|r| (r.get(0), r.get(1)))
-        .collect();
+    let jobs_by_status =
+        sqlx::query("SELECT status, COUNT(*) FROM jobs GROUP BY status ORDER BY status")
+            .fetch_all(pool)
+            .await?
+            .into_iter()
+            .map(|r| (r.get(0), r.get(1)))
+            .collect();
     let outcomes = sqlx::query(
         "SELECT CASE WHEN state = 'dead' THEN 'dead' ELSE outcome END AS o, COUNT(*) FROM tasks
          WHERE state IN ('done', 'dead') GROUP BY o ORDER BY o",
@@ -61,7 +64,10 @@ pub async fn metrics(State(ctx): State<ApiContext>) -> ApiResult<Response> {
         connected_threads,
     };
     Ok((
-        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
         ctx.metrics.render(&gauges),
     )
         .into_response())

@@ -42,13 +42,21 @@ pub struct ResultRequest {
 const MAX_CAPACITY: u32 = 1024;
 
 fn task_id(id: &str) -> ApiResult<i64> {
-    id.parse().map_err(|_| ApiError::NotFound(format!("task {id}")))
+    id.parse()
+        .map_err(|_| ApiError::NotFound(format!("task {id}")))
 }
 
-pub async fn claim(State(ctx): State<ApiContext>, ApiJson(req): ApiJson<ClaimRequest>) -> ApiResult<Json<Value>> {
+pub async fn claim(
+    State(ctx): State<ApiContext>,
+    ApiJson(req): ApiJson<ClaimRequest>,
+) -> ApiResult<Json<Value>> {
     let mut errors = Vec::new();
     if req.worker_id.is_empty() || req.worker_id.len() > 200 {
-        errors.push(super::error::FieldError::new("worker_id", &req.worker_id, "must be 1 to 200 characters"));
+        errors.push(super::error::FieldError::new(
+            "worker_id",
+            &req.worker_id,
+            "must be 1 to 200 characters",
+        ));
     }
     if req.capacity == 0 || req.capacity > MAX_CAPACITY {
         errors.push(super::error::FieldError::new(
@@ -58,14 +66,20 @@ pub async fn claim(State(ctx): State<ApiContext>, ApiJson(req): ApiJson<ClaimReq
         ));
     }
     if let Some(t) = req.threads.filter(|t| *t == 0 || *t > MAX_CAPACITY) {
-        errors.push(super::error::FieldError::new("threads", t, format!("must be from 1 to {MAX_CAPACITY}")));
+        errors.push(super::error::FieldError::new(
+            "threads",
+            t,
+            format!("must be from 1 to {MAX_CAPACITY}"),
+        ));
     }
     if !errors.is_empty() {
         return Err(ApiError::Invalid(errors));
     }
     let wait = Duration::from_millis(req.wait_ms.min(ctx.config.max_claim_wait_ms));
     let tasks = queue::claim(&ctx, &req.worker_id, req.capacity, req.threads, wait).await?;
-    Ok(Json(json!({ "tasks": tasks, "lease_seconds": ctx.config.lease_seconds })))
+    Ok(Json(
+        json!({ "tasks": tasks, "lease_seconds": ctx.config.lease_seconds }),
+    ))
 }
 
 pub async fn heartbeat(
@@ -73,7 +87,9 @@ pub async fn heartbeat(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<AttemptRequest>,
 ) -> ApiResult<Json<queue::HeartbeatAck>> {
-    Ok(Json(queue::heartbeat(&ctx, task_id(&id)?, &req.attempt_token).await?))
+    Ok(Json(
+        queue::heartbeat(&ctx, task_id(&id)?, &req.attempt_token).await?,
+    ))
 }
 
 pub async fn result(
@@ -81,7 +97,9 @@ pub async fn result(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<ResultRequest>,
 ) -> ApiResult<Json<queue::ResultAck>> {
-    Ok(Json(queue::submit_result(&ctx, task_id(&id)?, &req.attempt_token, req.result).await?))
+    Ok(Json(
+        queue::submit_result(&ctx, task_id(&id)?, &req.attempt_token, req.result).await?,
+    ))
 }
 
 pub async fn release(
