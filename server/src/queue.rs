@@ -630,10 +630,12 @@ fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<Fie
         ));
     }
     let scale = point.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    // NaN is never close, so a non-finite point counts as far.
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * scale;
     let far = point
         .iter()
         .zip(traj.ignition_point.iter())
-        .any(|(a, b)| !((a - b).abs() <= 1e-9 * scale));
+        .any(|(a, b)| !close(*a, *b));
     if far {
         errors.push(FieldError::new(
             "result.trajectory.ignition_point",
