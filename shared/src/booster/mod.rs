@@ -272,10 +272,8 @@ impl Model for Booster {
         let j = self.inertia(m);
 
         dx[ix::M] = mdot;
-        for i in 0..3 {
-            dx[ix::R + i] = v[i];
-            dx[ix::V + i] = acc[i];
-        }
+        dx[ix::R..ix::R + 3].copy_from_slice(&v);
+        dx[ix::V..ix::V + 3].copy_from_slice(&acc);
         dx[ix::THETA] = omega[0];
         dx[ix::THETA + 1] = omega[1];
         for i in 0..2 {
@@ -351,7 +349,7 @@ impl Model for Booster {
         node: usize,
         nodes: usize,
         _x_ref: &[f64],
-        _u_ref: &[f64],
+        u_ref: &[f64],
     ) -> Vec<NodalConstraint> {
         let veh = &self.vehicle;
         let l = &self.limits;
@@ -366,6 +364,26 @@ impl Model for Booster {
                 "thrust_max",
                 Affine::constant(l.throttle_max),
                 vec![ut(0), ut(1), ut(2)],
+            ));
+            // |u_T| >= throttle_min is nonconvex; the half-space through the
+            // reference direction lies inside it (conservative), and keeps
+            // the node values off the CTCS floor so that the squared-hinge
+            // integrand only sees the chord between nodes.
+            let n = (0..3)
+                .map(|i| u_ref[ix::UT + i].powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let dir = if n > 1e-6 {
+                [0, 1, 2].map(|i| u_ref[ix::UT + i] / n)
+            } else {
+                [0.0, 0.0, 1.0]
+            };
+            out.push(NodalConstraint::NonNeg(
+                "throttle_min",
+                Affine::var(Var::U(ix::UT), dir[0])
+                    .plus(Var::U(ix::UT + 1), dir[1])
+                    .plus(Var::U(ix::UT + 2), dir[2])
+                    .offset(-l.throttle_min),
             ));
             out.push(NodalConstraint::Soc(
                 "gimbal",
@@ -448,7 +466,13 @@ impl Model for Booster {
             ),
             pv("omega", "deg/s", omega, veh.omega_max_deg_s, Bound::Upper),
             pv("q", "Pa", fc.q_pa, l.q_max_pa, Bound::Upper),
-            pv("q_alpha", "Pa deg", fc.q_pa * fc.alpha_deg, l.q_alpha_max_pa_deg, Bound::Upper),
+            pv(
+                "q_alpha",
+                "Pa deg",
+                fc.q_pa * fc.alpha_deg,
+                l.q_alpha_max_pa_deg,
+                Bound::Upper,
+            ),
         ];
         if fc.speed >= l.fin_box_min_speed_m_s {
             // Fin commands as a fraction of their no-stall bound (limit 1).
@@ -471,7 +495,13 @@ impl Model for Booster {
             out.push(pv("throttle_min", "-", thr, l.throttle_min, Bound::Lower));
             out.push(pv("throttle_max", "-", thr, l.throttle_max, Bound::Upper));
             let gimbal = norm2(u[ix::UT], u[ix::UT + 1]).atan2(u[ix::UT + 2]) * RAD2DEG;
-            out.push(pv("gimbal", "deg", gimbal, veh.gimbal_max_deg, Bound::Upper));
+            out.push(pv(
+                "gimbal",
+                "deg",
+                gimbal,
+                veh.gimbal_max_deg,
+                Bound::Upper,
+            ));
             let gs = norm2(x[ix::R], x[ix::R + 1]).atan2(x[ix::R + 2]) * RAD2DEG;
             if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > 1.0 {
                 out.push(pv("glideslope", "deg", gs, l.glideslope_deg, Bound::Upper));
