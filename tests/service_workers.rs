@@ -1,5 +1,5 @@
 //! Worker processes running the real solver (`ignition_worker::run` with
-//! the reachability task executor) against a server, on the fast 3-DoF
+//! `SolverExecutor`) against a server, on the fast 3-DoF
 //! lander scenario: a job finishes with three workers; it still finishes
 //! when a worker is SIGKILLed mid-task; it still finishes, with no point lost
 //! or duplicated, when the server is SIGKILLed and restarted. Every process
@@ -8,59 +8,15 @@
 
 mod service_support;
 
-use ignition_shared::mission::Mission;
-use ignition_shared::reach::execute::execute_task;
-use ignition_shared::scenario::Scenario;
-use ignition_shared::wire::{ExpansionTask, Outcome, SolveStats, TaskResult};
-use ignition_worker::{Executor, WorkerConfig};
+use ignition_worker::{SolverExecutor, WorkerConfig};
 use serde_json::{json, Value};
 use service_support::*;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const CHILD_WORKER_ENV: &str = "IGNITION_TEST_CHILD_WORKER";
-
-/// The solver behind a worker: one mission per scenario, then the task.
-#[derive(Default)]
-struct Solver {
-    missions: Mutex<HashMap<String, Arc<Mission>>>,
-}
-
-impl Executor for Solver {
-    fn execute(
-        &self,
-        scenario: &Scenario,
-        task: &ExpansionTask,
-        _cancel: &AtomicBool,
-    ) -> TaskResult {
-        let hash = scenario.content_hash();
-        let cached = self.missions.lock().unwrap().get(&hash).cloned();
-        let mission = match cached {
-            Some(m) => m,
-            None => match Mission::new(scenario) {
-                Ok(m) => {
-                    let m = Arc::new(m);
-                    self.missions.lock().unwrap().insert(hash, m.clone());
-                    m
-                }
-                Err(e) => {
-                    return TaskResult {
-                        outcome: Outcome::NumericalFailure,
-                        ignition_point: None,
-                        trajectory: None,
-                        support_value: None,
-                        stats: SolveStats::default(),
-                        message: Some(format!("scenario: {e}")),
-                    }
-                }
-            },
-        };
-        execute_task(&mission, task)
-    }
-}
 
 #[test]
 #[ignore = "runs only as the child server process of another test"]
@@ -89,7 +45,7 @@ fn child_worker_process() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(ignition_worker::run(
         config,
-        Arc::new(Solver::default()),
+        Arc::new(SolverExecutor::new()),
         ignition_worker::shutdown_signal(),
     ))
     .unwrap();

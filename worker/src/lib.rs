@@ -7,8 +7,10 @@
 //! leases) and returns.
 
 pub mod config;
+pub mod solver;
 
 pub use config::{ConfigError, WorkerConfig};
+pub use solver::SolverExecutor;
 
 use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::{ExpansionTask, TaskResult};
