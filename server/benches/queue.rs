@@ -75,6 +75,15 @@ async fn post(client: &reqwest::Client, url: String, body: &Value) -> Value {
     r.json().await.expect("json answer")
 }
 
+/// CPU time (user + system) this process has used, s.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage writes only into the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+    t(usage.ru_utime) + t(usage.ru_stime)
+}
+
 /// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
 async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
     let http = reqwest::Client::builder()
@@ -167,6 +176,7 @@ fn main() {
     let addr = rx.recv_timeout(Duration::from_secs(30)).unwrap();
     let url = format!("http://{addr}");
     let rt = tokio::runtime::Runtime::new().unwrap();
+    let cpu_start = cpu_seconds();
     let mut rates: Vec<f64> = (0..repeats)
         .map(|r| {
             let rate = rt.block_on(repeat(&url, tasks, clients));
@@ -174,6 +184,10 @@ fn main() {
             rate
         })
         .collect();
+    // Clients and server share this process: an upper bound of the server's
+    // cost, and a throughput measure that does not depend on how many
+    // cores other processes leave free.
+    let cpu_per_task = (cpu_seconds() - cpu_start) / (tasks * repeats) as f64;
     rates.sort_by(f64::total_cmp);
     let median = if rates.len() % 2 == 1 {
         rates[rates.len() / 2]
@@ -185,6 +199,11 @@ fn main() {
          median {median:.0} tasks/s, min {:.0}, max {:.0}",
         rates[0],
         rates[rates.len() - 1]
+    );
+    println!(
+        "cpu time per task (server and clients together): {:.0} us, i.e. {:.0} tasks per cpu-second",
+        cpu_per_task * 1e6,
+        1.0 / cpu_per_task
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -243,37 +243,56 @@ async fn top_up_job(
     tasks_finished: i64,
     now: i64,
 ) -> ApiResult<u64> {
-    let outstanding = tasks_created - tasks_finished;
-    let n = (desired_outstanding(ctx) - outstanding).min(iterations - tasks_created);
-    if n <= 0 {
-        return Ok(0);
-    }
     let rt = runtime(tx, runtimes, job_id).await?;
-    let made: Vec<_> = (0..n).map_while(|_| rt.next_task()).collect();
+    let made = plan_tasks(ctx, rt, iterations, tasks_created, tasks_finished);
     if made.is_empty() {
         return Ok(0);
     }
-    let n = made.len() as i64;
-    for (i, (spec, warm_point)) in made.into_iter().enumerate() {
+    insert_tasks(tx, job_id, tasks_created, &made, now).await?;
+    sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
+        .bind(made.len() as i64)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+    Ok(made.len() as u64)
+}
+
+/// The tasks a job should get now: up to the desired number outstanding,
+/// never past its target.
+fn plan_tasks(
+    ctx: &ApiContext,
+    rt: &mut JobRuntime,
+    iterations: i64,
+    tasks_created: i64,
+    tasks_finished: i64,
+) -> Vec<(TaskSpec, Option<u64>)> {
+    let outstanding = tasks_created - tasks_finished;
+    let n = (desired_outstanding(ctx) - outstanding).min(iterations - tasks_created);
+    (0..n.max(0)).map_while(|_| rt.next_task()).collect()
+}
+
+async fn insert_tasks(
+    tx: &mut SqliteConnection,
+    job_id: &str,
+    first_seq: i64,
+    made: &[(TaskSpec, Option<u64>)],
+    now: i64,
+) -> ApiResult<()> {
+    for (i, (spec, warm_point)) in made.iter().enumerate() {
         sqlx::query(
             "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at)
              VALUES (?, ?, ?, ?, 'queued', ?)",
         )
         .bind(job_id)
-        .bind(tasks_created + i as i64)
-        .bind(serde_json::to_string(&spec)?)
+        .bind(first_seq + i as i64)
+        .bind(serde_json::to_string(spec)?)
         .bind(warm_point.map(|p| p as i64))
         .bind(now)
         .execute(&mut *tx)
         .await?;
     }
-    sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
-        .bind(n)
-        .bind(now)
-        .bind(job_id)
-        .execute(&mut *tx)
-        .await?;
-    Ok(n as u64)
+    Ok(())
 }
 
 /// One pass of the sweeper: expired leases back to the queue, queues topped up.
@@ -433,12 +452,15 @@ struct Lease {
     seq: i64,
     spec: String,
     job_status: String,
+    iterations: i64,
+    tasks_created: i64,
+    tasks_finished: i64,
 }
 
 async fn lease(tx: &mut SqliteConnection, task_id: i64) -> ApiResult<Lease> {
     let row = sqlx::query(
         "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
-                t.seq, t.spec, j.status
+                t.seq, t.spec, j.status, j.iterations, j.tasks_created, j.tasks_finished
          FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?",
     )
     .bind(task_id)
@@ -455,6 +477,9 @@ async fn lease(tx: &mut SqliteConnection, task_id: i64) -> ApiResult<Lease> {
         seq: row.get(6),
         spec: row.get(7),
         job_status: row.get(8),
+        iterations: row.get(9),
+        tasks_created: row.get(10),
+        tasks_finished: row.get(11),
     })
 }
 
@@ -755,26 +780,34 @@ async fn apply_result(
     let volume = rt.volume();
     let gap = rt.gap();
     let initial_failed = lease.seq == 0 && !accepted;
-    // One statement for the job's counters, hull numbers and, when this was
-    // its last task, its completion.
-    let (finished, mut job_status, iterations, tasks_created): (i64, String, i64, i64) = sqlx::query_as(
+    let finished = lease.tasks_finished + 1;
+    let completes = !initial_failed && finished >= lease.iterations;
+    // Tasks to make now, from the hull with this point in it.
+    let made = if initial_failed || completes {
+        Vec::new()
+    } else {
+        plan_tasks(ctx, rt, lease.iterations, lease.tasks_created, finished)
+    };
+    // One statement for the job's counters, hull numbers, new tasks and,
+    // when this was its last task, its completion.
+    let mut job_status: String = sqlx::query_scalar(
         "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?1, volume = ?2, gap = ?3,
-                updated_at = ?4,
-                status = CASE WHEN ?5 = 0 AND status IN ('queued', 'running') AND tasks_finished + 1 >= iterations
-                              THEN 'done' ELSE status END,
-                finished_at = CASE WHEN ?5 = 0 AND status IN ('queued', 'running') AND tasks_finished + 1 >= iterations
-                                   THEN ?4 ELSE finished_at END
-         WHERE id = ?6
-         RETURNING tasks_finished, status, iterations, tasks_created",
+                updated_at = ?4, tasks_created = tasks_created + ?5,
+                status = CASE WHEN ?6 = 1 AND status IN ('queued', 'running') THEN 'done' ELSE status END,
+                finished_at = CASE WHEN ?6 = 1 AND status IN ('queued', 'running') THEN ?4 ELSE finished_at END
+         WHERE id = ?7
+         RETURNING status",
     )
     .bind(accepted as i64)
     .bind(volume)
     .bind(gap)
     .bind(now)
-    .bind(initial_failed as i64)
+    .bind(made.len() as i64)
+    .bind(completes as i64)
     .bind(job_id)
     .fetch_one(&mut *tx)
     .await?;
+    insert_tasks(tx, job_id, lease.tasks_created, &made, now).await?;
     let mut point_id = None;
     if let Some((pid, p, traj)) = point {
         sqlx::query(
@@ -814,18 +847,6 @@ async fn apply_result(
         )
         .await?;
         job_status = "failed".into();
-    } else if job_status == "running" {
-        top_up_job(
-            ctx,
-            tx,
-            runtimes,
-            job_id,
-            iterations,
-            tasks_created,
-            finished,
-            now,
-        )
-        .await?;
     }
     Ok(ResultAck {
         applied: true,
