@@ -26,6 +26,12 @@ enum Command {
     Solve(cmd::solve::Args),
     /// Grow the reachable set of ignition points (local threads).
     Reach(cmd::reach::Args),
+    /// Run the job server (REST API, SQLite store).
+    Serve(cmd::service::ServeArgs),
+    /// Run a pull worker against a server.
+    Work(cmd::service::WorkArgs),
+    /// The main job: embedded server and local workers on the reference scenario.
+    Demo(cmd::demo::Args),
 }
 
 fn main() {
@@ -40,6 +46,9 @@ fn main() {
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Solve(a) => cmd::solve::run(a),
         Command::Reach(a) => cmd::reach::run(a),
+        Command::Serve(a) => cmd::service::serve(a),
+        Command::Work(a) => cmd::service::work(a),
+        Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -141,7 +141,6 @@ async fn check_finished(c: &Client, id: &str, job: &Value) -> Vec<(i64, i64)> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs the solver CLI"]
 async fn three_workers_finish_a_lander_job() {
     let dir = temp_dir("e2e-three");
     let (_server, url) = serve(&write_config(&dir, 0));
@@ -165,7 +164,6 @@ async fn three_workers_finish_a_lander_job() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs the solver CLI"]
 async fn job_completes_after_a_worker_is_sigkilled_mid_task() {
     let dir = temp_dir("e2e-worker-kill");
     let (_server, url) = serve(&write_config(&dir, 0));
@@ -194,7 +192,6 @@ async fn job_completes_after_a_worker_is_sigkilled_mid_task() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "needs the solver CLI"]
 async fn job_completes_after_the_server_is_sigkilled_and_restarted() {
     let dir = temp_dir("e2e-server-kill");
     let config = write_config(&dir, free_port());

@@ -14,37 +14,67 @@ use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::Objective;
 
 fn main() {
-    let env = |k: &str, d: usize| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
+    let env = |k: &str, d: usize| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
     let n = env("IGNITION_BENCH_SUBPROBLEMS", 200);
     let threads = env("IGNITION_BENCH_THREADS", 2);
-    let scenario_name = std::env::var("IGNITION_BENCH_SCENARIO").unwrap_or_else(|_| "kerbin-rtls".into());
+    let scenario_name =
+        std::env::var("IGNITION_BENCH_SCENARIO").unwrap_or_else(|_| "kerbin-rtls".into());
     let scenario = Scenario::bundled(&scenario_name).expect("bundled scenario");
     let mission = Mission::new(&scenario).expect("valid scenario");
     let mut finals = Vec::new();
     for sampler in [SamplerKind::Random, SamplerKind::Facet] {
-        let config = ReachConfig { iterations: n, sampler, seed: 1, threads, objective: Objective::MinFuel };
+        let config = ReachConfig {
+            iterations: n,
+            sampler,
+            seed: 1,
+            threads,
+            objective: Objective::MinFuel,
+        };
         let run = run_reach(&mission, &config, &mut |p, _| {
             if p.done % 25 == 0 && p.done > 0 {
-                eprintln!("  {} {}/{}: volume {:.4e} m^3, accepted {}, rejected {}", sampler.name(), p.done, p.target, p.volume_m3, p.accepted, p.rejected);
+                eprintln!(
+                    "  {} {}/{}: volume {:.4e} m^3, accepted {}, rejected {}",
+                    sampler.name(),
+                    p.done,
+                    p.target,
+                    p.volume_m3,
+                    p.accepted,
+                    p.rejected
+                );
             }
         })
         .expect("reach run");
         let times: Vec<f64> = run.records.iter().skip(1).map(|r| r.wall_s).collect();
         let counts = run.outcome_counts();
         let total = (run.records.len() - 1).max(1) as f64;
-        println!("{} sampler, {scenario_name}, {n} subproblems on {threads} threads, {:.1} s wall:", sampler.name(), run.wall_s);
+        println!(
+            "{} sampler, {scenario_name}, {n} subproblems on {threads} threads, {:.1} s wall:",
+            sampler.name(),
+            run.wall_s
+        );
         println!("  subproblem s: {}", summarize(&times));
         for (k, v) in &counts {
             println!("  {k:<18} {v:>5} ({:.1}%)", 100.0 * *v as f64 / total);
         }
         for at in [50, 100, 200, 500, 1000] {
             if let Some(v) = run.volume_history.iter().find(|v| v.iteration == at) {
-                println!("  volume after {at:>4} subproblems: {:.6e} m^3 (gap {:.4})", v.volume_m3, v.gap);
+                println!(
+                    "  volume after {at:>4} subproblems: {:.6e} m^3 (gap {:.4})",
+                    v.volume_m3, v.gap
+                );
             }
         }
         finals.push((sampler, run.hull.volume()));
     }
     if let [(_, random), (_, facet)] = finals[..] {
-        println!("facet / random volume after {n} subproblems: {:.3}", facet / random);
+        println!(
+            "facet / random volume after {n} subproblems: {:.3}",
+            facet / random
+        );
     }
 }

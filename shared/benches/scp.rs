@@ -6,14 +6,20 @@
 
 mod common;
 
+use common::summarize;
 use ignition_shared::booster::Booster;
 use ignition_shared::optim::{guess, solve, Goal, ScpSettings};
 use ignition_shared::wire::Objective;
-use common::summarize;
 
 fn main() {
-    let repeats: usize = std::env::var("IGNITION_BENCH_REPEATS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let repeats: usize = std::env::var("IGNITION_BENCH_REPEATS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
     let booster = Booster::kerbin_reference();
     let settings = ScpSettings::default();
     for objective in [Objective::MinFuel, Objective::MinTime] {
@@ -24,9 +30,22 @@ fn main() {
         let mut iters = Vec::new();
         let mut last = None;
         for rep in 0..=repeats {
-            let init = guess::zero_control(&booster, settings.nodes, [40.0, 40.0], settings.steps_per_segment);
+            let init = guess::zero_control(
+                &booster,
+                settings.nodes,
+                [40.0, 40.0],
+                settings.steps_per_segment,
+            );
             let out = pool
-                .install(|| solve(&booster, &Goal::Objective(objective), init, &settings, &mut |_| {}))
+                .install(|| {
+                    solve(
+                        &booster,
+                        &Goal::Objective(objective),
+                        init,
+                        &settings,
+                        &mut |_| {},
+                    )
+                })
                 .expect("solve");
             if rep == 0 {
                 continue; // warm-up
@@ -34,7 +53,11 @@ fn main() {
             let h = &out.solution.history;
             walls.push(out.solution.wall_s);
             iters.push(h.len() as f64);
-            lin.extend(h.iter().filter(|r| r.linearize_s > 1e-3).map(|r| r.linearize_s * 1e3));
+            lin.extend(
+                h.iter()
+                    .filter(|r| r.linearize_s > 1e-3)
+                    .map(|r| r.linearize_s * 1e3),
+            );
             asm.extend(h.iter().map(|r| r.assemble_s * 1e3));
             qp.extend(h.iter().map(|r| r.solve_s * 1e3));
             last = Some(out);

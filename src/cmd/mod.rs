@@ -1,8 +1,10 @@
 //! One module per subcommand.
 
+pub mod demo;
 pub mod figures;
 pub mod reach;
 pub mod report;
+pub mod service;
 pub mod simulate;
 pub mod solve;
 

@@ -13,10 +13,22 @@ pub fn summarize(xs: &[f64]) -> Summary {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
     if n == 0 {
-        return Summary { median: f64::NAN, min: f64::NAN, max: f64::NAN, p90: f64::NAN, n };
+        return Summary {
+            median: f64::NAN,
+            min: f64::NAN,
+            max: f64::NAN,
+            p90: f64::NAN,
+            n,
+        };
     }
     let q = |p: f64| v[((p * (n - 1) as f64).round() as usize).min(n - 1)];
-    Summary { median: q(0.5), min: v[0], max: v[n - 1], p90: q(0.9), n }
+    Summary {
+        median: q(0.5),
+        min: v[0],
+        max: v[n - 1],
+        p90: q(0.9),
+        n,
+    }
 }
 
 impl std::fmt::Display for Summary {

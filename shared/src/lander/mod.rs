@@ -94,8 +94,8 @@ impl Model for Lander {
             Phase::Powered => {
                 let t = [u[ix::T], u[ix::T + 1], u[ix::T + 2]];
                 let thrust = norm(t);
-                let h =
-                    pos(S::cst(p.thrust_min_n) - thrust) * (p.thrust_min_ctcs_scale / p.thrust_max_n);
+                let h = pos(S::cst(p.thrust_min_n) - thrust)
+                    * (p.thrust_min_ctcs_scale / p.thrust_max_n);
                 (
                     add(g, scale(m.recip(), t)),
                     -(thrust / (G0 * p.isp_s)),

@@ -1,0 +1,83 @@
+//! `ignition serve` and `ignition work`: the job server and a pull worker.
+
+use anyhow::Result;
+use ignition_server::ServerConfig;
+use ignition_worker::{shutdown_signal, SolverExecutor, WorkerConfig};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    /// Configuration file (TOML); every key is also IGNITION_SERVER__<KEY>.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Address to listen on, e.g. 0.0.0.0:8080 (port 0 picks a free one).
+    #[arg(long)]
+    pub bind: Option<String>,
+    /// SQLite database file.
+    #[arg(long)]
+    pub database: Option<PathBuf>,
+    /// Bearer token workers must present.
+    #[arg(long)]
+    pub token: Option<String>,
+}
+
+#[derive(clap::Args)]
+pub struct WorkArgs {
+    /// Configuration file (TOML); every key is also IGNITION_WORKER__<KEY>.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Server URL, e.g. http://10.0.0.5:8080.
+    #[arg(long)]
+    pub server: Option<String>,
+    #[arg(long)]
+    pub token: Option<String>,
+    /// Tasks solved at once (0: one per core).
+    #[arg(long)]
+    pub threads: Option<u32>,
+    #[arg(long)]
+    pub worker_id: Option<String>,
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}
+
+pub fn serve(args: ServeArgs) -> Result<()> {
+    let mut overrides = Vec::new();
+    if let Some(v) = args.bind {
+        overrides.push(("bind".to_string(), v));
+    }
+    if let Some(v) = args.database {
+        overrides.push(("database".to_string(), v.display().to_string()));
+    }
+    if let Some(v) = args.token {
+        overrides.push(("worker_token".to_string(), v));
+    }
+    let config = ServerConfig::load(args.config.as_deref(), &overrides)?;
+    runtime()?.block_on(ignition_server::serve(config, shutdown_signal()))
+}
+
+pub fn work(args: WorkArgs) -> Result<()> {
+    let mut overrides = Vec::new();
+    if let Some(v) = args.server {
+        overrides.push(("server".to_string(), v));
+    }
+    if let Some(v) = args.token {
+        overrides.push(("token".to_string(), v));
+    }
+    if let Some(v) = args.threads {
+        overrides.push(("threads".to_string(), v.to_string()));
+    }
+    if let Some(v) = args.worker_id {
+        overrides.push(("worker_id".to_string(), v));
+    }
+    let config = WorkerConfig::load(args.config.as_deref(), &overrides)?;
+    runtime()?.block_on(ignition_worker::run(
+        config,
+        Arc::new(SolverExecutor::new()),
+        shutdown_signal(),
+    ))
+}
