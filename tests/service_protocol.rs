@@ -493,6 +493,21 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
         let (status, body) = c.post_raw("/v1/jobs", big, None).await;
         assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
 
+        // An inline scenario may not point the server at files on its disk.
+        let mut booster = ignition_shared::scenario::Scenario::bundled("kerbin-rtls")
+            .unwrap()
+            .to_json_value();
+        booster["tables"] = json!({"dir": "/etc", "fin_plane": 1});
+        let (status, body) = c
+            .post(
+                "/v1/jobs",
+                &json!({"scenario": booster, "settings": {"iterations": 3}}),
+                None,
+            )
+            .await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        assert_eq!(body["fields"][0]["field"], "scenario.tables.dir", "{body}");
+
         // Every bad field at once: scenario values and settings.
         let mut scenario = ignition_shared::scenario::Scenario::bundled("lander-3dof")
             .unwrap()

@@ -148,6 +148,17 @@ fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> 
             )]),
         };
     }
+    // A table directory names files on the server's disk: a client must not
+    // make the server (or its workers) read arbitrary paths.
+    if let Some(dir) = value.get("tables").and_then(|t| t.get("dir")) {
+        if !dir.is_null() {
+            return Err(vec![FieldError::new(
+                "scenario.tables.dir",
+                dir.to_string(),
+                "inline scenarios must use the embedded tables; a server-side path is not accepted",
+            )]);
+        }
+    }
     match Scenario::from_json_value(value) {
         Ok(s) => {
             let name = s.name().to_string();
