@@ -5,7 +5,7 @@
 
 use ignition_shared::booster::{aero, Booster};
 use ignition_shared::integrate::dopri::{integrate, Tolerance};
-use ignition_shared::integrate::segment::{linearize, propagate, Segment};
+use ignition_shared::integrate::segment::{linearize, linearize_stagewise, propagate, Segment};
 use ignition_shared::model::{Model, Phase};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -136,6 +136,17 @@ fn segment_jacobians_match_central_differences() {
             steps: 8,
         };
         let map = linearize::<_, ND>(&b, &seg);
+        // The optimizer's stage-wise variational form must be the same map:
+        // identical end state, Jacobian equal to rounding.
+        let all: Vec<usize> = (0..ND).collect();
+        let stagewise = linearize_stagewise::<_, 16>(&b, &seg, &all);
+        assert_eq!(stagewise.end, map.end, "case {n}: stage-wise end state");
+        for (i, (a, e)) in stagewise.jac.iter().zip(&map.jac).enumerate() {
+            assert!(
+                (a - e).abs() <= 1e-11 * e.abs().max(1.0),
+                "case {n}: stage-wise Jacobian entry {i}: {a:e} vs {e:e}"
+            );
+        }
         let mut p: Vec<f64> = x
             .iter()
             .chain(u0.iter())

@@ -133,3 +133,167 @@ pub fn linearize<M: Model, const ND: usize>(model: &M, seg: &Segment) -> Segment
     }
     SegmentMap { end, jac, cols: ND }
 }
+
+/// End state and Jacobian by the discrete variational equations of the same
+/// RK4 scheme: at every stage the rates are differentiated once with respect
+/// to (state, live controls) on `NJ`-wide dual numbers and the stage
+/// sensitivities are chained by small dense products. The result is the
+/// exact Jacobian of the map [`propagate`] computes (the same one
+/// [`linearize`] gets by pushing all the segment's columns through every
+/// operation), at the price of `nx + live controls` directions per rates
+/// call instead of `nx + 2 nu + 1`.
+///
+/// `live` lists the Jacobian columns (in [`SegmentMap`]'s layout) the caller
+/// uses; the others are left zero, and only controls with a live knot
+/// column are differentiated. `NJ` must equal [`stage_width`]`(nx, nu, live)`.
+pub fn linearize_stagewise<M: Model, const NJ: usize>(
+    model: &M,
+    seg: &Segment,
+    live: &[usize],
+) -> SegmentMap {
+    let d = model.dims();
+    let (nx, nu) = (d.nx, d.nu);
+    let n = nx + d.nc;
+    let cols = nx + 2 * nu + 1;
+    let live_controls = live_controls(nx, nu, live);
+    let live_controls = live_controls.as_slice();
+    assert_eq!(
+        NJ,
+        nx + live_controls.len(),
+        "stage dual width must be nx + live controls"
+    );
+    type D<const W: usize> = DualSVec64<W>;
+    let h = seg.dtau / seg.steps as f64;
+    let sigma = seg.dilation;
+
+    // z and its sensitivity s (row-major n x cols) to (x0, u0, u1, sigma).
+    let mut z: Vec<f64> = seg.x[..nx].to_vec();
+    z.resize(n, 0.0);
+    let mut s = vec![0.0; n * cols];
+    for i in 0..nx {
+        s[i * cols + i] = 1.0;
+    }
+    let mut k = [vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+    let mut sk = [
+        vec![0.0; n * cols],
+        vec![0.0; n * cols],
+        vec![0.0; n * cols],
+        vec![0.0; n * cols],
+    ];
+    let mut zeta = vec![0.0; n];
+    let mut s_zeta = vec![0.0; n * cols];
+    let mut xd = vec![D::<NJ>::from_re(0.0); nx];
+    let mut ud = vec![D::<NJ>::from_re(0.0); nu];
+    let mut dxd = vec![D::<NJ>::from_re(0.0); nx];
+    let mut dcd = vec![D::<NJ>::from_re(0.0); d.nc];
+    // Stage rates Jacobian: n x NJ (state columns, then live controls).
+    let mut fj = vec![0.0; n * NJ];
+    let mut f = vec![0.0; n];
+
+    // One stage: rates at (zeta, u(lam)) and the sensitivity of k = sigma f.
+    let mut stage =
+        |zeta: &[f64], s_zeta: &[f64], lam: f64, k_out: &mut [f64], sk_out: &mut [f64]| {
+            for (i, (o, &v)) in xd.iter_mut().zip(zeta).enumerate() {
+                *o = D::<NJ>::from_re(v).derivative(i);
+            }
+            for ((o, a), b) in ud.iter_mut().zip(seg.u0).zip(seg.u1) {
+                *o = D::<NJ>::from_re(a * (1.0 - lam) + b * lam);
+            }
+            for (c, &j) in live_controls.iter().enumerate() {
+                ud[j] = ud[j].derivative(nx + c);
+            }
+            model.rates(&xd, &ud, seg.phase, &mut dxd, &mut dcd);
+            for (r, v) in dxd.iter().chain(dcd.iter()).enumerate() {
+                f[r] = v.re;
+                match v.eps.0.as_ref() {
+                    Some(e) => fj[r * NJ..(r + 1) * NJ].copy_from_slice(e.as_slice()),
+                    None => fj[r * NJ..(r + 1) * NJ].fill(0.0),
+                }
+            }
+            for r in 0..n {
+                k_out[r] = f[r] * sigma;
+                let row = &mut sk_out[r * cols..(r + 1) * cols];
+                row.fill(0.0);
+                let fr = &fj[r * NJ..(r + 1) * NJ];
+                for (i, &a) in fr[..nx].iter().enumerate() {
+                    if a != 0.0 {
+                        let si = &s_zeta[i * cols..(i + 1) * cols];
+                        for (o, &v) in row.iter_mut().zip(si) {
+                            *o += a * v;
+                        }
+                    }
+                }
+                for (c, &j) in live_controls.iter().enumerate() {
+                    let b = fr[nx + c];
+                    row[nx + j] += b * (1.0 - lam);
+                    row[nx + nu + j] += b * lam;
+                }
+                for o in row.iter_mut() {
+                    *o *= sigma;
+                }
+                row[cols - 1] += f[r];
+            }
+        };
+
+    for step in 0..seg.steps {
+        let l0 = step as f64 / seg.steps as f64;
+        let lh = (step as f64 + 0.5) / seg.steps as f64;
+        let l1 = (step as f64 + 1.0) / seg.steps as f64;
+        let [k0, k1, k2, k3] = &mut k;
+        let [s0, s1, s2, s3] = &mut sk;
+        stage(&z, &s, l0, k0, s0);
+        for i in 0..n {
+            zeta[i] = z[i] + k0[i] * (0.5 * h);
+        }
+        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s0.iter())) {
+            *o = a + b * (0.5 * h);
+        }
+        stage(&zeta, &s_zeta, lh, k1, s1);
+        for i in 0..n {
+            zeta[i] = z[i] + k1[i] * (0.5 * h);
+        }
+        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s1.iter())) {
+            *o = a + b * (0.5 * h);
+        }
+        stage(&zeta, &s_zeta, lh, k2, s2);
+        for i in 0..n {
+            zeta[i] = z[i] + k2[i] * h;
+        }
+        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s2.iter())) {
+            *o = a + b * h;
+        }
+        stage(&zeta, &s_zeta, l1, k3, s3);
+        for i in 0..n {
+            z[i] += (k0[i] + (k1[i] + k2[i]) * 2.0 + k3[i]) * (h / 6.0);
+        }
+        for (i, o) in s.iter_mut().enumerate() {
+            *o += (s0[i] + (s1[i] + s2[i]) * 2.0 + s3[i]) * (h / 6.0);
+        }
+    }
+    let mut dead = vec![true; cols];
+    for &c in live {
+        dead[c] = false;
+    }
+    for r in 0..n {
+        for (c, _) in dead.iter().enumerate().filter(|(_, &x)| x) {
+            s[r * cols + c] = 0.0;
+        }
+    }
+    SegmentMap {
+        end: z,
+        jac: s,
+        cols,
+    }
+}
+
+/// Controls with at least one live knot column among `live`.
+fn live_controls(nx: usize, nu: usize, live: &[usize]) -> Vec<usize> {
+    (0..nu)
+        .filter(|&j| live.contains(&(nx + j)) || live.contains(&(nx + nu + j)))
+        .collect()
+}
+
+/// Dual width [`linearize_stagewise`] needs for the live columns `live`.
+pub fn stage_width(nx: usize, nu: usize, live: &[usize]) -> usize {
+    nx + live_controls(nx, nu, live).len()
+}

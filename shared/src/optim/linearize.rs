@@ -1,9 +1,8 @@
 //! Linearization of all shooting segments about an iterate, in parallel.
 
 use super::transcription::Iterate;
-use crate::integrate::segment::{propagate, rk4, Segment, SegmentMap};
+use crate::integrate::segment::{linearize_stagewise, propagate, stage_width, Segment, SegmentMap};
 use crate::model::{segment_phase, Model, Phase};
-use num_dual::DualSVec64;
 use rayon::prelude::*;
 
 fn segment<'a>(it: &'a Iterate, k: usize, steps: usize) -> Segment<'a> {
@@ -48,55 +47,10 @@ fn live_columns<M: Model>(model: &M, k: usize, nodes: usize) -> Vec<usize> {
     cols
 }
 
-/// The segment map with derivatives in the columns `cols` only (the others
-/// are zero); `ND` must equal `cols.len()`.
-fn linearize_columns<M: Model, const ND: usize>(
-    model: &M,
-    seg: &Segment,
-    cols: &[usize],
-) -> SegmentMap {
-    let d = model.dims();
-    assert_eq!(ND, cols.len(), "dual width must match the live columns");
-    let full = d.nx + 2 * d.nu + 1;
-    let plain = |v: f64| DualSVec64::<ND>::from_re(v);
-    let mut x: Vec<_> = seg.x.iter().map(|&v| plain(v)).collect();
-    let mut u0: Vec<_> = seg.u0.iter().map(|&v| plain(v)).collect();
-    let mut u1: Vec<_> = seg.u1.iter().map(|&v| plain(v)).collect();
-    let mut sig = plain(seg.dilation);
-    for (c, &col) in cols.iter().enumerate() {
-        if col < d.nx {
-            x[col] = plain(seg.x[col]).derivative(c);
-        } else if col < d.nx + d.nu {
-            u0[col - d.nx] = plain(seg.u0[col - d.nx]).derivative(c);
-        } else if col < d.nx + 2 * d.nu {
-            u1[col - d.nx - d.nu] = plain(seg.u1[col - d.nx - d.nu]).derivative(c);
-        } else {
-            sig = plain(seg.dilation).derivative(c);
-        }
-    }
-    let z = rk4(model, &x, &u0, &u1, sig, seg.phase, seg.dtau, seg.steps);
-    let rows = d.nx + d.nc;
-    let mut jac = vec![0.0; rows * full];
-    let mut end = vec![0.0; rows];
-    for (r, zr) in z.iter().enumerate() {
-        end[r] = zr.re;
-        if let Some(e) = zr.eps.0.as_ref() {
-            for (c, &col) in cols.iter().enumerate() {
-                jac[r * full + col] = e[c];
-            }
-        }
-    }
-    SegmentMap {
-        end,
-        jac,
-        cols: full,
-    }
-}
-
 macro_rules! dispatch {
     ($nd:expr, $model:expr, $seg:expr, $cols:expr, [$($n:literal),*]) => {
         match $nd {
-            $($n => linearize_columns::<_, $n>($model, $seg, $cols),)*
+            $($n => linearize_stagewise::<_, $n>($model, $seg, $cols),)*
             other => panic!("no dual width {other} compiled in; add it to optim::linearize"),
         }
     };
@@ -107,8 +61,9 @@ macro_rules! dispatch {
 pub fn linearize_segment<M: Model>(model: &M, it: &Iterate, k: usize, steps: usize) -> SegmentMap {
     let seg = segment(it, k, steps);
     let cols = live_columns(model, k, it.nodes());
+    let d = model.dims();
     dispatch!(
-        cols.len(),
+        stage_width(d.nx, d.nu, &cols),
         model,
         &seg,
         &cols,
@@ -122,7 +77,7 @@ pub fn linearize_segment<M: Model>(model: &M, it: &Iterate, k: usize, steps: usi
 /// Whether `linearize_segment` supports the model's size.
 pub fn supported<M: Model>(model: &M) -> bool {
     let d = model.dims();
-    (1..=32).contains(&(d.nx + 2 * d.nu + 1))
+    (1..=32).contains(&(d.nx + d.nu))
 }
 
 /// All segments' maps with Jacobians (rayon).

@@ -607,8 +607,8 @@ fn setup<'a, M: Model>(
     let d = model.dims();
     if !supported(model) {
         return Err(ScpError::Unsupported(format!(
-            "nx + 2 nu + 1 = {} is outside the compiled dual widths",
-            d.nx + 2 * d.nu + 1
+            "nx + nu = {} is outside the compiled dual widths",
+            d.nx + d.nu
         )));
     }
     check_settings(settings)?;

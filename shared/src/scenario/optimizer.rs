@@ -71,7 +71,7 @@ impl Default for OptimizerSettings {
     fn default() -> Self {
         Self {
             nodes: 41,
-            steps_per_segment: 8,
+            steps_per_segment: 10,
             trust_weight_init: 8.0,
             trust_grow: 2.0,
             trust_shrink: 2.0,
