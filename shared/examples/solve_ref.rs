@@ -30,6 +30,15 @@ fn main() {
     if let Some(w) = args.next().and_then(|a| a.parse().ok()) {
         settings.max_iterations = w;
     }
+    if let Some(t) = std::env::var("IGNITION_TOL_DECREASE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        settings.tol_decrease = t;
+    }
+    if std::env::var("IGNITION_CTCS_L1").is_ok() {
+        settings.ctcs_penalty = ignition_shared::scenario::CtcsPenalty::L1;
+    }
     let init = guess::zero_control(
         &booster,
         settings.nodes,
@@ -81,6 +90,18 @@ fn main() {
         sol.max_ctcs,
         sol.wall_s
     );
+    if let Ok((v, _)) = ignition_shared::verify::verify_default(&booster, &sol.iterate, 1e-10) {
+        println!(
+            "verification: miss {:.3} m, speed {:.3} m/s",
+            v.landing_miss_m, v.final_speed_m_s
+        );
+        for w in &v.worst {
+            println!(
+                "  {:<16} worst {:>12.4} {} (limit {}) rel {:+.4}",
+                w.name, w.value, w.unit, w.limit, w.relative_violation
+            );
+        }
+    }
     match landing {
         Ok(x) => println!(
             "re-integrated final state: r = {:?} m, v = {:?} m/s",

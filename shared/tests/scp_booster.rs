@@ -40,22 +40,31 @@ fn all_finite(out: &ScpOutcome) -> bool {
             .all(|r| r.trust_weight.is_finite())
 }
 
-/// Min fuel from the zero-control guess: within 100 iterations the defects
-/// are below the acceptance threshold (1e-3 scaled), and re-integrating the
+/// Min fuel from the zero-control guess converges within 100 iterations with
+/// defects below the acceptance threshold (1e-3 scaled); re-integrating the
 /// optimized controls from the initial state with the adaptive integrator
-/// lands within 20 m of the pad, slowly.
+/// lands within 20 m of the pad, slowly, and no path constraint sampled at
+/// 2,000 points is violated by more than 1% of its limit.
 #[test]
 fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
     let booster = Booster::kerbin_reference();
     let settings = ScpSettings::default();
     let out = run(&booster, &settings, Objective::MinFuel);
-    assert!(
-        matches!(out.status, ScpStatus::Converged | ScpStatus::IterationLimit),
-        "{:?}",
-        out.status
-    );
+    assert_eq!(out.status, ScpStatus::Converged);
     let sol = &out.solution;
     assert!(sol.history.len() <= 100);
+    let (check, _) =
+        ignition_shared::verify::verify_default(&booster, &sol.iterate, 1e-10).unwrap();
+    for w in &check.worst {
+        assert!(
+            w.relative_violation <= 0.01,
+            "{} reaches {} {} against the limit {}",
+            w.name,
+            w.value,
+            w.unit,
+            w.limit
+        );
+    }
     assert!(sol.max_defect <= 1e-3, "max defect {}", sol.max_defect);
     let fuel = sol.fuel(&booster);
     let m = &booster.vehicle;

@@ -76,6 +76,7 @@ use super::solution::{IterationRecord, Solution};
 use super::transcription::{Goal, Iterate, Layout};
 use crate::integrate::segment::SegmentMap;
 use crate::model::{ignition_node, Model, NodalConstraint, Var};
+use crate::scenario::CtcsPenalty;
 use crate::wire::Objective;
 use std::time::Instant;
 
@@ -207,6 +208,13 @@ impl<'a, M: Model> Problem<'a, M> {
                 q[m] = s.w_defect;
             }
         }
+        if s.ctcs_penalty == CtcsPenalty::L1 {
+            for k in 0..l.segments() {
+                for j in 0..l.dims.nc {
+                    q[l.ctcs_end(k, j)] = s.w_ctcs;
+                }
+            }
+        }
         if l.soft_terminal {
             for i in 0..l.n_terminal {
                 let (p, m) = l.terminal_slack(i);
@@ -303,7 +311,7 @@ impl<'a, M: Model> Problem<'a, M> {
                     .map(|((x, e), s)| (x - e) / s),
             );
             for y in &end[nx..] {
-                t.ctcs_sq += y * y;
+                t.ctcs_sq += self.ctcs_price(*y);
                 t.max_ctcs = t.max_ctcs.max(y.abs());
             }
         }
@@ -322,11 +330,19 @@ impl<'a, M: Model> Problem<'a, M> {
             }
             for j in 0..l.dims.nc {
                 let e = z[l.ctcs_end(k, j)];
-                t.ctcs_sq += e * e;
+                t.ctcs_sq += self.ctcs_price(e);
                 t.max_ctcs = t.max_ctcs.max(e.abs());
             }
         }
         t
+    }
+
+    /// Penalty (before w_l) of one CTCS end value.
+    fn ctcs_price(&self, y: f64) -> f64 {
+        match self.settings.ctcs_penalty {
+            CtcsPenalty::Squared => y * y,
+            CtcsPenalty::L1 => y.max(0.0),
+        }
     }
 
     fn merit(&self, t: &Terms, w: &MeritWeights) -> f64 {
@@ -362,9 +378,11 @@ impl<'a, M: Model> Problem<'a, M> {
         p_diag[..l.n_trajectory()]
             .iter_mut()
             .for_each(|v| *v = trust);
-        for k in 0..l.segments() {
-            for j in 0..l.dims.nc {
-                p_diag[l.ctcs_end(k, j)] = 2.0 * self.settings.w_ctcs;
+        if self.settings.ctcs_penalty == CtcsPenalty::Squared {
+            for k in 0..l.segments() {
+                for j in 0..l.dims.nc {
+                    p_diag[l.ctcs_end(k, j)] = 2.0 * self.settings.w_ctcs;
+                }
             }
         }
     }
@@ -463,11 +481,18 @@ impl<'a, M: Model> Problem<'a, M> {
                     );
                     index.defect.push(row);
                 } else {
-                    // e - lin = 0.
-                    rows.zero(
-                        std::iter::once((l.ctcs_end(k, r - nx), 1.0)).chain(lin_terms),
-                        -c0,
-                    );
+                    let e = l.ctcs_end(k, r - nx);
+                    match self.settings.ctcs_penalty {
+                        // e - lin = 0.
+                        CtcsPenalty::Squared => {
+                            rows.zero(std::iter::once((e, 1.0)).chain(lin_terms), -c0);
+                        }
+                        // e >= lin and e >= 0: priced linearly, e = max(0, lin).
+                        CtcsPenalty::L1 => {
+                            rows.nonneg(std::iter::once((e, 1.0)).chain(lin_terms), -c0);
+                            rows.nonneg([(e, 1.0)], 0.0);
+                        }
+                    }
                 }
             }
         }

@@ -19,7 +19,7 @@ pub use acceptance::Acceptance;
 pub use booster::{AtmosphereConfig, AttitudeRule, BoosterInitial, BoosterScenario, BoosterTarget};
 pub use error::{FieldError, ScenarioError};
 pub use lander::{LanderInitial, LanderScales, LanderScenario, LanderTarget};
-pub use optimizer::OptimizerSettings;
+pub use optimizer::{CtcsPenalty, OptimizerSettings};
 pub use phases::Phases;
 
 use check::Checker;

@@ -28,8 +28,11 @@ pub struct OptimizerSettings {
     pub w_defect: f64,
     /// Penalty w_n on the L1 norm of the terminal defect.
     pub w_terminal: f64,
-    /// Penalty w_l on the squared CTCS end values.
+    /// Penalty w_l on the CTCS end values (squared or L1, `ctcs_penalty`).
     pub w_ctcs: f64,
+    /// How the CTCS end values are priced: `squared` (the paper's
+    /// w_l sum y^2) or `l1` (w_l sum y, exact in y since y >= 0).
+    pub ctcs_penalty: CtcsPenalty,
     /// Penalty on the slack of the reachability problem's point constraint.
     pub w_point: f64,
     /// Step-size convergence tolerance of the initialization solves (scaled units).
@@ -67,6 +70,18 @@ pub struct OptimizerSettings {
     pub merit_weight_min: f64,
 }
 
+/// Pricing of the CTCS end values y >= 0 in the subproblem and the merit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CtcsPenalty {
+    /// w_l sum y^2 (the paper): smooth, but its gradient vanishes with y,
+    /// so small violations are nearly free.
+    Squared,
+    /// w_l sum y, as the epigraph e >= max(0, y_lin): the price of a
+    /// violation does not fade as it shrinks.
+    L1,
+}
+
 impl Default for OptimizerSettings {
     fn default() -> Self {
         Self {
@@ -81,6 +96,7 @@ impl Default for OptimizerSettings {
             w_defect: 1000.0,
             w_terminal: 50.0,
             w_ctcs: 100.0,
+            ctcs_penalty: CtcsPenalty::L1,
             w_point: 1000.0,
             tol: 1e-5,
             tol_reach: 1e-3,
