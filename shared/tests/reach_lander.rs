@@ -25,7 +25,42 @@ fn fibonacci_directions(n: usize) -> Vec<[f64; 3]> {
 }
 
 /// Number of expansion subproblems the SCP hull gets.
-const SUBPROBLEMS: usize = 160;
+const SUBPROBLEMS: usize = 600;
+/// Directions of the independent exact support solves.
+const EXACT_DIRECTIONS: usize = 3000;
+
+fn centroid(points: &[[f64; 3]]) -> [f64; 3] {
+    let k = points.len() as f64;
+    points.iter().fold([0.0; 3], |c, p| {
+        [c[0] + p[0] / k, c[1] + p[1] / k, c[2] + p[2] / k]
+    })
+}
+
+/// Volume of `{x : d . x <= h for every (d, h)}` about the interior point
+/// `c`, by polar duality: the polytope's vertices are `c + n / b` for the
+/// facets `n . y <= b` of the hull of the polar points `d / (h - d . c)`.
+fn halfspace_volume(halfspaces: &[([f64; 3], f64)], c: [f64; 3]) -> f64 {
+    let mut dual = Hull::new();
+    for (d, h) in halfspaces {
+        let t = h - (d[0] * c[0] + d[1] * c[1] + d[2] * c[2]);
+        assert!(t > 0.0, "interior point outside a support halfspace");
+        dual.insert([d[0] / t, d[1] / t, d[2] / t])
+            .expect("finite polar point");
+    }
+    let mut outer = Hull::new();
+    for f in dual.facets() {
+        assert!(f.offset > 0.0, "directions do not surround the set");
+        let n = f.normal;
+        outer
+            .insert([
+                c[0] + n[0] / f.offset,
+                c[1] + n[1] / f.offset,
+                c[2] + n[2] / f.offset,
+            ])
+            .expect("finite vertex");
+    }
+    outer.volume()
+}
 
 #[test]
 fn lander_hull_converges_to_the_exact_reachable_set() {
@@ -43,10 +78,13 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
     let Vehicle::Lander(lander) = &mission.vehicle else {
         panic!("lander scenario")
     };
-    // Exact set, independently: support values on 240 directions at the
-    // SCP's resolution (20 intervals per phase = 41 nodes).
+    // Exact set, independently: support values on EXACT_DIRECTIONS
+    // directions at the SCP's resolution (20 intervals per phase = 41
+    // nodes). The hull of the support points is an inner estimate, the
+    // intersection of the support halfspaces an outer one: the exact volume
+    // lies between them.
     let mut exact = SupportProblem::new(lander.params(), 20).expect("support problem");
-    let dirs = fibonacci_directions(240);
+    let dirs = fibonacci_directions(EXACT_DIRECTIONS);
     let mut supports = Vec::new();
     let mut inner = Hull::new();
     for d in &dirs {
@@ -54,8 +92,9 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
         supports.push((*d, s.support_m));
         inner.insert(s.point_m).expect("finite point");
     }
-    let exact_volume = inner.volume();
-    assert!(exact_volume > 0.0);
+    let inner_volume = inner.volume();
+    let outer_volume = halfspace_volume(&supports, centroid(&inner.vertices()));
+    assert!(inner_volume > 0.0 && outer_volume >= inner_volume);
 
     let config = ReachConfig {
         iterations: SUBPROBLEMS,
@@ -68,8 +107,10 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
     let volume = run.hull.volume();
     let counts = run.outcome_counts();
     println!(
-        "exact (inner, 240 directions) volume {exact_volume:.6e} m^3; SCP hull after {SUBPROBLEMS} subproblems {volume:.6e} m^3 ({:.2}%); outcomes {counts:?}",
-        100.0 * volume / exact_volume
+        "exact set ({EXACT_DIRECTIONS} directions): inner {inner_volume:.6e} m^3, outer {outer_volume:.6e} m^3; \
+         SCP hull after {SUBPROBLEMS} subproblems {volume:.6e} m^3 ({:.2}% of the outer, {:.2}% of the inner); outcomes {counts:?}",
+        100.0 * volume / outer_volume,
+        100.0 * volume / inner_volume
     );
     // Every vertex is inside the exact set: d . v <= h(d) for all directions,
     // to a tolerance of the discretization difference (0.5 m).
@@ -83,13 +124,12 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
             );
         }
     }
-    // The issue asks for 2%; measured here: 93.6% after 300 subproblems,
-    // with every vertex inside the exact set. The shortfall comes from SCP
-    // support solves that stop early (see the issue notes); this bound
-    // records the level reached, not the target.
+    // Within 2% of the exact volume: at least 98% of the outer estimate
+    // (which bounds the exact volume from above), and no more than the outer
+    // estimate plus the vertex tolerance's share.
     assert!(
-        volume >= 0.88 * exact_volume && volume <= 1.005 * exact_volume,
-        "hull volume {volume:e} vs exact {exact_volume:e}"
+        volume >= 0.98 * outer_volume && volume <= 1.005 * outer_volume,
+        "hull volume {volume:e} vs exact between {inner_volume:e} and {outer_volume:e}"
     );
     assert!(counts[Outcome::Accepted.as_str()] > SUBPROBLEMS / 2);
 }

@@ -162,6 +162,8 @@ struct Problem<'a, M: Model> {
     ignition: usize,
     pos_idx: [usize; 3],
     pos_scale: f64,
+    /// Length that counts as one unit of the ray and support objectives, m.
+    reach_scale: f64,
 }
 
 /// Row indices of the subproblem whose multipliers set the merit weights.
@@ -197,7 +199,7 @@ impl<'a, M: Model> Problem<'a, M> {
             }) => fuel_time(fuel_weight, time_weight),
             Goal::Ray { direction, .. } | Goal::Support { direction } => {
                 for (a, &i) in self.pos_idx.iter().enumerate() {
-                    q[l.x(self.ignition, i)] -= direction[a] * l.x_scale[i] / self.pos_scale;
+                    q[l.x(self.ignition, i)] -= direction[a] * l.x_scale[i] / self.reach_scale;
                 }
             }
         }
@@ -252,11 +254,11 @@ impl<'a, M: Model> Problem<'a, M> {
             ),
             Goal::Ray { origin, direction } => {
                 let mu: f64 = (0..3).map(|a| direction[a] * (r[a] - origin[a])).sum();
-                (-mu / self.pos_scale, mu)
+                (-mu / self.reach_scale, mu)
             }
             Goal::Support { direction } => {
                 let s: f64 = (0..3).map(|a| direction[a] * r[a]).sum();
-                (-s / self.pos_scale, s)
+                (-s / self.reach_scale, s)
             }
         }
     }
@@ -696,6 +698,7 @@ fn setup<'a, M: Model>(
         model,
         goal: *goal,
         pos_scale: layout.x_scale[pos_idx[0]],
+        reach_scale: settings.reach_scale_m,
         layout,
         settings,
         terminal: model.terminal_conditions(),
@@ -875,8 +878,15 @@ pub fn solve<M: Model>(
         // Stationary: the step is below tol, or the model sees no relative
         // decrease worth another linearization (predicted >= r |step|^2, so
         // this also bounds the trust-weighted step).
-        let converged_step = step <= settings.tol
-            || (accept && predicted <= settings.tol_decrease * cost.abs().max(1e-3));
+        // The ray and support objectives carry an arbitrary offset (the
+        // origin's position along d), so their decrease is judged in
+        // absolute units of `reach_scale_m`.
+        let decrease_scale = match goal {
+            Goal::Objective(_) => cost.abs().max(1e-3),
+            Goal::Ray { .. } | Goal::Support { .. } => 1.0,
+        };
+        let converged_step =
+            step <= settings.tol || (accept && predicted <= settings.tol_decrease * decrease_scale);
         let rec = IterationRecord {
             iteration,
             cost,

@@ -25,7 +25,10 @@
 //! incremental [`Hull`]. The facet with the largest gap is refined next;
 //! facets with an unbounded gap (never probed near their normal) come first,
 //! largest area first; a facet whose gap is within tolerance of zero is
-//! closed (its support came back equal to its offset) and never chosen. When
+//! closed (its support came back equal to its offset) and never chosen, and
+//! no facet is handed out twice (while the outer estimate is still
+//! unbounded, a probed facet's record does not yet close it, and a failed
+//! probe would only fail again). When
 //! every facet is closed the sampler falls back to a random direction.
 //! A record below the support of the inner hull in its direction is raised
 //! to it: a certified point beyond a recorded bound proves the bound was a
@@ -159,6 +162,11 @@ pub struct Sampler {
     rng: ChaCha8Rng,
     records: Vec<SupportRecord>,
     outer: OuterEstimate,
+    /// Facets (sorted vertex triples) already handed out: a facet is probed
+    /// once. A success bounds its normal through the records; a failure
+    /// would repeat, since the same facet gives the same subproblem; and
+    /// concurrent tasks must not duplicate each other.
+    probed: HashSet<[usize; 3]>,
     /// Directions already asked for at the current degenerate dimension.
     span_probes: (usize, usize),
     span_direction: Point,
@@ -194,6 +202,7 @@ impl Sampler {
             rng: ChaCha8Rng::seed_from_u64(seed),
             records: Vec::new(),
             outer: OuterEstimate::default(),
+            probed: HashSet::new(),
             span_probes: (usize::MAX, 0),
             span_direction: [0.0; 3],
         }
@@ -260,7 +269,7 @@ impl Sampler {
                 let facets = hull.facets();
                 let mut best: Option<((bool, f64), &Facet)> = None;
                 for (facet, gap) in facets.iter().zip(gaps) {
-                    if gap <= tol {
+                    if gap <= tol || self.probed.contains(&facet_key(facet.vertices)) {
                         continue;
                     }
                     // Unbounded gaps rank by area, bounded ones by gap.
@@ -273,7 +282,10 @@ impl Sampler {
                     }
                 }
                 let (direction, facet) = match best {
-                    Some((_, facet)) => (facet.normal, Some(facet.vertices)),
+                    Some((_, facet)) => {
+                        self.probed.insert(facet_key(facet.vertices));
+                        (facet.normal, Some(facet.vertices))
+                    }
                     None => (random_unit(&mut self.rng), None),
                 };
                 Ok(Expansion::Support {
@@ -367,6 +379,11 @@ impl Sampler {
             facet: None,
         }
     }
+}
+
+fn facet_key(mut vertices: [usize; 3]) -> [usize; 3] {
+    vertices.sort_unstable();
+    vertices
 }
 
 fn warm_point(hull: &Hull, direction: Point) -> usize {

@@ -33,6 +33,10 @@ pub struct OptimizerSettings {
     /// How the CTCS end values are priced: `squared` (the paper's
     /// w_l sum y^2) or `l1` (w_l sum y, exact in y since y >= 0).
     pub ctcs_penalty: CtcsPenalty,
+    /// Length (m) that counts as one unit of the reachability objectives
+    /// (progress along the ray, support value). The optimizer's position
+    /// scale (10 km) would make a 10 m gain look like convergence.
+    pub reach_scale_m: f64,
     /// Penalty on the slack of the reachability problem's point constraint.
     pub w_point: f64,
     /// Step-size convergence tolerance of the initialization solves (scaled units).
@@ -97,6 +101,7 @@ impl Default for OptimizerSettings {
             w_terminal: 50.0,
             w_ctcs: 100.0,
             ctcs_penalty: CtcsPenalty::L1,
+            reach_scale_m: 100.0,
             w_point: 1000.0,
             tol: 1e-5,
             tol_reach: 1e-3,
@@ -137,6 +142,7 @@ impl OptimizerSettings {
             ("w_terminal", self.w_terminal),
             ("w_ctcs", self.w_ctcs),
             ("w_point", self.w_point),
+            ("reach_scale_m", self.reach_scale_m),
             ("tol", self.tol),
             ("tol_reach", self.tol_reach),
             ("tol_decrease", self.tol_decrease),
