@@ -11,8 +11,16 @@
 //! with nonnegative split virtual controls priced at `w_m` each, so the cost
 //! of a defect is `w_m |nu|` (the exact L1 penalty) with one dense row per
 //! component instead of the two dense inequality rows of an epigraph form.
-//! The CTCS end values are variables `e = y_end(ref) + J (z - z_ref)` with cost
-//! `w_l e^2`; the trust term `(r / 2) |z - z_ref|^2` covers states, controls
+//! The CTCS end values are variables priced at `w_l`: by default (`l1`) the
+//! epigraph `e >= y_end(ref) + J (z - z_ref)`, `e >= 0` with cost `w_l e`;
+//! with `squared` (the paper's) `e = y_end(ref) + J (z - z_ref)` with cost
+//! `w_l e^2`. Since the integrand is already the squared hinge, the paper's
+//! price is quartic in a violation: on the reference booster it left q-alpha
+//! 6.3% and the angular rate 1.7% over their limits, and the optimizer crept
+//! along the constraint boundary for 100 iterations trading fuel against
+//! violation. Priced linearly in y, both solves converge (44 and 64
+//! iterations) with every sampled path constraint within 0.2% of its limit.
+//! The trust term `(r / 2) |z - z_ref|^2` covers states, controls
 //! and dilations. The initial state is exact; the terminal conditions are
 //! exact rows by default (they are linear in the last node, so they have no
 //! linearization error; infeasibility is absorbed by the virtual controls) or
@@ -54,7 +62,9 @@
 //!
 //! Converged when a step is below `tol` in every scaled trajectory component
 //! (the spec's test), or when an accepted step's predicted decrease is below
-//! `tol_decrease` times the merit. The second test exists because the
+//! `tol_decrease` times the merit (for the ray and support goals, whose
+//! objective carries an arbitrary offset, below `tol_decrease` in units of
+//! `reach_scale_m`). The second test exists because the
 //! prox-linear method is first order: near a curved optimum its progress is
 //! linear with a rate set by the curvature the trust term does not model, and
 //! on the booster the last per-mille of fuel takes hundreds of iterations with
