@@ -3,6 +3,9 @@
 //! same initial solve and seed.
 //!
 //! `IGNITION_BENCH_SUBPROBLEMS=200 IGNITION_BENCH_THREADS=2 cargo bench -p ignition-shared --bench reach`
+//! (`IGNITION_BENCH_SAMPLERS=facet` or `random` runs one sampler). Runs are
+//! deterministic for a given thread count, so the first 200 subproblems of a
+//! 1,000-subproblem run are the 200-subproblem run.
 
 mod common;
 
@@ -27,7 +30,14 @@ fn main() {
     let scenario = Scenario::bundled(&scenario_name).expect("bundled scenario");
     let mission = Mission::new(&scenario).expect("valid scenario");
     let mut finals = Vec::new();
-    for sampler in [SamplerKind::Random, SamplerKind::Facet] {
+    let samplers: Vec<SamplerKind> = match std::env::var("IGNITION_BENCH_SAMPLERS") {
+        Ok(list) => list
+            .split(',')
+            .map(|s| s.trim().parse().expect("sampler name: random or facet"))
+            .collect(),
+        Err(_) => vec![SamplerKind::Random, SamplerKind::Facet],
+    };
+    for sampler in samplers {
         let config = ReachConfig {
             iterations: n,
             sampler,
