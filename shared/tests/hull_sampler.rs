@@ -190,11 +190,14 @@ fn facet_sampler_closes_a_box_exactly() {
     eprintln!("box closed after {queries} queries");
     assert!((hull.volume() - 3.0 * 0.5 * 1.0).abs() < 1e-12);
     assert_eq!(hull.vertex_ids().len(), 8);
-    // Every facet is closed, so the sampler has no facet left to refine.
-    assert!(matches!(
-        sampler.next(&hull).unwrap(),
-        Expansion::Support { facet: None, .. }
-    ));
+    // Every facet is closed, so the sampler has no facet left to refine and
+    // explores with a ray from a hull vertex.
+    match sampler.next(&hull).unwrap() {
+        Expansion::Ray { origin_point, .. } => {
+            assert!(hull.vertex_ids().contains(&origin_point))
+        }
+        other => panic!("expected a ray once every facet is closed, got {other:?}"),
+    }
 }
 
 #[test]

@@ -29,7 +29,8 @@
 //! no facet is handed out twice (while the outer estimate is still
 //! unbounded, a probed facet's record does not yet close it, and a failed
 //! probe would only fail again). When
-//! every facet is closed the sampler falls back to a random direction.
+//! every facet is closed or probed, the support solves have reached their
+//! local maxima and the sampler explores with the paper's random rays.
 //! A record below the support of the inner hull in its direction is raised
 //! to it: a certified point beyond a recorded bound proves the bound was a
 //! local maximum.
@@ -253,15 +254,7 @@ impl Sampler {
             return Err(SamplerError::EmptyHull);
         }
         match self.kind {
-            SamplerKind::Random => {
-                let ids = hull.vertex_ids();
-                let origin_point = ids[self.rng.random_range(0..ids.len())];
-                Ok(Expansion::Ray {
-                    origin_point,
-                    origin: hull.points()[origin_point],
-                    direction: random_unit(&mut self.rng),
-                })
-            }
+            SamplerKind::Random => Ok(self.random_ray(hull)),
             SamplerKind::Facet if hull.dimension() < 3 => Ok(self.complete_span(hull)),
             SamplerKind::Facet => {
                 let tol = self.closed_tolerance(hull);
@@ -281,18 +274,20 @@ impl Sampler {
                         best = Some((key, facet));
                     }
                 }
-                let (direction, facet) = match best {
+                match best {
                     Some((_, facet)) => {
                         self.probed.insert(facet_key(facet.vertices));
-                        (facet.normal, Some(facet.vertices))
+                        Ok(Expansion::Support {
+                            warm_point: warm_point(hull, facet.normal),
+                            direction: facet.normal,
+                            facet: Some(facet.vertices),
+                        })
                     }
-                    None => (random_unit(&mut self.rng), None),
-                };
-                Ok(Expansion::Support {
-                    warm_point: warm_point(hull, direction),
-                    direction,
-                    facet,
-                })
+                    // Every facet is closed or probed: the support solves
+                    // have found their local maxima, so explore as the
+                    // paper does, with rays from random vertices.
+                    None => Ok(self.random_ray(hull)),
+                }
             }
         }
     }
@@ -326,6 +321,18 @@ impl Sampler {
             gaps.push(support - offset);
         }
         Ok(gaps)
+    }
+
+    /// The paper's expansion: a uniformly random hull vertex as origin and a
+    /// uniformly random direction.
+    fn random_ray(&mut self, hull: &Hull) -> Expansion {
+        let ids = hull.vertex_ids();
+        let origin_point = ids[self.rng.random_range(0..ids.len())];
+        Expansion::Ray {
+            origin_point,
+            origin: hull.points()[origin_point],
+            direction: random_unit(&mut self.rng),
+        }
     }
 
     fn closed_tolerance(&self, hull: &Hull) -> f64 {
