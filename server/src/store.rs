@@ -61,9 +61,11 @@ impl Store {
             .busy_timeout(Duration::from_secs(10));
         let mut conn = options.connect().await?;
         MIGRATOR.run(&mut conn).await?;
+        stable_query_plans(&mut conn).await?;
         let reader = SqlitePoolOptions::new()
             .max_connections(config.reader_connections)
             .acquire_timeout(Duration::from_secs(10))
+            .after_connect(|conn, _| Box::pin(stable_query_plans(conn)))
             .connect_with(options.read_only(true))
             .await?;
         Ok(Store {
@@ -123,6 +125,37 @@ impl Store {
     pub async fn ping(&self) -> Result<(), sqlx::Error> {
         self.reader.acquire().await?.ping().await
     }
+}
+
+/// Turns on SQLite's query planner stability guarantee for `conn`: plans
+/// are made without looking at bound values. Without it SQLite marks a
+/// statement whose plan could depend on a parameter (`LIMIT ?`, an equality
+/// the chosen index does not cover, such as `t.id = ?` in a join) to be
+/// parsed and planned again after every rebinding, and sqlx rebinds cached
+/// statements on every use: the claim and result statements were being
+/// recompiled on every request, a quarter of the writer's time.
+async fn stable_query_plans(conn: &mut SqliteConnection) -> Result<(), sqlx::Error> {
+    let mut handle = conn.lock_handle().await?;
+    let db = handle.as_raw_handle().as_ptr();
+    let mut enabled: std::ffi::c_int = 0;
+    // SAFETY: the locked handle guarantees no other thread uses `db` during
+    // the call; ENABLE_QPSG takes an int (1 = on) and an int* it writes the
+    // new setting into, which points at a live local.
+    let rc = unsafe {
+        libsqlite3_sys::sqlite3_db_config(
+            db,
+            libsqlite3_sys::SQLITE_DBCONFIG_ENABLE_QPSG,
+            1 as std::ffi::c_int,
+            &mut enabled as *mut std::ffi::c_int,
+        )
+    };
+    if rc != libsqlite3_sys::SQLITE_OK || enabled != 1 {
+        return Err(sqlx::Error::Configuration(
+            format!("cannot enable the SQLite query planner stability guarantee (code {rc})")
+                .into(),
+        ));
+    }
+    Ok(())
 }
 
 /// Unix time in milliseconds.
