@@ -431,7 +431,7 @@ async fn with_runtime<T>(
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     let mut guard = ctx.store.writer().await;
-    let Writer { conn, runtimes } = &mut *guard;
+    let Writer { conn, runtimes, .. } = &mut *guard;
     if let Some(rt) = runtimes.get_mut(id) {
         return Ok(f(rt));
     }

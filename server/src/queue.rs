@@ -8,7 +8,7 @@
 use crate::http::error::{ApiError, ApiResult, FieldError};
 use crate::http::ApiContext;
 use crate::runtime::JobRuntime;
-use crate::store::{now_ms, rfc3339};
+use crate::store::{now_ms, rfc3339, Batch, Writer};
 use ignition_shared::trajectory::Trajectory;
 use ignition_shared::wire::{ExpansionTask, Outcome, TaskResult, TaskSpec};
 use serde::Serialize;
@@ -62,7 +62,7 @@ fn conflict(reason: &'static str, message: impl Into<String>) -> ApiError {
 macro_rules! write_tx {
     ($ctx:expr, |$tx:ident, $runtimes:ident| $body:block) => {{
         let mut guard = $ctx.store.writer().await;
-        let $crate::store::Writer { conn, runtimes } = &mut *guard;
+        let $crate::store::Writer { conn, runtimes, .. } = &mut *guard;
         let outcome: $crate::http::error::ApiResult<_> = async {
             let mut tx = sqlx::Connection::begin_with(&mut *conn, "BEGIN IMMEDIATE").await?;
             let value = {
@@ -108,26 +108,41 @@ async fn finish_if_complete(tx: &mut SqliteConnection, job_id: &str, now: i64) -
     Ok(())
 }
 
+const FAIL_JOB_SQL: &str =
+    "UPDATE jobs SET status = 'failed', message = ?, finished_at = ?, updated_at = ?
+     WHERE id = ? AND status IN ('queued', 'running')";
+const CANCEL_QUEUED_SQL: &str =
+    "UPDATE tasks SET state = 'cancelled' WHERE job_id = ? AND state = 'queued'";
+
 pub(crate) async fn fail_job(
     tx: &mut SqliteConnection,
     job_id: &str,
     message: &str,
     now: i64,
 ) -> ApiResult<()> {
-    sqlx::query(
-        "UPDATE jobs SET status = 'failed', message = ?1, finished_at = ?2, updated_at = ?2
-         WHERE id = ?3 AND status IN ('queued', 'running')",
-    )
-    .bind(message)
-    .bind(now)
-    .bind(job_id)
-    .execute(&mut *tx)
-    .await?;
-    sqlx::query("UPDATE tasks SET state = 'cancelled' WHERE job_id = ? AND state = 'queued'")
+    sqlx::query(FAIL_JOB_SQL)
+        .bind(message)
+        .bind(now)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query(CANCEL_QUEUED_SQL)
         .bind(job_id)
         .execute(&mut *tx)
         .await?;
     Ok(())
+}
+
+/// [`fail_job`] as part of a batch.
+fn push_fail_job(batch: &mut Batch, job_id: &str, message: &str, now: i64) {
+    batch
+        .sql(FAIL_JOB_SQL)
+        .bind(message.to_string())
+        .bind(now)
+        .bind(now)
+        .bind(job_id.to_string());
+    batch.sql(CANCEL_QUEUED_SQL).bind(job_id.to_string());
 }
 
 /// Returns leases past their deadline to the queue (attempt + 1 at the next
@@ -279,18 +294,43 @@ async fn insert_tasks(
     made: &[(TaskSpec, Option<u64>)],
     now: i64,
 ) -> ApiResult<()> {
-    for (i, (spec, warm_point)) in made.iter().enumerate() {
-        sqlx::query(
-            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at)
-             VALUES (?, ?, ?, ?, 'queued', ?)",
-        )
-        .bind(job_id)
-        .bind(first_seq + i as i64)
-        .bind(serde_json::to_string(spec)?)
-        .bind(warm_point.map(|p| p as i64))
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
+    let mut batch = Batch::default();
+    push_tasks(&mut batch, job_id, first_seq, made, now)?;
+    batch.run(tx).await?;
+    Ok(())
+}
+
+/// The INSERT of `made` (seq from `first_seq` on) as one statement of
+/// `batch`; nothing when `made` is empty.
+fn push_tasks(
+    batch: &mut Batch,
+    job_id: &str,
+    first_seq: i64,
+    made: &[(TaskSpec, Option<u64>)],
+    now: i64,
+) -> ApiResult<()> {
+    if made.is_empty() {
+        return Ok(());
+    }
+    // Rows per statement, far below SQLite's limit on bound values.
+    const ROWS: usize = 500;
+    for (c, chunk) in made.chunks(ROWS).enumerate() {
+        let mut sql = String::from(
+            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at) VALUES ",
+        );
+        for i in 0..chunk.len() {
+            sql.push_str(if i == 0 { "" } else { ", " });
+            sql.push_str("(?, ?, ?, ?, 'queued', ?)");
+        }
+        batch.sql(&sql);
+        for (i, (spec, warm_point)) in chunk.iter().enumerate() {
+            batch
+                .bind(job_id.to_string())
+                .bind(first_seq + (c * ROWS + i) as i64)
+                .bind(serde_json::to_string(spec)?)
+                .bind(warm_point.map(|p| p as i64))
+                .bind(now);
+        }
     }
     Ok(())
 }
@@ -346,17 +386,32 @@ pub async fn claim(
 }
 
 /// Queued tasks of active jobs, oldest first.
-async fn queued(tx: &mut SqliteConnection, limit: u32) -> ApiResult<Vec<sqlx::sqlite::SqliteRow>> {
-    Ok(sqlx::query(
+macro_rules! queued_sql {
+    () => {
         "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash, j.status, p.trajectory
          FROM tasks t JOIN jobs j ON j.id = t.job_id
          LEFT JOIN points p ON p.job_id = t.job_id AND p.pid = t.warm_point
          WHERE t.state = 'queued' AND j.status IN ('queued', 'running')
-         ORDER BY t.id LIMIT ?",
-    )
-    .bind(limit as i64)
-    .fetch_all(&mut *tx)
-    .await?)
+         ORDER BY t.id LIMIT ?"
+    };
+}
+
+/// The queued tasks a claim of `limit` gets; `begin` sends the
+/// transaction's `BEGIN IMMEDIATE` along with the query.
+async fn queued(
+    conn: &mut SqliteConnection,
+    limit: u32,
+    begin: bool,
+) -> ApiResult<Vec<sqlx::sqlite::SqliteRow>> {
+    let sql = if begin {
+        concat!("BEGIN IMMEDIATE;\n", queued_sql!())
+    } else {
+        queued_sql!()
+    };
+    Ok(sqlx::query(sql)
+        .bind(limit as i64)
+        .fetch_all(&mut *conn)
+        .await?)
 }
 
 async fn claim_once(
@@ -365,79 +420,104 @@ async fn claim_once(
     capacity: u32,
 ) -> ApiResult<Vec<ClaimedTask>> {
     let now = now_ms();
-    let lease_ms = ctx.config.lease_seconds as i64 * 1000;
     let check_leases = ctx.store.due_for_lease_check(now);
-    let claimed = write_tx!(ctx, |tx, runtimes| {
-        if check_leases {
-            requeue_expired(ctx, tx, now).await?;
-        }
-        let mut rows = queued(tx, capacity).await?;
-        // Results top the queues up; a claim does too when it finds them
-        // short (a new worker, or the first expansion of a job).
-        if rows.len() < capacity as usize && top_up(ctx, tx, runtimes, now).await? > 0 {
-            rows = queued(tx, capacity).await?;
-        }
-        let mut claimed = Vec::with_capacity(rows.len());
-        for row in rows {
-            let task_id: i64 = row.get(0);
-            let job_id: String = row.get(1);
-            let spec: String = row.get(2);
-            let warm_point: Option<i64> = row.get(3);
-            let attempts: i64 = row.get(4);
-            let scenario_hash: String = row.get(5);
-            let job_status: String = row.get(6);
-            let token = uuid::Uuid::new_v4().to_string();
-            let lease_deadline = now + lease_ms;
-            sqlx::query(
+    let mut writer = ctx.store.writer().await;
+    let claimed = claim_in(ctx, &mut writer, worker_id, capacity, now, check_leases).await;
+    if claimed.is_err() {
+        writer.settle().await;
+    }
+    drop(writer);
+    let claimed = claimed?;
+    ctx.metrics.claimed_tasks.add(claimed.len() as u64);
+    Ok(claimed)
+}
+
+/// A claim as one transaction in two round trips to the SQLite thread
+/// (three when it looks for expired leases, more when it tops queues up).
+async fn claim_in(
+    ctx: &ApiContext,
+    writer: &mut Writer,
+    worker_id: &str,
+    capacity: u32,
+    now: i64,
+    check_leases: bool,
+) -> ApiResult<Vec<ClaimedTask>> {
+    let lease_ms = ctx.config.lease_seconds as i64 * 1000;
+    writer.unfinished = true;
+    let Writer { conn, runtimes, .. } = &mut *writer;
+    let mut rows = if check_leases {
+        sqlx::raw_sql("BEGIN IMMEDIATE").execute(&mut *conn).await?;
+        requeue_expired(ctx, conn, now).await?;
+        queued(conn, capacity, false).await?
+    } else {
+        queued(conn, capacity, true).await?
+    };
+    // Results top the queues up; a claim does too when it finds them
+    // short (a new worker, or the first expansion of a job).
+    if rows.len() < capacity as usize && top_up(ctx, conn, runtimes, now).await? > 0 {
+        rows = queued(conn, capacity, false).await?;
+    }
+    let mut batch = Batch::default();
+    let mut started: Vec<String> = Vec::new();
+    let mut claimed = Vec::with_capacity(rows.len());
+    for row in rows {
+        let task_id: i64 = row.get(0);
+        let job_id: String = row.get(1);
+        let spec: String = row.get(2);
+        let warm_point: Option<i64> = row.get(3);
+        let attempts: i64 = row.get(4);
+        let scenario_hash: String = row.get(5);
+        let job_status: String = row.get(6);
+        let token = uuid::Uuid::new_v4().to_string();
+        let lease_deadline = now + lease_ms;
+        batch
+            .sql(
                 "UPDATE tasks SET state = 'leased', attempts = attempts + 1, attempt_token = ?,
                         worker_id = ?, leased_at = ?, lease_deadline = ?
                  WHERE id = ?",
             )
-            .bind(&token)
-            .bind(worker_id)
+            .bind(token.clone())
+            .bind(worker_id.to_string())
             .bind(now)
             .bind(lease_deadline)
-            .bind(task_id)
-            .execute(&mut *tx)
-            .await?;
-            if job_status == "queued" {
-                sqlx::query(
-                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?1), updated_at = ?1
-                     WHERE id = ?2 AND status = 'queued'",
+            .bind(task_id);
+        if job_status == "queued" && !started.contains(&job_id) {
+            batch
+                .sql(
+                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?), updated_at = ?
+                     WHERE id = ? AND status = 'queued'",
                 )
                 .bind(now)
-                .bind(&job_id)
-                .execute(&mut *tx)
-                .await?;
-            }
-            let warm_text: Option<String> = row.get(7);
-            let warm_start = match (warm_point, warm_text) {
-                (Some(_), Some(text)) => Some(serde_json::from_str::<Trajectory>(&text)?),
-                (Some(pid), None) => {
-                    return Err(ApiError::Internal(anyhow::anyhow!(
-                        "task {task_id} warm-starts from missing point {pid}"
-                    )))
-                }
-                (None, _) => None,
-            };
-            claimed.push(ClaimedTask {
-                task_id,
-                job_id,
-                attempt: attempts as u32 + 1,
-                attempt_token: token,
-                lease_deadline: rfc3339(lease_deadline),
-                lease_seconds: ctx.config.lease_seconds,
-                scenario_hash,
-                task: ExpansionTask {
-                    spec: serde_json::from_str(&spec)?,
-                    warm_start,
-                    warm_point: warm_point.map(|p| p as u64),
-                },
-            });
+                .bind(now)
+                .bind(job_id.clone());
+            started.push(job_id.clone());
         }
-        claimed
-    })?;
-    ctx.metrics.claimed_tasks.add(claimed.len() as u64);
+        let warm_text: Option<String> = row.get(7);
+        let warm_start = match (warm_point, warm_text) {
+            (Some(_), Some(text)) => Some(serde_json::from_str::<Trajectory>(&text)?),
+            (Some(pid), None) => {
+                return Err(ApiError::Internal(anyhow::anyhow!(
+                    "task {task_id} warm-starts from missing point {pid}"
+                )))
+            }
+            (None, _) => None,
+        };
+        claimed.push(ClaimedTask {
+            task_id,
+            job_id,
+            attempt: attempts as u32 + 1,
+            attempt_token: token,
+            lease_deadline: rfc3339(lease_deadline),
+            lease_seconds: ctx.config.lease_seconds,
+            scenario_hash,
+            task: ExpansionTask {
+                spec: serde_json::from_str(&spec)?,
+                warm_start,
+                warm_point: warm_point.map(|p| p as u64),
+            },
+        });
+    }
+    batch.commit(writer).await?;
     Ok(claimed)
 }
 
@@ -457,16 +537,28 @@ struct Lease {
     tasks_finished: i64,
 }
 
-async fn lease(tx: &mut SqliteConnection, task_id: i64) -> ApiResult<Lease> {
-    let row = sqlx::query(
+macro_rules! lease_sql {
+    () => {
         "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
                 t.seq, t.spec, j.status, j.iterations, j.tasks_created, j.tasks_finished
-         FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?",
-    )
-    .bind(task_id)
-    .fetch_optional(&mut *tx)
-    .await?
-    .ok_or_else(|| ApiError::NotFound(format!("task {task_id}")))?;
+         FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?"
+    };
+}
+
+/// The lease of `task_id`; `begin` sends the transaction's
+/// `BEGIN IMMEDIATE` along with the query.
+async fn lease(tx: &mut SqliteConnection, task_id: i64, begin: bool) -> ApiResult<Lease> {
+    let sql = if begin {
+        concat!("BEGIN IMMEDIATE;\n", lease_sql!())
+    } else {
+        lease_sql!()
+    };
+    let row = sqlx::query(sql)
+        .bind(task_id)
+        .fetch_all(&mut *tx)
+        .await?
+        .pop()
+        .ok_or_else(|| ApiError::NotFound(format!("task {task_id}")))?;
     Ok(Lease {
         job_id: row.get(0),
         state: row.get(1),
@@ -521,7 +613,7 @@ pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult
     let now = now_ms();
     let lease_ms = ctx.config.lease_seconds as i64 * 1000;
     write_tx!(ctx, |tx, _runtimes| {
-        let lease = lease(tx, task_id).await?;
+        let lease = lease(tx, task_id, false).await?;
         if let Some(worker) = &lease.worker_id {
             ctx.store.worker_seen(worker, None);
         }
@@ -553,7 +645,7 @@ pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult
 pub async fn release(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult<()> {
     let now = now_ms();
     write_tx!(ctx, |tx, _runtimes| {
-        let lease = lease(tx, task_id).await?;
+        let lease = lease(tx, task_id, false).await?;
         if let Some(refusal) = lease.refusal(token, now) {
             return Err(refusal);
         }
@@ -680,40 +772,13 @@ pub async fn submit_result(
     result: TaskResult,
 ) -> ApiResult<ResultAck> {
     let now = now_ms();
-    let ack = write_tx!(ctx, |tx, runtimes| {
-        let lease = lease(tx, task_id).await?;
-        if let Some(worker) = &lease.worker_id {
-            ctx.store.worker_seen(worker, None);
-        }
-        if lease.token.as_deref() == Some(token) && lease.state == "done" {
-            Ok(ResultAck {
-                applied: false,
-                reason: Some("already_recorded"),
-                point_id: None,
-                job_status: lease.job_status.clone(),
-            })
-        } else {
-            if let Some(refusal) = lease.refusal(token, now) {
-                if matches!(
-                    refusal,
-                    ApiError::Conflict {
-                        reason: "lease_expired",
-                        ..
-                    }
-                ) {
-                    requeue_expired(ctx, tx, now).await?;
-                    top_up(ctx, tx, runtimes, now).await?;
-                    // The requeue is committed even though the result is refused.
-                    return Ok(Err(refusal));
-                }
-                return Err(refusal);
-            }
-            let spec: TaskSpec = serde_json::from_str(&lease.spec)?;
-            validate_result(&spec, &result).map_err(ApiError::Invalid)?;
-            Ok(apply_result(ctx, tx, runtimes, task_id, &lease, &spec, &result, now).await?)
-        }
-    })?;
-    let ack = match ack {
+    let mut writer = ctx.store.writer().await;
+    let ack = result_in(ctx, &mut writer, task_id, token, &result, now).await;
+    if ack.is_err() {
+        writer.settle().await;
+    }
+    drop(writer);
+    let ack = match ack? {
         Ok(ack) => ack,
         Err(refusal) => {
             ctx.store.work_available.notify_waiters();
@@ -726,11 +791,61 @@ pub async fn submit_result(
     Ok(ack)
 }
 
+/// A result as one transaction in two round trips to the SQLite thread:
+/// the lease (with `BEGIN IMMEDIATE`), then every write and `COMMIT`.
+/// `Ok(Err(refusal))`: refused, but after a committed requeue of expired
+/// leases.
+async fn result_in(
+    ctx: &ApiContext,
+    writer: &mut Writer,
+    task_id: i64,
+    token: &str,
+    result: &TaskResult,
+    now: i64,
+) -> ApiResult<Result<ResultAck, ApiError>> {
+    writer.unfinished = true;
+    let lease = lease(&mut writer.conn, task_id, true).await?;
+    if let Some(worker) = &lease.worker_id {
+        ctx.store.worker_seen(worker, None);
+    }
+    if lease.token.as_deref() == Some(token) && lease.state == "done" {
+        Batch::default().commit(writer).await?;
+        return Ok(Ok(ResultAck {
+            applied: false,
+            reason: Some("already_recorded"),
+            point_id: None,
+            job_status: lease.job_status.clone(),
+        }));
+    }
+    if let Some(refusal) = lease.refusal(token, now) {
+        if matches!(
+            refusal,
+            ApiError::Conflict {
+                reason: "lease_expired",
+                ..
+            }
+        ) {
+            let Writer { conn, runtimes, .. } = &mut *writer;
+            requeue_expired(ctx, conn, now).await?;
+            top_up(ctx, conn, runtimes, now).await?;
+            // The requeue is committed even though the result is refused.
+            Batch::default().commit(writer).await?;
+            return Ok(Err(refusal));
+        }
+        return Err(refusal);
+    }
+    let spec: TaskSpec = serde_json::from_str(&lease.spec)?;
+    validate_result(&spec, result).map_err(ApiError::Invalid)?;
+    Ok(Ok(apply_result(
+        ctx, writer, task_id, &lease, &spec, result, now,
+    )
+    .await?))
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn apply_result(
     ctx: &ApiContext,
-    tx: &mut SqliteConnection,
-    runtimes: &mut HashMap<String, JobRuntime>,
+    writer: &mut Writer,
     task_id: i64,
     lease: &Lease,
     spec: &TaskSpec,
@@ -742,27 +857,24 @@ async fn apply_result(
         .message
         .as_ref()
         .map(|m| m.chars().take(4000).collect());
-    sqlx::query(
-        "UPDATE tasks SET state = 'done', outcome = ?, message = ?, support_value = ?, scp_iterations = ?,
-                wall_s = ?, finished_at = ?
-         WHERE id = ?",
-    )
-    .bind(result.outcome.as_str())
-    .bind(&message)
-    .bind(result.support_value)
-    .bind(result.stats.scp_iterations as i64)
-    .bind(result.stats.wall_s)
-    .bind(now)
-    .bind(task_id)
-    .execute(&mut *tx)
-    .await?;
-    if let Some(leased_at) = lease.leased_at {
-        ctx.metrics
-            .task_latency
-            .observe((now - leased_at).max(0) as f64 / 1000.0);
-    }
-    ctx.metrics.results_applied.inc();
-    let rt = runtime(tx, runtimes, job_id).await?;
+    let mut batch = Batch::default();
+    batch
+        .sql(
+            "UPDATE tasks SET state = 'done', outcome = ?, message = ?, support_value = ?, scp_iterations = ?,
+                    wall_s = ?, finished_at = ?
+             WHERE id = ?",
+        )
+        .bind(result.outcome.as_str())
+        .bind(message.clone())
+        .bind(result.support_value)
+        .bind(result.stats.scp_iterations as i64)
+        .bind(result.stats.wall_s)
+        .bind(now)
+        .bind(task_id);
+    // Loaded (when missing) before this result's writes are sent, so a
+    // fresh load does not already hold the support value recorded below.
+    let Writer { conn, runtimes, .. } = &mut *writer;
+    let rt = runtime(conn, runtimes, job_id).await?;
     if let (TaskSpec::Support { direction }, Some(value)) = (spec, result.support_value) {
         rt.record_support(*direction, value);
     }
@@ -773,7 +885,7 @@ async fn apply_result(
         };
         let pid = rt.points.len() as i64;
         rt.add_point(p);
-        Some((pid, p, traj))
+        Some((pid, p, serde_json::to_string(traj)?))
     } else {
         None
     };
@@ -790,64 +902,76 @@ async fn apply_result(
     };
     // One statement for the job's counters, hull numbers, new tasks and,
     // when this was its last task, its completion.
-    let mut job_status: String = sqlx::query_scalar(
-        "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?1, volume = ?2, gap = ?3,
-                updated_at = ?4, tasks_created = tasks_created + ?5,
-                status = CASE WHEN ?6 = 1 AND status IN ('queued', 'running') THEN 'done' ELSE status END,
-                finished_at = CASE WHEN ?6 = 1 AND status IN ('queued', 'running') THEN ?4 ELSE finished_at END
-         WHERE id = ?7
-         RETURNING status",
-    )
-    .bind(accepted as i64)
-    .bind(volume)
-    .bind(gap)
-    .bind(now)
-    .bind(made.len() as i64)
-    .bind(completes as i64)
-    .bind(job_id)
-    .fetch_one(&mut *tx)
-    .await?;
-    insert_tasks(tx, job_id, lease.tasks_created, &made, now).await?;
-    let mut point_id = None;
-    if let Some((pid, p, traj)) = point {
-        sqlx::query(
-            "INSERT INTO points (job_id, pid, task_id, x, y, z, trajectory, created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+    batch
+        .sql(
+            "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?, volume = ?, gap = ?,
+                    updated_at = ?, tasks_created = tasks_created + ?,
+                    status = CASE WHEN ? = 1 AND status IN ('queued', 'running') THEN 'done' ELSE status END,
+                    finished_at = CASE WHEN ? = 1 AND status IN ('queued', 'running') THEN ? ELSE finished_at END
+             WHERE id = ?
+             RETURNING status",
         )
-        .bind(job_id)
-        .bind(pid)
-        .bind(task_id)
-        .bind(p[0])
-        .bind(p[1])
-        .bind(p[2])
-        .bind(serde_json::to_string(traj)?)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query(
-            "INSERT INTO volume_history (job_id, pid, tasks_finished, volume, gap, at) VALUES (?, ?, ?, ?, ?, ?)",
-        )
-        .bind(job_id)
-        .bind(pid)
-        .bind(finished)
+        .bind(accepted as i64)
         .bind(volume)
         .bind(gap)
         .bind(now)
-        .execute(&mut *tx)
-        .await?;
+        .bind(made.len() as i64)
+        .bind(completes as i64)
+        .bind(completes as i64)
+        .bind(now)
+        .bind(job_id.to_string());
+    push_tasks(&mut batch, job_id, lease.tasks_created, &made, now)?;
+    let mut point_id = None;
+    if let Some((pid, p, traj)) = point {
+        batch
+            .sql(
+                "INSERT INTO points (job_id, pid, task_id, x, y, z, trajectory, created_at)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(job_id.to_string())
+            .bind(pid)
+            .bind(task_id)
+            .bind(p[0])
+            .bind(p[1])
+            .bind(p[2])
+            .bind(traj)
+            .bind(now);
+        batch
+            .sql(
+                "INSERT INTO volume_history (job_id, pid, tasks_finished, volume, gap, at)
+                 VALUES (?, ?, ?, ?, ?, ?)",
+            )
+            .bind(job_id.to_string())
+            .bind(pid)
+            .bind(finished)
+            .bind(volume)
+            .bind(gap)
+            .bind(now);
         point_id = Some(pid);
     }
     if initial_failed {
         let detail = message.as_deref().unwrap_or("no message");
-        fail_job(
-            tx,
+        push_fail_job(
+            &mut batch,
             job_id,
             &format!("initial solve {}: {detail}", result.outcome.as_str()),
             now,
-        )
-        .await?;
+        );
+    }
+    let rows = batch.commit(writer).await?;
+    let mut job_status: String = rows
+        .first()
+        .map(|row| row.get(0))
+        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("job {job_id} vanished")))?;
+    if initial_failed {
         job_status = "failed".into();
     }
+    if let Some(leased_at) = lease.leased_at {
+        ctx.metrics
+            .task_latency
+            .observe((now - leased_at).max(0) as f64 / 1000.0);
+    }
+    ctx.metrics.results_applied.inc();
     Ok(ResultAck {
         applied: true,
         reason: None,

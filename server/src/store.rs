@@ -7,9 +7,12 @@
 use crate::config::ServerConfig;
 use crate::runtime::JobRuntime;
 use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
+    SqliteArguments, SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions,
+    SqliteRow, SqliteSynchronous,
 };
-use sqlx::{ConnectOptions, Connection, SqliteConnection};
+use sqlx::{
+    Arguments, AssertSqlSafe, ConnectOptions, Connection, Encode, Sqlite, SqliteConnection, Type,
+};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Mutex as SyncMutex;
@@ -25,6 +28,30 @@ pub struct Writer {
     /// when missing. Dropped whenever a write fails, so it never runs ahead
     /// of the database.
     pub runtimes: HashMap<String, JobRuntime>,
+    /// Set while a transaction begun by hand (its `BEGIN IMMEDIATE` sent
+    /// along with its first query, see `queue::Batch`) may be open; cleared
+    /// once its `COMMIT` or `ROLLBACK` has run. An operation cancelled in
+    /// between (its client went away) leaves it set, and the next user of
+    /// the writer rolls back.
+    pub unfinished: bool,
+}
+
+impl Writer {
+    /// Rolls back a transaction an operation left open and drops the
+    /// runtimes, which may have run ahead of the database.
+    pub async fn settle(&mut self) {
+        self.runtimes.clear();
+        if !self.unfinished {
+            return;
+        }
+        match sqlx::raw_sql("ROLLBACK").execute(&mut self.conn).await {
+            Ok(_) => self.unfinished = false,
+            // Its COMMIT had run after all: nothing to undo.
+            Err(e) if e.to_string().contains("no transaction is active") => self.unfinished = false,
+            // Stays set, so the next user tries again.
+            Err(e) => tracing::warn!(error = %e, "rollback of an unfinished transaction failed"),
+        }
+    }
 }
 
 pub struct Store {
@@ -38,6 +65,16 @@ pub struct Store {
     /// When a claim last looked for expired leases (unix ms).
     last_lease_check: AtomicI64,
 }
+
+/// WAL pages after which a commit of the writer checkpoints the WAL into
+/// the database file (SQLite's default is 1000). A checkpoint syncs the WAL
+/// and the database file, two fsyncs of several ms each, and the writer
+/// holds the lock that every claim and result waits on while it runs: at
+/// the default, a checkpoint came every 50 or so tasks and the fsyncs took
+/// more time than all the statements. Each checkpoint copies every page
+/// only once however often it changed, so a longer interval costs little
+/// more per checkpoint; the WAL file grows to about 40 MB (4 KiB pages).
+const WRITER_CHECKPOINT_PAGES: u32 = 10_000;
 
 /// Claims look for expired leases at most this often; the sweeper covers
 /// the time between.
@@ -59,7 +96,11 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
             .busy_timeout(Duration::from_secs(10));
-        let mut conn = options.connect().await?;
+        let mut conn = options
+            .clone()
+            .pragma("wal_autocheckpoint", WRITER_CHECKPOINT_PAGES.to_string())
+            .connect()
+            .await?;
         MIGRATOR.run(&mut conn).await?;
         stable_query_plans(&mut conn).await?;
         let reader = SqlitePoolOptions::new()
@@ -73,6 +114,7 @@ impl Store {
             writer: Mutex::new(Writer {
                 conn,
                 runtimes: HashMap::new(),
+                unfinished: false,
             }),
             work_available: Notify::new(),
             workers: SyncMutex::new(HashMap::new()),
@@ -81,8 +123,13 @@ impl Store {
         })
     }
 
+    /// The writer, with no transaction open on it.
     pub async fn writer(&self) -> MutexGuard<'_, Writer> {
-        self.writer.lock().await
+        let mut writer = self.writer.lock().await;
+        if writer.unfinished {
+            writer.settle().await;
+        }
+        writer
     }
 
     pub fn worker_seen(&self, worker_id: &str, threads: Option<u32>) {
@@ -124,6 +171,65 @@ impl Store {
 
     pub async fn ping(&self) -> Result<(), sqlx::Error> {
         self.reader.acquire().await?.ping().await
+    }
+}
+
+/// Statements sent to the writer's SQLite thread as one query, their `?`
+/// values bound in order, followed by `COMMIT`. Every query is a round trip
+/// to that thread, and on a loaded machine waiting for it to be scheduled
+/// costs more than the statements themselves: the claim and result paths
+/// send all their writes, and the commit, as one batch.
+#[derive(Default)]
+pub struct Batch {
+    sql: String,
+    args: SqliteArguments,
+    error: Option<String>,
+}
+
+impl Batch {
+    /// Appends one statement (without its `;`).
+    pub fn sql(&mut self, statement: &str) -> &mut Self {
+        self.sql.push_str(statement);
+        self.sql.push_str(";\n");
+        self
+    }
+
+    /// Binds the next `?` of the batch.
+    pub fn bind<'q, T: Encode<'q, Sqlite> + Type<Sqlite>>(&mut self, value: T) -> &mut Self {
+        if let Err(e) = self.args.add(value) {
+            self.error.get_or_insert(e.to_string());
+        }
+        self
+    }
+
+    /// Runs the statements in one round trip, inside a transaction the
+    /// caller holds; returns the rows their RETURNING clauses produced.
+    pub async fn run(self, conn: &mut SqliteConnection) -> Result<Vec<SqliteRow>, sqlx::Error> {
+        if let Some(e) = self.error {
+            return Err(sqlx::Error::Encode(e.into()));
+        }
+        if self.sql.is_empty() {
+            return Ok(Vec::new());
+        }
+        sqlx::query_with(AssertSqlSafe(self.sql), self.args)
+            .fetch_all(conn)
+            .await
+    }
+
+    /// Runs the statements and `COMMIT` in one round trip, inside the
+    /// transaction the writer's first query began; returns the rows their
+    /// RETURNING clauses produced. On failure the transaction stays open
+    /// for [`Writer::settle`] to roll back.
+    pub async fn commit(mut self, writer: &mut Writer) -> Result<Vec<SqliteRow>, sqlx::Error> {
+        if let Some(e) = self.error {
+            return Err(sqlx::Error::Encode(e.into()));
+        }
+        self.sql.push_str("COMMIT");
+        let rows = sqlx::query_with(AssertSqlSafe(self.sql), self.args)
+            .fetch_all(&mut writer.conn)
+            .await?;
+        writer.unfinished = false;
+        Ok(rows)
     }
 }
 

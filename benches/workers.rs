@@ -1,0 +1,201 @@
+//! Horizontal scaling of the job service: a real `ignition serve` process on
+//! a temp SQLite file, a fresh `lander-3dof` job per phase, run first by one
+//! and then by two `ignition work --threads 1` processes. Prints the tasks
+//! finished per minute in each phase's steady-state window (after a warm-up
+//! that covers worker start-up and the job's initial solve) and the ratio,
+//! over repeats (median, min, max).
+//!
+//! `cargo bench --bench workers`; sizes from the environment:
+//! IGNITION_BENCH_WINDOW_S (measured seconds per phase, default 60),
+//! IGNITION_BENCH_WARMUP_S (default 10), IGNITION_BENCH_REPEATS (default 3),
+//! IGNITION_BENCH_ITERATIONS (tasks per job, default 1000000: the job
+//! outlasts the phase, which cancels it).
+
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "bench-token";
+const IGNITION: &str = env!("CARGO_BIN_EXE_ignition");
+
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A child process that is killed when dropped.
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `ignition serve` on a free port; returns it and its URL.
+fn start_server(dir: &Path) -> (Process, String) {
+    let mut child = Command::new(IGNITION)
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--token",
+            TOKEN,
+            "--database",
+        ])
+        .arg(dir.join("bench.sqlite"))
+        .env("IGNITION_SERVER__MAX_ITERATIONS", "100000000")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("ignition serve starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let process = Process(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(url) = line.strip_prefix("listening on ") {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the server prints its address");
+    (process, url)
+}
+
+fn start_worker(url: &str, name: &str) -> Process {
+    Process(
+        Command::new(IGNITION)
+            .args(["work", "--server", url, "--token", TOKEN, "--threads", "1"])
+            .args(["--worker-id", name])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("ignition work starts"),
+    )
+}
+
+async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
+    http.get(format!("{url}/v1/jobs/{job}"))
+        .send()
+        .await
+        .expect("job status")
+        .json()
+        .await
+        .expect("job status json")
+}
+
+/// Tasks finished per minute by `workers` processes on a fresh job.
+async fn phase(
+    http: &reqwest::Client,
+    url: &str,
+    workers: usize,
+    iterations: u64,
+    warmup: Duration,
+    window: Duration,
+) -> f64 {
+    let created: Value = http
+        .post(format!("{url}/v1/jobs"))
+        .json(&json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": iterations}}))
+        .send()
+        .await
+        .expect("job submission")
+        .json()
+        .await
+        .expect("job json");
+    let job = created["id"].as_str().expect("job id").to_string();
+    let procs: Vec<Process> = (0..workers)
+        .map(|i| start_worker(url, &format!("bench-worker-{i}")))
+        .collect();
+    // Warm-up: worker start-up and the initial solve, which only one
+    // worker can run, stay out of the window.
+    let ready = Instant::now();
+    loop {
+        let status = job_status(http, url, &job).await;
+        assert!(
+            status["status"] == "queued" || status["status"] == "running",
+            "{status}"
+        );
+        if status["progress"]["accepted"].as_u64().unwrap_or(0) > 0 {
+            break;
+        }
+        assert!(
+            ready.elapsed() < Duration::from_secs(600),
+            "no initial point after 600 s"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    tokio::time::sleep(warmup).await;
+    let done = |s: &Value| s["progress"]["done"].as_u64().expect("progress.done");
+    let start = Instant::now();
+    let first = done(&job_status(http, url, &job).await);
+    tokio::time::sleep(window).await;
+    let last = done(&job_status(http, url, &job).await);
+    let elapsed = start.elapsed().as_secs_f64();
+    drop(procs);
+    http.post(format!("{url}/v1/jobs/{job}/cancel"))
+        .send()
+        .await
+        .expect("job cancel");
+    (last - first) as f64 * 60.0 / elapsed
+}
+
+fn summary(values: &[f64]) -> (f64, f64, f64) {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    (median, v[0], v[n - 1])
+}
+
+fn main() {
+    let window = Duration::from_secs(env_or("IGNITION_BENCH_WINDOW_S", 60));
+    let warmup = Duration::from_secs(env_or("IGNITION_BENCH_WARMUP_S", 10));
+    let repeats = env_or("IGNITION_BENCH_REPEATS", 3).max(1);
+    let iterations = env_or("IGNITION_BENCH_ITERATIONS", 1_000_000);
+    let dir = std::env::temp_dir().join(format!("ignition-workers-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (server, url) = start_server(&dir);
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let http = reqwest::Client::new();
+    let mut one = Vec::new();
+    let mut two = Vec::new();
+    let mut ratios = Vec::new();
+    for r in 0..repeats {
+        let a = rt.block_on(phase(&http, &url, 1, iterations, warmup, window));
+        let b = rt.block_on(phase(&http, &url, 2, iterations, warmup, window));
+        println!(
+            "repeat {r}: 1 worker {a:.1} tasks/min, 2 workers {b:.1} tasks/min, ratio {:.2}",
+            b / a
+        );
+        one.push(a);
+        two.push(b);
+        ratios.push(b / a);
+    }
+    let show = |name: &str, v: &[f64], digits: usize| {
+        let (m, lo, hi) = summary(v);
+        println!("{name}: median {m:.digits$}, min {lo:.digits$}, max {hi:.digits$}");
+    };
+    println!(
+        "lander-3dof, {}-s window after {}-s warm-up, {repeats} repeats:",
+        window.as_secs(),
+        warmup.as_secs()
+    );
+    show("1 worker process, tasks/min", &one, 1);
+    show("2 worker processes, tasks/min", &two, 1);
+    show("ratio 2/1", &ratios, 2);
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
