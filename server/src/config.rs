@@ -4,7 +4,7 @@
 //! Every key of the file can be set at every layer; a key that does not
 //! exist is an error at every layer, so a typo never goes unnoticed.
 
-use serde::de::DeserializeOwned;
+pub use ignition_shared::config_layer::{load_layered, ConfigError};
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -61,27 +61,6 @@ impl Default for ServerConfig {
             max_page_size: 10_000,
         }
     }
-}
-
-/// Why settings cannot be loaded.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("cannot read config file {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("config file {path} is not valid TOML: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{origin}: unknown setting `{key}`")]
-    UnknownKey { origin: String, key: String },
-    #[error("{origin}: setting `{key}` = `{value}`: {reason}")]
-    Invalid {
-        origin: String,
-        key: String,
-        value: String,
-        reason: String,
-    },
 }
 
 impl ServerConfig {
@@ -141,131 +120,6 @@ impl ServerConfig {
         }
         Ok(())
     }
-}
-
-/// Layers `file`, the variables of `env` starting with `env_prefix`, and
-/// `overrides` over `T::default()`. String values from the environment and
-/// the command line take the type of the default they replace.
-pub fn load_layered<T>(
-    file: Option<&Path>,
-    env_prefix: &str,
-    env: impl Iterator<Item = (String, String)>,
-    overrides: &[(String, String)],
-) -> Result<T, ConfigError>
-where
-    T: Serialize + DeserializeOwned + Default,
-{
-    let defaults = toml::Table::try_from(T::default()).map_err(|e| ConfigError::Invalid {
-        origin: "defaults".into(),
-        key: String::new(),
-        value: String::new(),
-        reason: e.to_string(),
-    })?;
-    let mut merged = defaults.clone();
-    if let Some(path) = file {
-        let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Parse {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })?;
-        for (key, value) in table {
-            let Some(default) = defaults.get(&key) else {
-                return Err(ConfigError::UnknownKey { origin, key });
-            };
-            if std::mem::discriminant(default) != std::mem::discriminant(&value)
-                && !(matches!(default, toml::Value::Float(_)) && value.is_integer())
-            {
-                return Err(ConfigError::Invalid {
-                    origin,
-                    key,
-                    value: value.to_string(),
-                    reason: format!("expected a {}", default.type_str()),
-                });
-            }
-            merged.insert(key, value);
-        }
-    }
-    let mut env_pairs: Vec<(String, String)> = env
-        .filter_map(|(k, v)| {
-            k.strip_prefix(env_prefix)
-                .map(|key| (key.to_ascii_lowercase(), v))
-        })
-        .collect();
-    env_pairs.sort();
-    for (key, value) in env_pairs {
-        let origin = format!(
-            "environment variable {env_prefix}{}",
-            key.to_ascii_uppercase()
-        );
-        set_typed(&defaults, &mut merged, &origin, &key, &value)?;
-    }
-    for (key, value) in overrides {
-        let key = key.replace('-', "_");
-        set_typed(&defaults, &mut merged, "command line", &key, value)?;
-    }
-    toml::Value::Table(merged)
-        .try_into()
-        .map_err(|e: toml::de::Error| ConfigError::Invalid {
-            origin: "settings".into(),
-            key: String::new(),
-            value: String::new(),
-            reason: e.to_string(),
-        })
-}
-
-fn set_typed(
-    defaults: &toml::Table,
-    merged: &mut toml::Table,
-    origin: &str,
-    key: &str,
-    value: &str,
-) -> Result<(), ConfigError> {
-    let Some(default) = defaults.get(key) else {
-        return Err(ConfigError::UnknownKey {
-            origin: origin.into(),
-            key: key.into(),
-        });
-    };
-    let invalid = |reason: String| ConfigError::Invalid {
-        origin: origin.into(),
-        key: key.into(),
-        value: value.into(),
-        reason,
-    };
-    let typed =
-        match default {
-            toml::Value::String(_) => toml::Value::String(value.into()),
-            // Every integer setting is a count or a duration: never negative.
-            toml::Value::Integer(_) => toml::Value::Integer(
-                value
-                    .trim()
-                    .parse::<u64>()
-                    .map(|v| v.min(i64::MAX as u64) as i64)
-                    .map_err(|e| invalid(format!("expected a non-negative integer: {e}")))?,
-            ),
-            toml::Value::Float(_) => toml::Value::Float(value.trim().parse().map_err(
-                |e: std::num::ParseFloatError| invalid(format!("expected a number: {e}")),
-            )?),
-            toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
-                "true" | "1" | "yes" => true,
-                "false" | "0" | "no" => false,
-                _ => return Err(invalid("expected true or false".into())),
-            }),
-            other => {
-                return Err(invalid(format!(
-                    "a {} cannot be set from text",
-                    other.type_str()
-                )))
-            }
-        };
-    merged.insert(key.into(), typed);
-    Ok(())
 }
 
 #[cfg(test)]

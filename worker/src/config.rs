@@ -2,9 +2,9 @@
 //! environment variables `IGNITION_WORKER__<KEY>`, then command-line
 //! overrides. A key that does not exist is an error at every layer.
 
-use serde::de::DeserializeOwned;
+pub use ignition_shared::config_layer::{load_layered, ConfigError};
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 pub const ENV_PREFIX: &str = "IGNITION_WORKER__";
@@ -50,26 +50,6 @@ impl Default for WorkerConfig {
             shutdown_grace_seconds: 60,
         }
     }
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("cannot read config file {path}: {source}")]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("config file {path} is not valid TOML: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{origin}: unknown setting `{key}`")]
-    UnknownKey { origin: String, key: String },
-    #[error("{origin}: setting `{key}` = `{value}`: {reason}")]
-    Invalid {
-        origin: String,
-        key: String,
-        value: String,
-        reason: String,
-    },
 }
 
 impl WorkerConfig {
@@ -150,126 +130,6 @@ impl WorkerConfig {
     pub fn server_url(&self, path: &str) -> String {
         format!("{}{path}", self.server.trim_end_matches('/'))
     }
-}
-
-/// Layers `file`, the variables of `env` starting with `env_prefix` and
-/// `overrides` over `T::default()`; text values take the type of the
-/// default they replace.
-pub fn load_layered<T>(
-    file: Option<&Path>,
-    env_prefix: &str,
-    env: impl Iterator<Item = (String, String)>,
-    overrides: &[(String, String)],
-) -> Result<T, ConfigError>
-where
-    T: Serialize + DeserializeOwned + Default,
-{
-    let internal = |reason: String| ConfigError::Invalid {
-        origin: "settings".into(),
-        key: String::new(),
-        value: String::new(),
-        reason,
-    };
-    let defaults = toml::Table::try_from(T::default()).map_err(|e| internal(e.to_string()))?;
-    let mut merged = defaults.clone();
-    if let Some(path) = file {
-        let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Parse {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })?;
-        for (key, value) in table {
-            let Some(default) = defaults.get(&key) else {
-                return Err(ConfigError::UnknownKey { origin, key });
-            };
-            if std::mem::discriminant(default) != std::mem::discriminant(&value) {
-                return Err(ConfigError::Invalid {
-                    origin,
-                    key,
-                    value: value.to_string(),
-                    reason: format!("expected a {}", default.type_str()),
-                });
-            }
-            merged.insert(key, value);
-        }
-    }
-    let mut env_pairs: Vec<(String, String)> = env
-        .filter_map(|(k, v)| {
-            k.strip_prefix(env_prefix)
-                .map(|key| (key.to_ascii_lowercase(), v))
-        })
-        .collect();
-    env_pairs.sort();
-    for (key, value) in env_pairs {
-        let origin = format!(
-            "environment variable {env_prefix}{}",
-            key.to_ascii_uppercase()
-        );
-        set_typed(&defaults, &mut merged, &origin, &key, &value)?;
-    }
-    for (key, value) in overrides {
-        set_typed(
-            &defaults,
-            &mut merged,
-            "command line",
-            &key.replace('-', "_"),
-            value,
-        )?;
-    }
-    toml::Value::Table(merged)
-        .try_into()
-        .map_err(|e: toml::de::Error| internal(e.to_string()))
-}
-
-fn set_typed(
-    defaults: &toml::Table,
-    merged: &mut toml::Table,
-    origin: &str,
-    key: &str,
-    value: &str,
-) -> Result<(), ConfigError> {
-    let Some(default) = defaults.get(key) else {
-        return Err(ConfigError::UnknownKey {
-            origin: origin.into(),
-            key: key.into(),
-        });
-    };
-    let invalid = |reason: String| ConfigError::Invalid {
-        origin: origin.into(),
-        key: key.into(),
-        value: value.into(),
-        reason,
-    };
-    let typed = match default {
-        toml::Value::String(_) => toml::Value::String(value.into()),
-        // Every integer setting is a count or a duration: never negative.
-        toml::Value::Integer(_) => toml::Value::Integer(
-            value
-                .trim()
-                .parse::<u64>()
-                .map(|v| v.min(i64::MAX as u64) as i64)
-                .map_err(|e| invalid(format!("expected a non-negative integer: {e}")))?,
-        ),
-        toml::Value::Boolean(_) => toml::Value::Boolean(match value.trim() {
-            "true" | "1" | "yes" => true,
-            "false" | "0" | "no" => false,
-            _ => return Err(invalid("expected true or false".into())),
-        }),
-        other => {
-            return Err(invalid(format!(
-                "a {} cannot be set from text",
-                other.type_str()
-            )))
-        }
-    };
-    merged.insert(key.into(), typed);
-    Ok(())
 }
 
 #[cfg(test)]
