@@ -82,6 +82,36 @@ fn start_worker(url: &str, name: &str) -> Process {
     )
 }
 
+/// CPU time (user + system) process `pid` has used, s; 0 where /proc
+/// cannot tell.
+fn cpu_seconds(pid: u32) -> f64 {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name, which may hold spaces.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return 0.0;
+    };
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of stat(5), 12 and 13 after the name.
+    let ticks: f64 = [11, 12]
+        .iter()
+        .filter_map(|&i| fields.get(i)?.parse::<f64>().ok())
+        .sum();
+    // SAFETY: sysconf only reads a system constant.
+    let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    ticks / per_second.max(1.0)
+}
+
+/// What one phase measured.
+struct Phase {
+    tasks_per_min: f64,
+    /// CPU seconds of the worker processes per finished task.
+    worker_cpu_per_task: f64,
+    /// CPU of the server process, in cores.
+    server_cores: f64,
+}
+
 async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
     http.get(format!("{url}/v1/jobs/{job}"))
         .send()
@@ -96,11 +126,12 @@ async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
 async fn phase(
     http: &reqwest::Client,
     url: &str,
+    server_pid: u32,
     workers: usize,
     iterations: u64,
     warmup: Duration,
     window: Duration,
-) -> f64 {
+) -> Phase {
     let created: Value = http
         .post(format!("{url}/v1/jobs"))
         .json(&json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": iterations}}))
@@ -134,17 +165,25 @@ async fn phase(
     }
     tokio::time::sleep(warmup).await;
     let done = |s: &Value| s["progress"]["done"].as_u64().expect("progress.done");
+    let worker_cpu = || procs.iter().map(|p| cpu_seconds(p.0.id())).sum::<f64>();
     let start = Instant::now();
     let first = done(&job_status(http, url, &job).await);
+    let (worker0, server0) = (worker_cpu(), cpu_seconds(server_pid));
     tokio::time::sleep(window).await;
     let last = done(&job_status(http, url, &job).await);
+    let (worker1, server1) = (worker_cpu(), cpu_seconds(server_pid));
     let elapsed = start.elapsed().as_secs_f64();
     drop(procs);
     http.post(format!("{url}/v1/jobs/{job}/cancel"))
         .send()
         .await
         .expect("job cancel");
-    (last - first) as f64 * 60.0 / elapsed
+    let finished = (last - first) as f64;
+    Phase {
+        tasks_per_min: finished * 60.0 / elapsed,
+        worker_cpu_per_task: (worker1 - worker0) / finished.max(1.0),
+        server_cores: (server1 - server0) / elapsed,
+    }
 }
 
 fn summary(values: &[f64]) -> (f64, f64, f64) {
@@ -170,19 +209,35 @@ fn main() {
     let (server, url) = start_server(&dir);
     let rt = tokio::runtime::Runtime::new().expect("runtime");
     let http = reqwest::Client::new();
+    let server_pid = server.0.id();
     let mut one = Vec::new();
     let mut two = Vec::new();
     let mut ratios = Vec::new();
+    let mut cpu_one = Vec::new();
+    let mut cpu_two = Vec::new();
     for r in 0..repeats {
-        let a = rt.block_on(phase(&http, &url, 1, iterations, warmup, window));
-        let b = rt.block_on(phase(&http, &url, 2, iterations, warmup, window));
+        let a = rt.block_on(phase(
+            &http, &url, server_pid, 1, iterations, warmup, window,
+        ));
+        let b = rt.block_on(phase(
+            &http, &url, server_pid, 2, iterations, warmup, window,
+        ));
+        let ratio = b.tasks_per_min / a.tasks_per_min;
         println!(
-            "repeat {r}: 1 worker {a:.1} tasks/min, 2 workers {b:.1} tasks/min, ratio {:.2}",
-            b / a
+            "repeat {r}: 1 worker {:.1} tasks/min ({:.3} worker cpu-s/task, server {:.1}% of a core), \
+             2 workers {:.1} tasks/min ({:.3} worker cpu-s/task, server {:.1}% of a core), ratio {ratio:.2}",
+            a.tasks_per_min,
+            a.worker_cpu_per_task,
+            100.0 * a.server_cores,
+            b.tasks_per_min,
+            b.worker_cpu_per_task,
+            100.0 * b.server_cores,
         );
-        one.push(a);
-        two.push(b);
-        ratios.push(b / a);
+        one.push(a.tasks_per_min);
+        two.push(b.tasks_per_min);
+        cpu_one.push(a.worker_cpu_per_task);
+        cpu_two.push(b.worker_cpu_per_task);
+        ratios.push(ratio);
     }
     let show = |name: &str, v: &[f64], digits: usize| {
         let (m, lo, hi) = summary(v);
@@ -196,6 +251,11 @@ fn main() {
     show("1 worker process, tasks/min", &one, 1);
     show("2 worker processes, tasks/min", &two, 1);
     show("ratio 2/1", &ratios, 2);
+    // Equal CPU per task in both phases means the workers did the same
+    // work per task and the server did not hold them up: a ratio below 2
+    // then comes from cores the workers did not get.
+    show("1 worker, worker cpu-s per task", &cpu_one, 3);
+    show("2 workers, worker cpu-s per task", &cpu_two, 3);
     drop(server);
     let _ = std::fs::remove_dir_all(&dir);
 }
