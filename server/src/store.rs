@@ -1,8 +1,12 @@
 //! The SQLite store: one writer connection behind an async mutex (every
 //! state change is a short `BEGIN IMMEDIATE` transaction on it) and a pool of
 //! read-only connections for the query endpoints. WAL mode lets readers run
-//! beside the writer; `synchronous = NORMAL` in WAL keeps every committed
-//! transaction across a killed process.
+//! beside the writer. `synchronous = NORMAL` in WAL mode: a commit has
+//! written its frames to the WAL (in the OS's cache) before it returns, so
+//! every transaction a client was told about survives a killed or crashed
+//! server process; only an OS crash or power loss can lose the last
+//! transactions before a checkpoint's fsync, and never corrupts the
+//! database. `FULL` would fsync the WAL on every commit.
 
 use crate::config::ServerConfig;
 use crate::runtime::JobRuntime;
