@@ -3,7 +3,11 @@
 //! and then by two `ignition work --threads 1` processes. Prints the tasks
 //! finished per minute in each phase's steady-state window (after a warm-up
 //! that covers worker start-up and the job's initial solve) and the ratio,
-//! over repeats (median, min, max).
+//! over repeats (median, min, max). Beside the rates it prints how much of
+//! their time the workers held a lease (near 100%: the server never kept
+//! them waiting) and the time per task, so that a ratio below 2 can be told
+//! apart: a server bottleneck shows as idle workers, missing cores as
+//! slower tasks.
 //!
 //! `cargo bench --bench workers`; sizes from the environment:
 //! IGNITION_BENCH_WINDOW_S (measured seconds per phase, default 60),
@@ -50,6 +54,10 @@ fn start_server(dir: &Path) -> (Process, String) {
         ])
         .arg(dir.join("bench.sqlite"))
         .env("IGNITION_SERVER__MAX_ITERATIONS", "100000000")
+        // A killed worker counts as connected, and sizes the job's queue,
+        // until this timeout: shorter than the warm-up, so one phase's
+        // workers are gone before the next phase's window.
+        .env("IGNITION_SERVER__WORKER_TIMEOUT_SECONDS", "8")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
@@ -103,6 +111,23 @@ fn cpu_seconds(pid: u32) -> f64 {
     ticks / per_second.max(1.0)
 }
 
+/// Seconds from lease to result summed over every task the server has
+/// taken a result for (its `ignition_task_latency_seconds` histogram).
+async fn leased_seconds(http: &reqwest::Client, url: &str) -> f64 {
+    let text = http
+        .get(format!("{url}/metrics"))
+        .send()
+        .await
+        .expect("metrics")
+        .text()
+        .await
+        .expect("metrics text");
+    text.lines()
+        .find_map(|l| l.strip_prefix("ignition_task_latency_seconds_sum "))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("task latency sum in /metrics")
+}
+
 /// What one phase measured.
 struct Phase {
     tasks_per_min: f64,
@@ -110,6 +135,28 @@ struct Phase {
     worker_cpu_per_task: f64,
     /// CPU of the server process, in cores.
     server_cores: f64,
+    /// Share of the window's tasks that were accepted.
+    accepted: f64,
+    /// Mean seconds from lease to result of the window's tasks.
+    task_seconds: f64,
+    /// Share of the workers' time spent holding a lease: 1 means no worker
+    /// ever waited for the server.
+    busy: f64,
+}
+
+impl Phase {
+    fn describe(&self) -> String {
+        format!(
+            "{:.1} tasks/min, {:.3} s per task (lease to result), workers busy {:.0}%, \
+             {:.3} worker cpu-s per task, {:.0}% accepted, server {:.1}% of a core",
+            self.tasks_per_min,
+            self.task_seconds,
+            100.0 * self.busy,
+            self.worker_cpu_per_task,
+            100.0 * self.accepted,
+            100.0 * self.server_cores
+        )
+    }
 }
 
 async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
@@ -165,12 +212,20 @@ async fn phase(
     }
     tokio::time::sleep(warmup).await;
     let done = |s: &Value| s["progress"]["done"].as_u64().expect("progress.done");
+    let accepted = |s: &Value| {
+        s["progress"]["accepted"]
+            .as_u64()
+            .expect("progress.accepted")
+    };
     let worker_cpu = || procs.iter().map(|p| cpu_seconds(p.0.id())).sum::<f64>();
     let start = Instant::now();
-    let first = done(&job_status(http, url, &job).await);
+    let status0 = job_status(http, url, &job).await;
     let (worker0, server0) = (worker_cpu(), cpu_seconds(server_pid));
+    let leased0 = leased_seconds(http, url).await;
     tokio::time::sleep(window).await;
-    let last = done(&job_status(http, url, &job).await);
+    let status1 = job_status(http, url, &job).await;
+    let leased1 = leased_seconds(http, url).await;
+    let (first, last) = (done(&status0), done(&status1));
     let (worker1, server1) = (worker_cpu(), cpu_seconds(server_pid));
     let elapsed = start.elapsed().as_secs_f64();
     drop(procs);
@@ -183,6 +238,9 @@ async fn phase(
         tasks_per_min: finished * 60.0 / elapsed,
         worker_cpu_per_task: (worker1 - worker0) / finished.max(1.0),
         server_cores: (server1 - server0) / elapsed,
+        accepted: (accepted(&status1) - accepted(&status0)) as f64 / finished.max(1.0),
+        task_seconds: (leased1 - leased0) / finished.max(1.0),
+        busy: (leased1 - leased0) / (workers as f64 * elapsed),
     }
 }
 
@@ -215,6 +273,9 @@ fn main() {
     let mut ratios = Vec::new();
     let mut cpu_one = Vec::new();
     let mut cpu_two = Vec::new();
+    let mut busy_one = Vec::new();
+    let mut busy_two = Vec::new();
+    let mut task_ratio = Vec::new();
     for r in 0..repeats {
         let a = rt.block_on(phase(
             &http, &url, server_pid, 1, iterations, warmup, window,
@@ -224,19 +285,17 @@ fn main() {
         ));
         let ratio = b.tasks_per_min / a.tasks_per_min;
         println!(
-            "repeat {r}: 1 worker {:.1} tasks/min ({:.3} worker cpu-s/task, server {:.1}% of a core), \
-             2 workers {:.1} tasks/min ({:.3} worker cpu-s/task, server {:.1}% of a core), ratio {ratio:.2}",
-            a.tasks_per_min,
-            a.worker_cpu_per_task,
-            100.0 * a.server_cores,
-            b.tasks_per_min,
-            b.worker_cpu_per_task,
-            100.0 * b.server_cores,
+            "repeat {r}: ratio {ratio:.2}\n  1 worker:  {}\n  2 workers: {}",
+            a.describe(),
+            b.describe()
         );
         one.push(a.tasks_per_min);
         two.push(b.tasks_per_min);
         cpu_one.push(a.worker_cpu_per_task);
         cpu_two.push(b.worker_cpu_per_task);
+        busy_one.push(a.busy);
+        busy_two.push(b.busy);
+        task_ratio.push(b.task_seconds / a.task_seconds);
         ratios.push(ratio);
     }
     let show = |name: &str, v: &[f64], digits: usize| {
@@ -251,9 +310,12 @@ fn main() {
     show("1 worker process, tasks/min", &one, 1);
     show("2 worker processes, tasks/min", &two, 1);
     show("ratio 2/1", &ratios, 2);
-    // Equal CPU per task in both phases means the workers did the same
-    // work per task and the server did not hold them up: a ratio below 2
-    // then comes from cores the workers did not get.
+    // Workers busy ~100% in both phases means no worker waited for the
+    // server: a ratio below 2 then comes from slower solves (the time per
+    // task grew), i.e. from cores the two workers did not get.
+    show("1 worker, share of time holding a lease", &busy_one, 3);
+    show("2 workers, share of time holding a lease", &busy_two, 3);
+    show("time per task, 2 workers / 1 worker", &task_ratio, 2);
     show("1 worker, worker cpu-s per task", &cpu_one, 3);
     show("2 workers, worker cpu-s per task", &cpu_two, 3);
     drop(server);

@@ -75,9 +75,11 @@ pub fn work(args: WorkArgs) -> Result<()> {
         overrides.push(("worker_id".to_string(), v));
     }
     let config = WorkerConfig::load(args.config.as_deref(), &overrides)?;
+    // The worker process is the machine's share this worker may use.
+    let executor = SolverExecutor::with_threads(config.effective_threads() as usize)?;
     runtime()?.block_on(ignition_worker::run(
         config,
-        Arc::new(SolverExecutor::new()),
+        Arc::new(executor),
         shutdown_signal(),
     ))
 }

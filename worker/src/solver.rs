@@ -14,11 +14,32 @@ use std::sync::{Arc, Mutex};
 #[derive(Default)]
 pub struct SolverExecutor {
     missions: Mutex<HashMap<String, Arc<Mission>>>,
+    /// Threads the solves run on; None: rayon's global pool (one thread
+    /// per core of the machine).
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl SolverExecutor {
+    /// Solves on rayon's global pool: for a worker that has the machine to
+    /// itself, or shares a process with others.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Solves on a pool of `threads` threads, so that a worker told to use
+    /// `threads` cores uses no more: the solver parallelises each solve's
+    /// linearisation with rayon, and on the global pool every worker process
+    /// would start one thread per core of the machine (two `--threads 1`
+    /// workers on two cores: four solver threads).
+    pub fn with_threads(threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .thread_name(|i| format!("solver-{i}"))
+            .build()?;
+        Ok(SolverExecutor {
+            missions: Mutex::default(),
+            pool: Some(pool),
+        })
     }
 
     fn mission(&self, scenario: &Scenario) -> Result<Arc<Mission>, String> {
@@ -50,7 +71,10 @@ impl Executor for SolverExecutor {
         _cancel: &AtomicBool,
     ) -> TaskResult {
         match self.mission(scenario) {
-            Ok(mission) => execute_task(&mission, task),
+            Ok(mission) => match &self.pool {
+                Some(pool) => pool.install(|| execute_task(&mission, task)),
+                None => execute_task(&mission, task),
+            },
             Err(message) => TaskResult {
                 outcome: Outcome::NumericalFailure,
                 ignition_point: None,
