@@ -302,7 +302,63 @@ pub fn rfc3339(ms: i64) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::rfc3339;
+    use super::*;
+
+    async fn scenarios(writer: &mut Writer) -> i64 {
+        sqlx::query_scalar("SELECT COUNT(*) FROM scenarios")
+            .fetch_one(&mut writer.conn)
+            .await
+            .unwrap()
+    }
+
+    /// A request cancelled between its `BEGIN` and its `COMMIT` leaves the
+    /// writer in a transaction: the next user gets it rolled back, and one
+    /// whose `COMMIT` had run keeps its writes.
+    #[tokio::test]
+    async fn the_next_writer_settles_a_transaction_left_open() {
+        let dir =
+            std::env::temp_dir().join(format!("ignition-store-settle-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let config = ServerConfig {
+            database: dir.join("store.sqlite"),
+            worker_token: "t".into(),
+            ..ServerConfig::default()
+        };
+        let store = Store::open(&config).await.unwrap();
+        let insert = |hash: &str| {
+            format!(
+                "INSERT INTO scenarios (hash, name, document, created_at) VALUES ('{hash}', 'n', '{{}}', 0)"
+            )
+        };
+        {
+            let mut w = store.writer().await;
+            w.unfinished = true;
+            sqlx::raw_sql(AssertSqlSafe(format!("BEGIN IMMEDIATE; {}", insert("a"))))
+                .execute(&mut w.conn)
+                .await
+                .unwrap();
+        }
+        {
+            let mut w = store.writer().await;
+            assert!(!w.unfinished);
+            assert_eq!(
+                scenarios(&mut w).await,
+                0,
+                "the open transaction rolled back"
+            );
+            w.unfinished = true;
+            let mut batch = Batch::default();
+            batch.sql(&format!("BEGIN IMMEDIATE; {}", insert("b")));
+            batch.commit(&mut w).await.unwrap();
+            assert!(!w.unfinished, "a committed batch clears the flag");
+            w.unfinished = true;
+        }
+        let mut w = store.writer().await;
+        assert!(!w.unfinished);
+        assert_eq!(scenarios(&mut w).await, 1, "the committed write stays");
+        drop(w);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn rfc3339_matches_known_instants() {
