@@ -1,0 +1,323 @@
+//! Horizontal scaling of the job service: a real `ignition serve` process on
+//! a temp SQLite file, a fresh `lander-3dof` job per phase, run first by one
+//! and then by two `ignition work --threads 1` processes. Prints the tasks
+//! finished per minute in each phase's steady-state window (after a warm-up
+//! that covers worker start-up and the job's initial solve) and the ratio,
+//! over repeats (median, min, max). Beside the rates it prints how much of
+//! their time the workers held a lease (near 100%: the server never kept
+//! them waiting) and the time per task, so that a ratio below 2 can be told
+//! apart: a server bottleneck shows as idle workers, missing cores as
+//! slower tasks.
+//!
+//! `cargo bench --bench workers`; sizes from the environment:
+//! IGNITION_BENCH_WINDOW_S (measured seconds per phase, default 60),
+//! IGNITION_BENCH_WARMUP_S (default 10), IGNITION_BENCH_REPEATS (default 3),
+//! IGNITION_BENCH_ITERATIONS (tasks per job, default 1000000: the job
+//! outlasts the phase, which cancels it).
+
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "bench-token";
+const IGNITION: &str = env!("CARGO_BIN_EXE_ignition");
+
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A child process that is killed when dropped.
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts `ignition serve` on a free port; returns it and its URL.
+fn start_server(dir: &Path) -> (Process, String) {
+    let mut child = Command::new(IGNITION)
+        .args([
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--token",
+            TOKEN,
+            "--database",
+        ])
+        .arg(dir.join("bench.sqlite"))
+        .env("IGNITION_SERVER__MAX_ITERATIONS", "100000000")
+        // A killed worker counts as connected, and sizes the job's queue,
+        // until this timeout: shorter than the warm-up, so one phase's
+        // workers are gone before the next phase's window.
+        .env("IGNITION_SERVER__WORKER_TIMEOUT_SECONDS", "8")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("ignition serve starts");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let process = Process(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(url) = line.strip_prefix("listening on ") {
+                let _ = tx.send(url.trim().to_string());
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the server prints its address");
+    (process, url)
+}
+
+fn start_worker(url: &str, name: &str) -> Process {
+    Process(
+        Command::new(IGNITION)
+            .args(["work", "--server", url, "--token", TOKEN, "--threads", "1"])
+            .args(["--worker-id", name])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("ignition work starts"),
+    )
+}
+
+/// CPU time (user + system) process `pid` has used, s; 0 where /proc
+/// cannot tell.
+fn cpu_seconds(pid: u32) -> f64 {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name, which may hold spaces.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return 0.0;
+    };
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of stat(5), 12 and 13 after the name.
+    let ticks: f64 = [11, 12]
+        .iter()
+        .filter_map(|&i| fields.get(i)?.parse::<f64>().ok())
+        .sum();
+    // SAFETY: sysconf only reads a system constant.
+    let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    ticks / per_second.max(1.0)
+}
+
+/// Seconds from lease to result summed over every task the server has
+/// taken a result for (its `ignition_task_latency_seconds` histogram).
+async fn leased_seconds(http: &reqwest::Client, url: &str) -> f64 {
+    let text = http
+        .get(format!("{url}/metrics"))
+        .send()
+        .await
+        .expect("metrics")
+        .text()
+        .await
+        .expect("metrics text");
+    text.lines()
+        .find_map(|l| l.strip_prefix("ignition_task_latency_seconds_sum "))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("task latency sum in /metrics")
+}
+
+/// What one phase measured.
+struct Phase {
+    tasks_per_min: f64,
+    /// CPU seconds of the worker processes per finished task.
+    worker_cpu_per_task: f64,
+    /// CPU of the server process, in cores.
+    server_cores: f64,
+    /// Share of the window's tasks that were accepted.
+    accepted: f64,
+    /// Mean seconds from lease to result of the window's tasks.
+    task_seconds: f64,
+    /// Share of the workers' time spent holding a lease: 1 means no worker
+    /// ever waited for the server.
+    busy: f64,
+}
+
+impl Phase {
+    fn describe(&self) -> String {
+        format!(
+            "{:.1} tasks/min, {:.3} s per task (lease to result), workers busy {:.0}%, \
+             {:.3} worker cpu-s per task, {:.0}% accepted, server {:.1}% of a core",
+            self.tasks_per_min,
+            self.task_seconds,
+            100.0 * self.busy,
+            self.worker_cpu_per_task,
+            100.0 * self.accepted,
+            100.0 * self.server_cores
+        )
+    }
+}
+
+async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
+    http.get(format!("{url}/v1/jobs/{job}"))
+        .send()
+        .await
+        .expect("job status")
+        .json()
+        .await
+        .expect("job status json")
+}
+
+/// Tasks finished per minute by `workers` processes on a fresh job.
+async fn phase(
+    http: &reqwest::Client,
+    url: &str,
+    server_pid: u32,
+    workers: usize,
+    iterations: u64,
+    warmup: Duration,
+    window: Duration,
+) -> Phase {
+    let created: Value = http
+        .post(format!("{url}/v1/jobs"))
+        .json(&json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": iterations}}))
+        .send()
+        .await
+        .expect("job submission")
+        .json()
+        .await
+        .expect("job json");
+    let job = created["id"].as_str().expect("job id").to_string();
+    let procs: Vec<Process> = (0..workers)
+        .map(|i| start_worker(url, &format!("bench-worker-{i}")))
+        .collect();
+    // Warm-up: worker start-up and the initial solve, which only one
+    // worker can run, stay out of the window.
+    let ready = Instant::now();
+    loop {
+        let status = job_status(http, url, &job).await;
+        assert!(
+            status["status"] == "queued" || status["status"] == "running",
+            "{status}"
+        );
+        if status["progress"]["accepted"].as_u64().unwrap_or(0) > 0 {
+            break;
+        }
+        assert!(
+            ready.elapsed() < Duration::from_secs(600),
+            "no initial point after 600 s"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    tokio::time::sleep(warmup).await;
+    let done = |s: &Value| s["progress"]["done"].as_u64().expect("progress.done");
+    let accepted = |s: &Value| {
+        s["progress"]["accepted"]
+            .as_u64()
+            .expect("progress.accepted")
+    };
+    let worker_cpu = || procs.iter().map(|p| cpu_seconds(p.0.id())).sum::<f64>();
+    let start = Instant::now();
+    let status0 = job_status(http, url, &job).await;
+    let (worker0, server0) = (worker_cpu(), cpu_seconds(server_pid));
+    let leased0 = leased_seconds(http, url).await;
+    tokio::time::sleep(window).await;
+    let status1 = job_status(http, url, &job).await;
+    let leased1 = leased_seconds(http, url).await;
+    let (first, last) = (done(&status0), done(&status1));
+    let (worker1, server1) = (worker_cpu(), cpu_seconds(server_pid));
+    let elapsed = start.elapsed().as_secs_f64();
+    drop(procs);
+    http.post(format!("{url}/v1/jobs/{job}/cancel"))
+        .send()
+        .await
+        .expect("job cancel");
+    let finished = (last - first) as f64;
+    Phase {
+        tasks_per_min: finished * 60.0 / elapsed,
+        worker_cpu_per_task: (worker1 - worker0) / finished.max(1.0),
+        server_cores: (server1 - server0) / elapsed,
+        accepted: (accepted(&status1) - accepted(&status0)) as f64 / finished.max(1.0),
+        task_seconds: (leased1 - leased0) / finished.max(1.0),
+        busy: (leased1 - leased0) / (workers as f64 * elapsed),
+    }
+}
+
+fn summary(values: &[f64]) -> (f64, f64, f64) {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    (median, v[0], v[n - 1])
+}
+
+fn main() {
+    let window = Duration::from_secs(env_or("IGNITION_BENCH_WINDOW_S", 60));
+    let warmup = Duration::from_secs(env_or("IGNITION_BENCH_WARMUP_S", 10));
+    let repeats = env_or("IGNITION_BENCH_REPEATS", 3).max(1);
+    let iterations = env_or("IGNITION_BENCH_ITERATIONS", 1_000_000);
+    let dir = std::env::temp_dir().join(format!("ignition-workers-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let (server, url) = start_server(&dir);
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let http = reqwest::Client::new();
+    let server_pid = server.0.id();
+    let mut one = Vec::new();
+    let mut two = Vec::new();
+    let mut ratios = Vec::new();
+    let mut cpu_one = Vec::new();
+    let mut cpu_two = Vec::new();
+    let mut busy_one = Vec::new();
+    let mut busy_two = Vec::new();
+    let mut task_ratio = Vec::new();
+    for r in 0..repeats {
+        let a = rt.block_on(phase(
+            &http, &url, server_pid, 1, iterations, warmup, window,
+        ));
+        let b = rt.block_on(phase(
+            &http, &url, server_pid, 2, iterations, warmup, window,
+        ));
+        let ratio = b.tasks_per_min / a.tasks_per_min;
+        println!(
+            "repeat {r}: ratio {ratio:.2}\n  1 worker:  {}\n  2 workers: {}",
+            a.describe(),
+            b.describe()
+        );
+        one.push(a.tasks_per_min);
+        two.push(b.tasks_per_min);
+        cpu_one.push(a.worker_cpu_per_task);
+        cpu_two.push(b.worker_cpu_per_task);
+        busy_one.push(a.busy);
+        busy_two.push(b.busy);
+        task_ratio.push(b.task_seconds / a.task_seconds);
+        ratios.push(ratio);
+    }
+    let show = |name: &str, v: &[f64], digits: usize| {
+        let (m, lo, hi) = summary(v);
+        println!("{name}: median {m:.digits$}, min {lo:.digits$}, max {hi:.digits$}");
+    };
+    println!(
+        "lander-3dof, {}-s window after {}-s warm-up, {repeats} repeats:",
+        window.as_secs(),
+        warmup.as_secs()
+    );
+    show("1 worker process, tasks/min", &one, 1);
+    show("2 worker processes, tasks/min", &two, 1);
+    show("ratio 2/1", &ratios, 2);
+    // Workers busy ~100% in both phases means no worker waited for the
+    // server: a ratio below 2 then comes from slower solves (the time per
+    // task grew), i.e. from cores the two workers did not get.
+    show("1 worker, share of time holding a lease", &busy_one, 3);
+    show("2 workers, share of time holding a lease", &busy_two, 3);
+    show("time per task, 2 workers / 1 worker", &task_ratio, 2);
+    show("1 worker, worker cpu-s per task", &cpu_one, 3);
+    show("2 workers, worker cpu-s per task", &cpu_two, 3);
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
