@@ -81,7 +81,11 @@ fn main() {
         }
         finals.push((sampler, run.hull.volume()));
     }
-    if let [(_, random), (_, facet)] = finals[..] {
+    let volume_of = |kind: SamplerKind| finals.iter().find(|(k, _)| *k == kind).map(|(_, v)| *v);
+    if let (Some(random), Some(facet)) = (
+        volume_of(SamplerKind::Random),
+        volume_of(SamplerKind::Facet),
+    ) {
         println!(
             "facet / random volume after {n} subproblems: {:.3}",
             facet / random

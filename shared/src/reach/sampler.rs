@@ -29,8 +29,9 @@
 //! no facet is handed out twice (while the outer estimate is still
 //! unbounded, a probed facet's record does not yet close it, and a failed
 //! probe would only fail again). When
-//! every facet is closed or probed, the support solves have reached their
-//! local maxima and the sampler explores with the paper's random rays.
+//! every facet is closed or probed, or the largest gap is below
+//! [`EXPLORE_RELATIVE_GAP`] of the diameter, the support solves have reached
+//! their local maxima and the sampler explores with the paper's random rays.
 //! A record below the support of the inner hull in its direction is raised
 //! to it: a certified point beyond a recorded bound proves the bound was a
 //! local maximum.
@@ -177,6 +178,12 @@ pub struct Sampler {
 /// facet's gap counts as closed.
 pub const CLOSED_RELATIVE_GAP: f64 = 1e-9;
 
+/// Largest facet gap (relative to the hull diameter) below which the facet
+/// sampler stops refining facets and explores with the paper's random rays:
+/// on the reference booster the gap falls below it after about 250
+/// subproblems, and further support solves only confirm local maxima.
+pub const EXPLORE_RELATIVE_GAP: f64 = 1e-3;
+
 /// The polar-dual form of the recorded support halfspaces.
 #[derive(Debug, Clone, Default)]
 struct OuterEstimate {
@@ -274,7 +281,12 @@ impl Sampler {
                         best = Some((key, facet));
                     }
                 }
-                match best {
+                // Settled to the estimate's resolution: what is left is
+                // beyond the support solves' local maxima.
+                let settled = best.is_some_and(|((unbounded, gap), _)| {
+                    !unbounded && gap < EXPLORE_RELATIVE_GAP * self.outer.diameter(hull)
+                });
+                match best.filter(|_| !settled) {
                     Some((_, facet)) => {
                         self.probed.insert(facet_key(facet.vertices));
                         Ok(Expansion::Support {
@@ -283,9 +295,9 @@ impl Sampler {
                             facet: Some(facet.vertices),
                         })
                     }
-                    // Every facet is closed or probed: the support solves
-                    // have found their local maxima, so explore as the
-                    // paper does, with rays from random vertices.
+                    // Every facet is closed, probed or settled: the support
+                    // solves have found their local maxima, so explore as
+                    // the paper does, with rays from random vertices.
                     None => Ok(self.random_ray(hull)),
                 }
             }
