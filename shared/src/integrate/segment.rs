@@ -242,26 +242,11 @@ pub fn linearize_stagewise<M: Model, const NJ: usize>(
         let [k0, k1, k2, k3] = &mut k;
         let [s0, s1, s2, s3] = &mut sk;
         stage(&z, &s, l0, k0, s0);
-        for i in 0..n {
-            zeta[i] = z[i] + k0[i] * (0.5 * h);
-        }
-        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s0.iter())) {
-            *o = a + b * (0.5 * h);
-        }
+        offset(&mut zeta, &mut s_zeta, (&z, &s), (k0, s0), 0.5 * h);
         stage(&zeta, &s_zeta, lh, k1, s1);
-        for i in 0..n {
-            zeta[i] = z[i] + k1[i] * (0.5 * h);
-        }
-        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s1.iter())) {
-            *o = a + b * (0.5 * h);
-        }
+        offset(&mut zeta, &mut s_zeta, (&z, &s), (k1, s1), 0.5 * h);
         stage(&zeta, &s_zeta, lh, k2, s2);
-        for i in 0..n {
-            zeta[i] = z[i] + k2[i] * h;
-        }
-        for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s2.iter())) {
-            *o = a + b * h;
-        }
+        offset(&mut zeta, &mut s_zeta, (&z, &s), (k2, s2), h);
         stage(&zeta, &s_zeta, l1, k3, s3);
         for i in 0..n {
             z[i] += (k0[i] + (k1[i] + k2[i]) * 2.0 + k3[i]) * (h / 6.0);
@@ -270,12 +255,8 @@ pub fn linearize_stagewise<M: Model, const NJ: usize>(
             *o += (s0[i] + (s1[i] + s2[i]) * 2.0 + s3[i]) * (h / 6.0);
         }
     }
-    let mut dead = vec![true; cols];
-    for &c in live {
-        dead[c] = false;
-    }
-    for r in 0..n {
-        for (c, _) in dead.iter().enumerate().filter(|(_, &x)| x) {
+    for c in (0..cols).filter(|c| !live.contains(c)) {
+        for r in 0..n {
             s[r * cols + c] = 0.0;
         }
     }
@@ -283,6 +264,23 @@ pub fn linearize_stagewise<M: Model, const NJ: usize>(
         end: z,
         jac: s,
         cols,
+    }
+}
+
+/// The next stage's point and its sensitivity: `zeta = z + c k` and
+/// `s_zeta = s + c s_k`.
+fn offset(
+    zeta: &mut [f64],
+    s_zeta: &mut [f64],
+    (z, s): (&[f64], &[f64]),
+    (k, s_k): (&[f64], &[f64]),
+    c: f64,
+) {
+    for (o, (a, b)) in zeta.iter_mut().zip(z.iter().zip(k)) {
+        *o = a + b * c;
+    }
+    for (o, (a, b)) in s_zeta.iter_mut().zip(s.iter().zip(s_k)) {
+        *o = a + b * c;
     }
 }
 
