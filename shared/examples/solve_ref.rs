@@ -36,6 +36,9 @@ fn main() {
     {
         settings.tol_decrease = t;
     }
+    if std::env::var("IGNITION_PENALIZED_ONLY").is_ok() {
+        settings.exact_dynamics_first = false;
+    }
     if std::env::var("IGNITION_CTCS_L1").is_ok() {
         settings.ctcs_penalty = ignition_shared::scenario::CtcsPenalty::L1;
     }
@@ -47,7 +50,7 @@ fn main() {
     );
     let out = solve(&booster, &Goal::Objective(objective), init, &settings, &mut |r| {
         println!(
-            "it {:3} J={:12.6e} obj={:10.6} dmax={:9.2e} r={:9.3e} rho={:7.3} {} step={:9.2e} pred={:9.2e} lin={:.1}ms asm={:.1}ms sol={:.1}ms ({})",
+            "it {:3} J={:12.6e} obj={:10.6} dmax={:9.2e} r={:9.3e} rho={:7.3} {} step={:9.2e} pred={:9.2e} lin={:.1}ms asm={:.1}ms sol={:.1}ms ({}{})",
             r.iteration,
             r.cost,
             r.objective,
@@ -60,7 +63,8 @@ fn main() {
             r.linearize_s * 1e3,
             r.assemble_s * 1e3,
             r.solve_s * 1e3,
-            r.clarabel_iterations
+            r.clarabel_iterations,
+            if r.exact_dynamics { " exact" } else { "" }
         );
     })
     .expect("valid problem");

@@ -128,11 +128,12 @@ fn subproblem_assembly_matches_dense_reference_and_reference_defects() {
         for i in 0..d.nx {
             let defect = (it.x[k + 1][i] - end[i]) / l.x_scale[i];
             let (p, m) = l.virtual_control(k, i);
-            z[p] = defect.max(0.0);
-            z[m] = (-defect).max(0.0);
+            // Slacks are stored in units of their prices.
+            z[p] = defect.max(0.0) * l.slack_units.defect;
+            z[m] = (-defect).max(0.0) * l.slack_units.defect;
         }
         for j in 0..d.nc {
-            z[l.ctcs_end(k, j)] = end[d.nx + j];
+            z[l.ctcs_end(k, j)] = end[d.nx + j] * l.slack_units.ctcs;
         }
     }
     // The exact terminal rows do not hold at the guess; skip them.

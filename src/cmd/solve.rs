@@ -41,7 +41,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let settings = &mission.settings;
     println!(
-        "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>4} {:>10} {:>8} {:>8} {:>8}",
+        "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>4} {:>10} {:>8} {:>8} {:>8} {:>4} {:>5}",
         "iter",
         "cost",
         "candidate",
@@ -52,16 +52,19 @@ pub fn run(args: Args) -> Result<()> {
         "step_inf",
         "lin_ms",
         "asm_ms",
-        "qp_ms"
+        "qp_ms",
+        "ipm",
+        "form"
     );
     let (outcome, verification, fuel, traj) = with_model!(&mission.vehicle, m => {
         let init = guess::zero_control(m, settings.nodes, mission.dilation_guess, settings.steps_per_segment);
         let out = solve(m, &Goal::Objective(objective), init, settings, &mut |r| {
             println!(
-                "{:>4} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.3} {:>4} {:>10.3e} {:>8.1} {:>8.1} {:>8.1}",
+                "{:>4} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.3} {:>4} {:>10.3e} {:>8.1} {:>8.1} {:>8.1} {:>4} {:>5}",
                 r.iteration, r.cost, r.candidate_cost, r.max_defect, r.trust_weight, r.rho,
                 if r.accepted { "acc" } else { "rej" }, r.step,
-                r.linearize_s * 1e3, r.assemble_s * 1e3, r.solve_s * 1e3
+                r.linearize_s * 1e3, r.assemble_s * 1e3, r.solve_s * 1e3,
+                r.clarabel_iterations, if r.exact_dynamics { "exact" } else { "pen" }
             );
         })?;
         let ver = verify_default(m, &out.solution.iterate, mission.acceptance.verify_rtol);

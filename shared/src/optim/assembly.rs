@@ -240,6 +240,7 @@ pub struct ConvexProblem {
     solver: Option<DefaultSolver<f64>>,
     settings: DefaultSettings<f64>,
     p: CscMatrix<f64>,
+    last_iterations: u32,
 }
 
 impl ConvexProblem {
@@ -264,7 +265,19 @@ impl ConvexProblem {
             solver: None,
             settings,
             p,
+            last_iterations: 0,
         }
+    }
+
+    /// Caps the interior-point iterations (default 200).
+    pub fn with_max_iterations(mut self, max_iter: u32) -> Self {
+        self.settings.max_iter = max_iter;
+        self
+    }
+
+    /// Interior-point iterations of the last `solve`, successful or not.
+    pub fn last_iterations(&self) -> u32 {
+        self.last_iterations
     }
 
     /// The dense matrix A (rows in cone order), the vector b and the cones:
@@ -345,6 +358,7 @@ impl ConvexProblem {
             }
         };
         solver.solve();
+        self.last_iterations = solver.solution.iterations;
         let status = solver.solution.status;
         let ok = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved);
         if !ok {

@@ -20,6 +20,19 @@
 //! along the constraint boundary for 100 iterations trading fuel against
 //! violation. Priced linearly in y, both solves converge (44 and 64
 //! iterations) with every sampled path constraint within 0.2% of its limit.
+//! Every penalty slack is stored in units of its price (see
+//! [`crate::optim::transcription::SlackUnits`]): with the prices of 1000
+//! and 100 on 1,120 columns Clarabel took about 40 interior-point
+//! iterations per booster subproblem; in price units it takes about 20.
+//!
+//! With `exact_dynamics_first`, while the reference is nearly feasible the
+//! subproblem is first solved without virtual controls (the exact form: one
+//! KKT system of 2,462 rows instead of 4,222). Its solution is kept only if
+//! every dynamics multiplier is within `w_m`: then it also solves the
+//! penalized subproblem (the exact-penalty argument), so the iterates are
+//! the paper's. Otherwise (infeasible linearization, or a multiplier above
+//! `w_m`) the penalized form is solved, and the exact form is not tried
+//! again until a step is accepted.
 //! The trust term `(r / 2) |z - z_ref|^2` covers states, controls
 //! and dilations. The initial state is exact; the terminal conditions are
 //! exact rows by default (they are linear in the last node, so they have no
@@ -79,7 +92,7 @@
 //! dynamics defect above `feasibility_tol` (spec 5.3's 1e-3) ends
 //! [`ScpStatus::Infeasible`], naming the worst segment and state.
 
-use super::assembly::{ConeRows, ConvexProblem, SubproblemError};
+use super::assembly::{ConeRows, ConvexProblem, SubSolution, SubproblemError};
 use super::linearize::{linearize_all, propagate_all, supported};
 use super::settings::ScpSettings;
 use super::solution::{IterationRecord, Solution};
@@ -188,9 +201,9 @@ struct RowIndex {
 impl<'a, M: Model> Problem<'a, M> {
     /// Linear objective coefficients over the scaled trajectory variables and
     /// the penalty prices of the slack variables.
-    fn objective_q(&self) -> Vec<f64> {
-        let l = &self.layout;
+    fn objective_q(&self, l: &Layout) -> Vec<f64> {
         let s = self.settings;
+        let u = l.slack_units;
         let mut q = vec![0.0; l.n_vars()];
         let m = self.model.mass_index();
         let n = l.nodes - 1;
@@ -213,32 +226,35 @@ impl<'a, M: Model> Problem<'a, M> {
                 }
             }
         }
-        for k in 0..l.segments() {
-            for i in 0..l.dims.nx {
-                let (p, m) = l.virtual_control(k, i);
-                q[p] = s.w_defect;
-                q[m] = s.w_defect;
+        // Slacks are in units of their prices (`SlackUnits`).
+        if l.has_virtual_controls {
+            for k in 0..l.segments() {
+                for i in 0..l.dims.nx {
+                    let (p, m) = l.virtual_control(k, i);
+                    q[p] = s.w_defect / u.defect;
+                    q[m] = s.w_defect / u.defect;
+                }
             }
         }
         if s.ctcs_penalty == CtcsPenalty::L1 {
             for k in 0..l.segments() {
                 for j in 0..l.dims.nc {
-                    q[l.ctcs_end(k, j)] = s.w_ctcs;
+                    q[l.ctcs_end(k, j)] = s.w_ctcs / u.ctcs;
                 }
             }
         }
         if l.soft_terminal {
             for i in 0..l.n_terminal {
                 let (p, m) = l.terminal_slack(i);
-                q[p] = s.w_terminal;
-                q[m] = s.w_terminal;
+                q[p] = s.w_terminal / u.terminal;
+                q[m] = s.w_terminal / u.terminal;
             }
         }
         if l.has_point_slack {
             for a in 0..3 {
                 let (p, m) = l.point_slack(a);
-                q[p] = s.w_point;
-                q[m] = s.w_point;
+                q[p] = s.w_point / u.point;
+                q[m] = s.w_point / u.point;
             }
         }
         q
@@ -331,17 +347,21 @@ impl<'a, M: Model> Problem<'a, M> {
     }
 
     /// The subproblem's model of the terms at its solution `z`.
-    fn model_terms(&self, z: &[f64], it: &Iterate) -> Terms {
-        let l = &self.layout;
+    fn model_terms(&self, l: &Layout, z: &[f64], it: &Iterate) -> Terms {
+        let u = l.slack_units;
         let mut t = self.node_terms(it);
         t.defect = Vec::with_capacity(l.segments() * l.dims.nx);
         for k in 0..l.segments() {
             for i in 0..l.dims.nx {
-                let (p, m) = l.virtual_control(k, i);
-                t.defect.push(z[p] - z[m]);
+                t.defect.push(if l.has_virtual_controls {
+                    let (p, m) = l.virtual_control(k, i);
+                    (z[p] - z[m]) / u.defect
+                } else {
+                    0.0
+                });
             }
             for j in 0..l.dims.nc {
-                let e = z[l.ctcs_end(k, j)];
+                let e = z[l.ctcs_end(k, j)] / u.ctcs;
                 t.ctcs_sq += self.ctcs_price(e);
                 t.max_ctcs = t.max_ctcs.max(e.abs());
             }
@@ -384,8 +404,7 @@ impl<'a, M: Model> Problem<'a, M> {
 
     /// Diagonal of the subproblem's quadratic cost: the trust weight on the
     /// trajectory variables, 2 w_l on the CTCS end values.
-    fn fill_quadratic(&self, p_diag: &mut [f64], trust: f64) {
-        let l = &self.layout;
+    fn fill_quadratic(&self, l: &Layout, p_diag: &mut [f64], trust: f64) {
         p_diag.iter_mut().for_each(|v| *v = 0.0);
         p_diag[..l.n_trajectory()]
             .iter_mut()
@@ -393,7 +412,8 @@ impl<'a, M: Model> Problem<'a, M> {
         if self.settings.ctcs_penalty == CtcsPenalty::Squared {
             for k in 0..l.segments() {
                 for j in 0..l.dims.nc {
-                    p_diag[l.ctcs_end(k, j)] = 2.0 * self.settings.w_ctcs;
+                    p_diag[l.ctcs_end(k, j)] =
+                        2.0 * self.settings.w_ctcs / l.slack_units.ctcs.powi(2);
                 }
             }
         }
@@ -406,6 +426,17 @@ impl<'a, M: Model> Problem<'a, M> {
             defect: vec![self.settings.w_defect; l.segments() * l.dims.nx],
             terminal: vec![self.settings.w_terminal; l.n_terminal],
         }
+    }
+
+    /// Whether a solution of the exact form also solves the penalized
+    /// subproblem: with every dynamics multiplier within the virtual
+    /// control's price, (z, nu = 0) satisfies the penalized problem's
+    /// optimality conditions (the sign rows of nu+ and nu- take the duals
+    /// w_m + lambda and w_m - lambda, both nonnegative).
+    fn penalty_is_exact(&self, y: &[f64], rows: &RowIndex) -> bool {
+        rows.defect
+            .iter()
+            .all(|&r| y[r].abs() <= self.settings.w_defect)
     }
 
     /// Weights from the subproblem's multipliers (module notes).
@@ -426,14 +457,15 @@ impl<'a, M: Model> Problem<'a, M> {
 
     fn rows(
         &self,
+        l: &Layout,
         it: &Iterate,
         z_ref: &[f64],
         lin: &[SegmentMap],
         rows: &mut ConeRows,
         index: &mut RowIndex,
     ) {
-        let l = &self.layout;
         let (nx, nu, nc) = (l.dims.nx, l.dims.nu, l.dims.nc);
+        let units = l.slack_units;
         rows.clear();
         index.defect.clear();
         index.terminal.clear();
@@ -483,26 +515,29 @@ impl<'a, M: Model> Problem<'a, M> {
                     .enumerate()
                     .map(|(c, &(var, sc))| (var, -jrow[c] * sc / row_scale));
                 if r < nx {
-                    // x_{k+1} - lin - nu+ + nu- = 0.
-                    let (p, m) = l.virtual_control(k, r);
+                    // x_{k+1} - lin - nu+ + nu- = 0, or x_{k+1} - lin = 0.
+                    let virtual_control = l.has_virtual_controls.then(|| {
+                        let (p, m) = l.virtual_control(k, r);
+                        [(p, -1.0 / units.defect), (m, 1.0 / units.defect)]
+                    });
                     let row = rows.zero(
                         std::iter::once((l.x(k + 1, r), 1.0))
                             .chain(lin_terms)
-                            .chain([(p, -1.0), (m, 1.0)]),
+                            .chain(virtual_control.into_iter().flatten()),
                         -c0,
                     );
                     index.defect.push(row);
                 } else {
-                    let e = l.ctcs_end(k, r - nx);
+                    let e = (l.ctcs_end(k, r - nx), 1.0 / units.ctcs);
                     match self.settings.ctcs_penalty {
                         // e - lin = 0.
                         CtcsPenalty::Squared => {
-                            rows.zero(std::iter::once((e, 1.0)).chain(lin_terms), -c0);
+                            rows.zero(std::iter::once(e).chain(lin_terms), -c0);
                         }
                         // e >= lin and e >= 0: priced linearly, e = max(0, lin).
                         CtcsPenalty::L1 => {
-                            rows.nonneg(std::iter::once((e, 1.0)).chain(lin_terms), -c0);
-                            rows.nonneg([(e, 1.0)], 0.0);
+                            rows.nonneg(std::iter::once(e).chain(lin_terms), -c0);
+                            rows.nonneg([(e.0, 1.0)], 0.0);
                         }
                     }
                 }
@@ -514,7 +549,8 @@ impl<'a, M: Model> Problem<'a, M> {
             let c = v / l.x_scale[i];
             if l.soft_terminal {
                 let (p, m) = l.terminal_slack(n);
-                rows.zero([(xi, 1.0), (p, -1.0), (m, 1.0)], -c);
+                let t = 1.0 / units.terminal;
+                rows.zero([(xi, 1.0), (p, -t), (m, t)], -c);
             } else {
                 index.terminal.push(rows.zero([(xi, 1.0)], -c));
             }
@@ -531,17 +567,19 @@ impl<'a, M: Model> Problem<'a, M> {
                     c -= m * origin[b] / self.pos_scale;
                 }
                 let (p, m) = l.point_slack(a);
-                terms.push((p, -1.0));
-                terms.push((m, 1.0));
+                terms.push((p, -1.0 / units.point));
+                terms.push((m, 1.0 / units.point));
                 rows.zero(terms, c);
             }
         }
         // Sign of every split slack.
-        for k in 0..l.segments() {
-            for i in 0..nx {
-                let (p, m) = l.virtual_control(k, i);
-                rows.nonneg([(p, 1.0)], 0.0);
-                rows.nonneg([(m, 1.0)], 0.0);
+        if l.has_virtual_controls {
+            for k in 0..l.segments() {
+                for i in 0..nx {
+                    let (p, m) = l.virtual_control(k, i);
+                    rows.nonneg([(p, 1.0)], 0.0);
+                    rows.nonneg([(m, 1.0)], 0.0);
+                }
             }
         }
         if l.soft_terminal {
@@ -702,7 +740,7 @@ fn setup<'a, M: Model>(
             )));
         }
     }
-    let layout = Layout::new(model, nodes, goal, settings.soft_terminal);
+    let layout = Layout::new(model, nodes, goal, settings);
     let pos_idx = model.position_indices();
     let problem = Problem {
         model,
@@ -757,18 +795,91 @@ pub fn first_subproblem<M: Model>(
     let z_ref = l.pack(&reference);
     let mut rows = ConeRows::default();
     let mut index = RowIndex::default();
-    problem.rows(&reference, &z_ref, &lin, &mut rows, &mut index);
+    problem.rows(l, &reference, &z_ref, &lin, &mut rows, &mut index);
     rows.shift_origin(&z_ref);
     let mut p_diag = vec![0.0; l.n_vars()];
-    problem.fill_quadratic(&mut p_diag, settings.trust_weight_init);
+    problem.fill_quadratic(l, &mut p_diag, settings.trust_weight_init);
     Ok(Subproblem {
         layout: l.clone(),
         reference,
         rows,
         p_diag,
-        q: problem.objective_q(),
+        q: problem.objective_q(l),
         defect_rows: index.defect,
     })
+}
+
+/// Interior-point iteration cap of an exact-form attempt: it needs about 25;
+/// a failing attempt should not cost more than the penalized solve it
+/// precedes.
+const EXACT_FORM_MAX_IPM_ITERATIONS: u32 = 60;
+
+/// One form of the convex subproblem: its columns, its linear cost and its
+/// solver (whose structure is fixed after the first solve).
+struct Form {
+    layout: Layout,
+    q: Vec<f64>,
+    p_diag: Vec<f64>,
+    convex: ConvexProblem,
+}
+
+/// The reference a subproblem is built about: the iterate, its packed
+/// scaled vector, its segment linearizations, and the trust weight.
+struct About<'a> {
+    reference: &'a Iterate,
+    z_ref: &'a [f64],
+    lin: &'a [SegmentMap],
+    trust: f64,
+}
+
+/// Time and interior-point iterations spent on one SCP iteration's
+/// subproblems (one or two attempts).
+#[derive(Debug, Default)]
+struct FormTiming {
+    assemble_s: f64,
+    solve_s: f64,
+    ipm_iterations: u32,
+}
+
+impl Form {
+    fn new<M: Model>(problem: &Problem<'_, M>, layout: Layout, convex: ConvexProblem) -> Self {
+        Self {
+            q: problem.objective_q(&layout),
+            p_diag: vec![0.0; layout.n_vars()],
+            layout,
+            convex,
+        }
+    }
+
+    fn solve<M: Model>(
+        &mut self,
+        problem: &Problem<'_, M>,
+        about: &About<'_>,
+        rows: &mut ConeRows,
+        index: &mut RowIndex,
+        timing: &mut FormTiming,
+    ) -> Result<SubSolution, SubproblemError> {
+        let ta = Instant::now();
+        problem.rows(
+            &self.layout,
+            about.reference,
+            about.z_ref,
+            about.lin,
+            rows,
+            index,
+        );
+        // The trajectory variables enter as the step from the reference, so
+        // that the subproblem's objective is of the size of the decrease it
+        // predicts and the solver's tolerances apply to the step.
+        rows.shift_origin(about.z_ref);
+        problem.fill_quadratic(&self.layout, &mut self.p_diag, about.trust);
+        timing.assemble_s += ta.elapsed().as_secs_f64();
+        let ts = Instant::now();
+        let sub = self.convex.solve(&self.p_diag, &self.q, rows);
+        timing.solve_s += ts.elapsed().as_secs_f64();
+        timing.ipm_iterations += self.convex.last_iterations();
+        sub
+    }
 }
 
 /// Solves `goal` from `init` with the SCP. `observer` sees every iteration.
@@ -784,8 +895,13 @@ pub fn solve<M: Model>(
     let (problem, mut reference) = setup(model, goal, init, settings)?;
     let l = &problem.layout;
     let steps = settings.steps_per_segment.max(1);
-    let q_base = problem.objective_q();
-    let mut convex = ConvexProblem::new(l.n_vars());
+    let mut penalized = Form::new(&problem, l.clone(), ConvexProblem::new(l.n_vars()));
+    let exact_layout = l.without_virtual_controls();
+    let exact_convex = ConvexProblem::new(exact_layout.n_vars())
+        .with_max_iterations(EXACT_FORM_MAX_IPM_ITERATIONS);
+    let mut exact = Form::new(&problem, exact_layout, exact_convex);
+    // An exact-form attempt failed about the current reference.
+    let mut exact_failed = false;
     let mut rows = ConeRows::default();
     let mut index = RowIndex::default();
     let mut trust = settings.trust_weight_init;
@@ -799,23 +915,37 @@ pub fn solve<M: Model>(
     let mut ref_terms = problem.nonlinear_terms(&reference, &ends);
     let mut status = ScpStatus::IterationLimit;
     let mut failures = 0usize;
-    let mut p_diag = vec![0.0; l.n_vars()];
-    let mut q = vec![0.0; l.n_vars()];
 
     for iteration in 1..=settings.max_iterations {
-        let ta = Instant::now();
         let z_ref = l.pack(&reference);
-        problem.rows(&reference, &z_ref, &lin, &mut rows, &mut index);
-        // The trajectory variables enter as the step from the reference, so
-        // that the subproblem's objective is of the size of the decrease it
-        // predicts and the solver's tolerances apply to the step.
-        rows.shift_origin(&z_ref);
-        q.copy_from_slice(&q_base);
-        problem.fill_quadratic(&mut p_diag, trust);
-        let assemble_s = ta.elapsed().as_secs_f64();
-        let ts = Instant::now();
-        let sub = convex.solve(&p_diag, &q, &rows);
-        let solve_s = ts.elapsed().as_secs_f64();
+        let try_exact = settings.exact_dynamics_first
+            && !exact_failed
+            && ref_terms.max_defect() <= settings.feasibility_tol;
+        let about = About {
+            reference: &reference,
+            z_ref: &z_ref,
+            lin: &lin,
+            trust,
+        };
+        let mut attempt = None;
+        let mut timing = FormTiming::default();
+        if try_exact {
+            let sub = exact.solve(&problem, &about, &mut rows, &mut index, &mut timing);
+            match sub {
+                Ok(sub) if problem.penalty_is_exact(&sub.y, &index) => attempt = Some(Ok(sub)),
+                _ => exact_failed = true,
+            }
+        }
+        let used_exact = attempt.is_some();
+        let sub = attempt.unwrap_or_else(|| {
+            penalized.solve(&problem, &about, &mut rows, &mut index, &mut timing)
+        });
+        let form = if used_exact { &exact } else { &penalized };
+        let FormTiming {
+            assemble_s,
+            solve_s,
+            ipm_iterations,
+        } = timing;
         let sub = match sub {
             Ok(s) => s,
             Err(SubproblemError::Status(msg)) => {
@@ -836,7 +966,8 @@ pub fn solve<M: Model>(
                     linearize_s: std::mem::take(&mut lin_time),
                     assemble_s,
                     solve_s,
-                    clarabel_iterations: 0,
+                    clarabel_iterations: ipm_iterations,
+                    exact_dynamics: false,
                 };
                 observer(&rec);
                 history.push(rec);
@@ -874,7 +1005,7 @@ pub fn solve<M: Model>(
         };
         let cand_terms = problem.nonlinear_terms(&candidate, &cand_ends);
         lin_time += tl.elapsed().as_secs_f64();
-        let model_terms = problem.model_terms(&z_new, &candidate);
+        let model_terms = problem.model_terms(&form.layout, &z_new, &candidate);
         let cost = problem.merit(&ref_terms, &weights);
         let cand_cost = problem.merit(&cand_terms, &weights);
         let predicted = cost - problem.merit(&model_terms, &weights);
@@ -913,13 +1044,15 @@ pub fn solve<M: Model>(
             linearize_s: std::mem::take(&mut lin_time),
             assemble_s,
             solve_s,
-            clarabel_iterations: sub.iterations,
+            clarabel_iterations: ipm_iterations,
+            exact_dynamics: used_exact,
         };
         observer(&rec);
         history.push(rec);
         if accept {
             reference = candidate;
             ref_terms = cand_terms;
+            exact_failed = false;
             if rho < settings.rho1 {
                 trust *= settings.trust_grow;
             } else if rho > settings.rho2 {
@@ -996,4 +1129,138 @@ pub fn solve<M: Model>(
         },
         status,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lander::Lander;
+    use crate::optim::guess;
+
+    /// Solves the subproblem about `reference` in both forms; returns the
+    /// trajectory steps, whether the exact form's solution passed
+    /// `penalty_is_exact`, and the largest virtual control of the penalized
+    /// solution.
+    fn both_forms(
+        model: &Lander,
+        reference: Iterate,
+        settings: &ScpSettings,
+        trust: f64,
+    ) -> (Vec<f64>, Option<Vec<f64>>, f64) {
+        let goal = Goal::Objective(Objective::MinFuel);
+        let (problem, reference) = setup(model, &goal, reference, settings).unwrap();
+        let l = problem.layout.clone();
+        let lin = linearize_all(model, &reference, settings.steps_per_segment);
+        let z_ref = l.pack(&reference);
+        let (mut rows, mut index) = (ConeRows::default(), RowIndex::default());
+        let mut run = |layout: Layout, index: &mut RowIndex| {
+            let n = layout.n_vars();
+            let mut form = Form::new(&problem, layout, ConvexProblem::new(n));
+            let about = About {
+                reference: &reference,
+                z_ref: &z_ref,
+                lin: &lin,
+                trust,
+            };
+            form.solve(
+                &problem,
+                &about,
+                &mut rows,
+                index,
+                &mut FormTiming::default(),
+            )
+        };
+        let pen = run(l.clone(), &mut index).unwrap();
+        let largest_nu = (0..l.segments())
+            .flat_map(|k| (0..l.dims.nx).map(move |i| (k, i)))
+            .map(|(k, i)| {
+                let (p, m) = l.virtual_control(k, i);
+                (pen.z[p] - pen.z[m]).abs() / l.slack_units.defect
+            })
+            .fold(0.0, f64::max);
+        let exact_step = run(l.without_virtual_controls(), &mut index)
+            .ok()
+            .filter(|sub| problem.penalty_is_exact(&sub.y, &index))
+            .map(|sub| sub.z[..l.n_trajectory()].to_vec());
+        (pen.z[..l.n_trajectory()].to_vec(), exact_step, largest_nu)
+    }
+
+    /// About a nearly feasible reference the exact form is accepted and its
+    /// step is the penalized subproblem's. About the zero-control guess with
+    /// a trust weight that makes closing its defects dearer than virtual
+    /// control, the penalized solution uses virtual control, and the exact
+    /// form is refused.
+    #[test]
+    fn exact_form_is_kept_only_when_it_solves_the_penalized_subproblem() {
+        let lander = Lander::example();
+        let settings = ScpSettings::default();
+        let init = guess::zero_control(
+            &lander,
+            settings.nodes,
+            [40.0, 40.0],
+            settings.steps_per_segment,
+        );
+        let goal = Goal::Objective(Objective::MinFuel);
+        let mut few = settings.clone();
+        few.max_iterations = 12;
+        let near = solve(&lander, &goal, init.clone(), &few, &mut |_| {}).unwrap();
+        assert!(
+            near.solution.max_defect < 1e-3,
+            "{}",
+            near.solution.max_defect
+        );
+
+        let trust = settings.trust_weight_init;
+        let (pen, exact, largest_nu) = both_forms(&lander, near.solution.iterate, &settings, trust);
+        let exact = exact.expect("the exact form solves the penalized subproblem");
+        assert!(largest_nu < 1e-6, "virtual control {largest_nu}");
+        let gap = pen
+            .iter()
+            .zip(&exact)
+            .fold(0.0, |a: f64, (p, e)| a.max((p - e).abs()));
+        // Each is solved to Clarabel's duality gap g = 1e-8; the trust term
+        // makes the subproblem r-strongly convex in the step, so a solution
+        // within g of the optimal value is within sqrt(2 g / r) of the
+        // optimal step.
+        let bound = 2.0 * (2.0 * 1e-8 / trust).sqrt();
+        assert!(gap <= bound, "steps differ by {gap}, bound {bound}");
+
+        let (_, exact, largest_nu) = both_forms(&lander, init, &settings, 1e6);
+        assert!(largest_nu > 1e-3, "virtual control {largest_nu}");
+        assert!(exact.is_none(), "the exact form was kept at the guess");
+    }
+
+    /// The two settings give the same solution (the same subproblem
+    /// solutions, up to the interior-point tolerance), and the exact form
+    /// is used on the way.
+    #[test]
+    fn exact_dynamics_first_does_not_change_the_solution() {
+        let lander = Lander::example();
+        let goal = Goal::Objective(Objective::MinFuel);
+        let mut fuel = Vec::new();
+        for exact_first in [true, false] {
+            let settings = ScpSettings {
+                exact_dynamics_first: exact_first,
+                ..ScpSettings::default()
+            };
+            let init = guess::zero_control(
+                &lander,
+                settings.nodes,
+                [40.0, 40.0],
+                settings.steps_per_segment,
+            );
+            let out = solve(&lander, &goal, init, &settings, &mut |_| {}).unwrap();
+            assert_eq!(out.status, ScpStatus::Converged);
+            let used = out
+                .solution
+                .history
+                .iter()
+                .filter(|r| r.exact_dynamics)
+                .count();
+            assert_eq!(used > 0, exact_first, "{used} exact-form iterations");
+            fuel.push(out.solution.fuel(&lander));
+        }
+        let rel = (fuel[0] - fuel[1]).abs() / fuel[1];
+        assert!(rel < 1e-4, "fuel {fuel:?}");
+    }
 }

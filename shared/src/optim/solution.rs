@@ -32,7 +32,11 @@ pub struct IterationRecord {
     pub linearize_s: f64,
     pub assemble_s: f64,
     pub solve_s: f64,
+    /// Interior-point iterations of every convex solve of this iteration.
     pub clarabel_iterations: u32,
+    /// The subproblem was solved in its exact-dynamics form (no virtual
+    /// controls; `exact_dynamics_first`).
+    pub exact_dynamics: bool,
 }
 
 /// Result of one optimization.
