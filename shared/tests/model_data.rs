@@ -518,3 +518,72 @@ fn free_fall_weathervanes_tail_first() {
     assert!(worst < 10.0, "alpha reached {worst} deg");
     assert!(alpha_end < alpha0, "alpha {alpha_end} deg after 20 s");
 }
+
+/// The nodal fin-box rows at a node are the exact box at their reference
+/// state, and their slopes in (r, v, theta) are the box's (central finite
+/// differences of the tables' interpolation).
+#[test]
+fn fin_box_rows_are_the_box_and_its_slope_at_the_reference() {
+    use ignition_shared::booster::aero::fin_box;
+    use ignition_shared::model::NodalConstraint;
+    let b = Booster::kerbin_reference();
+    let bounds = |x: &[f64]| {
+        let fc = b.flight_condition(x);
+        fin_box(&b.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg)
+    };
+    let mut x = b.initial_state();
+    // Off the symmetric start, so both fin planes see an angle of attack.
+    x[ix::THETA] += 0.05;
+    x[ix::THETA + 1] -= 0.03;
+    let u = [0.0, 0.0, 0.0, 0.3, -0.2];
+    let rows: Vec<_> = b
+        .nodal_constraints(10, 41, &x, &u)
+        .into_iter()
+        .filter_map(|c| match c {
+            NodalConstraint::NonNeg("fin_box", a) => Some(a),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(rows.len(), 4);
+    let exact = |x: &[f64]| {
+        let bx = bounds(x);
+        [
+            bx[0].1 - u[ix::UF],
+            u[ix::UF] - bx[0].0,
+            bx[1].1 - u[ix::UF + 1],
+            u[ix::UF + 1] - bx[1].0,
+        ]
+    };
+    let at_ref = exact(&x);
+    for (row, want) in rows.iter().zip(at_ref) {
+        assert!(
+            (row.eval(&x, &u) - want).abs() < 1e-12,
+            "{} vs {want}",
+            row.eval(&x, &u)
+        );
+    }
+    let steps = [
+        (ix::R + 2, 1.0),
+        (ix::V, 1e-2),
+        (ix::V + 2, 1e-2),
+        (ix::THETA, 1e-6),
+    ];
+    let mut largest_slope: f64 = 0.0;
+    for (j, h) in steps {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp[j] += h;
+        xm[j] -= h;
+        let (ep, em) = (exact(&xp), exact(&xm));
+        for (r, row) in rows.iter().enumerate() {
+            let fd = (ep[r] - em[r]) / (2.0 * h);
+            let lin = (row.eval(&xp, &u) - row.eval(&xm, &u)) / (2.0 * h);
+            largest_slope = largest_slope.max(fd.abs() * h.max(1e-2));
+            assert!(
+                (fd - lin).abs() <= 1e-6 * fd.abs().max(1e-3),
+                "row {r}, state {j}: slope {lin} against finite difference {fd}"
+            );
+        }
+    }
+    // The box does move with the state here (the check is not of zeros).
+    assert!(largest_slope > 1e-4, "largest slope {largest_slope}");
+}

@@ -200,6 +200,64 @@ impl Booster {
         [g_thr, g_alpha, g_omega, g_q, g_qa, g_fin]
     }
 
+    /// The fin box at a node, linearized about the reference state:
+    /// `upper_i(x) - u_i >= 0` and `u_i - lower_i(x) >= 0` to first order in
+    /// (r, v, theta), on top of its CTCS term. The squared-hinge integrand
+    /// has no gradient where the box is not violated, so the subproblem
+    /// could not see the box until a step had crossed it: on reachability
+    /// subproblems, where the fins ride the box, most rejected steps were
+    /// fin-box violations the model predicted as zero. The rows are
+    /// feasible at u = 0 (the tables' limits are at least 0.5), and at the
+    /// reference itself they are the exact box, so verification reports
+    /// them exactly. Below the box's minimum speed (or without aerodynamics)
+    /// they are the travel limits, with the same terms.
+    fn fin_box_rows(&self, x_ref: &[f64]) -> Vec<NodalConstraint> {
+        type D = num_dual::DualSVec64<{ ix::NX }>;
+        const STATES: [usize; 8] = [
+            ix::R,
+            ix::R + 1,
+            ix::R + 2,
+            ix::V,
+            ix::V + 1,
+            ix::V + 2,
+            ix::THETA,
+            ix::THETA + 1,
+        ];
+        let x: Vec<D> = x_ref
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| D::from_re(v).derivative(i))
+            .collect();
+        let fc = self.flight_condition(&x);
+        let travel = self.limits.fin_travel_max;
+        let active =
+            self.vehicle.aerodynamics && fc.speed.val() >= self.limits.fin_box_min_speed_m_s;
+        let bx = fin_box(&self.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
+        let mut out = Vec::with_capacity(4);
+        for (i, (lower, upper)) in bx.iter().enumerate() {
+            // sign * (bound(x) - u_i) >= 0.
+            for (bound, sign) in [(upper, 1.0), (lower, -1.0)] {
+                let (value, grad) = if active {
+                    let g = |j: usize| bound.eps.0.as_ref().map_or(0.0, |e| e[j]);
+                    (bound.re, STATES.map(g))
+                } else {
+                    (sign * travel, [0.0; 8])
+                };
+                let mut row = Affine::var(Var::U(ix::UF + i), -sign);
+                let mut constant = value;
+                for (&j, &gj) in STATES.iter().zip(&grad) {
+                    row = row.plus(Var::X(j), sign * gj);
+                    constant -= gj * x_ref[j];
+                }
+                out.push(NodalConstraint::NonNeg(
+                    "fin_box",
+                    row.offset(sign * constant),
+                ));
+            }
+        }
+        out
+    }
+
     /// Fin no-stall violations summed as hinge squares (all four bounds).
     fn fin_box_integrand<S: Real>(&self, fc: &FlightCondition<S>, u: &[S]) -> S {
         if fc.speed.val() < self.limits.fin_box_min_speed_m_s {
@@ -348,7 +406,7 @@ impl Model for Booster {
         &self,
         node: usize,
         nodes: usize,
-        _x_ref: &[f64],
+        x_ref: &[f64],
         u_ref: &[f64],
     ) -> Vec<NodalConstraint> {
         let veh = &self.vehicle;
@@ -416,6 +474,7 @@ impl Model for Booster {
                 Affine::var(u, 1.0).offset(l.fin_travel_max),
             ));
         }
+        out.extend(self.fin_box_rows(x_ref));
         out
     }
 
