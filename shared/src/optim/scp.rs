@@ -76,8 +76,8 @@
 //! Converged when a step is below `tol` in every scaled trajectory component
 //! (the spec's test), or when an accepted step's predicted decrease is below
 //! `tol_decrease` times the merit (for the ray and support goals, whose
-//! objective carries an arbitrary offset, below `tol_decrease` in units of
-//! `reach_scale_m`). The second test exists because the
+//! objective carries an arbitrary offset, below `reach_tol_progress_m` of
+//! predicted progress). The second test exists because the
 //! prox-linear method is first order: near a curved optimum its progress is
 //! linear with a rate set by the curvature the trust term does not model, and
 //! on the booster the last per-mille of fuel takes hundreds of iterations with
@@ -636,6 +636,7 @@ fn check_settings(s: &ScpSettings) -> Result<(), ScpError> {
         ("w_point", s.w_point),
         ("tol", s.tol),
         ("tol_decrease", s.tol_decrease),
+        ("reach_tol_progress_m", s.reach_tol_progress_m),
         ("feasibility_tol", s.feasibility_tol),
         ("merit_weight_min", s.merit_weight_min),
     ];
@@ -1020,14 +1021,15 @@ pub fn solve<M: Model>(
         // decrease worth another linearization (predicted >= r |step|^2, so
         // this also bounds the trust-weighted step).
         // The ray and support objectives carry an arbitrary offset (the
-        // origin's position along d), so their decrease is judged in
-        // absolute units of `reach_scale_m`.
-        let decrease_scale = match goal {
-            Goal::Objective(_) => cost.abs().max(1e-3),
-            Goal::Ray { .. } | Goal::Support { .. } => 1.0,
+        // origin's position along d), so their decrease is judged as an
+        // absolute length.
+        let stationary = match goal {
+            Goal::Objective(_) => predicted <= settings.tol_decrease * cost.abs().max(1e-3),
+            Goal::Ray { .. } | Goal::Support { .. } => {
+                predicted * settings.reach_scale_m <= settings.reach_tol_progress_m
+            }
         };
-        let converged_step =
-            step <= settings.tol || (accept && predicted <= settings.tol_decrease * decrease_scale);
+        let converged_step = step <= settings.tol || (accept && stationary);
         let rec = IterationRecord {
             iteration,
             cost,

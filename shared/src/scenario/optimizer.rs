@@ -50,6 +50,13 @@ pub struct OptimizerSettings {
     /// Converged also when an accepted step's predicted decrease of the
     /// merit is below this fraction of the merit.
     pub tol_decrease: f64,
+    /// A reachability subproblem (ray or support goal) is also converged
+    /// when an accepted step's predicted decrease of the merit is below this
+    /// length of progress along its direction, m. At 1 m the booster's median
+    /// subproblem needs half the iterations of 1 cm, for more volume per
+    /// second (BENCHMARKS.md); the lander scenario uses 1 cm, for its
+    /// comparison with the exact reachable set.
+    pub reach_tol_progress_m: f64,
     /// Iteration cap of the initialization solves.
     pub max_iterations: usize,
     /// Iteration cap of each reachability subproblem.
@@ -115,6 +122,7 @@ impl Default for OptimizerSettings {
             tol: 1e-5,
             tol_reach: 1e-3,
             tol_decrease: 1e-4,
+            reach_tol_progress_m: 1.0,
             feasibility_tol: 1e-3,
             max_iterations: 100,
             reach_max_iterations: 60,
@@ -156,6 +164,7 @@ impl OptimizerSettings {
             ("tol", self.tol),
             ("tol_reach", self.tol_reach),
             ("tol_decrease", self.tol_decrease),
+            ("reach_tol_progress_m", self.reach_tol_progress_m),
             ("feasibility_tol", self.feasibility_tol),
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
