@@ -3,7 +3,7 @@
 //! model the scenario built.
 
 use crate::booster::Booster;
-use crate::lander::{Lander, LanderInitial, LanderParams, LanderScales, LanderTarget};
+use crate::lander::{Lander, LanderParams};
 use crate::optim::ScpSettings;
 use crate::scenario::{Acceptance, OptimizerSettings, Scenario, ScenarioError};
 use crate::scenario::{FieldError, LanderScenario};
@@ -84,26 +84,14 @@ pub fn lander_model(s: &LanderScenario) -> Result<Lander, ScenarioError> {
         divert_accel_max_m_s2: s.divert_accel_max_m_s2,
         glideslope_deg: s.glideslope_deg,
         pointing_max_deg: s.pointing_max_deg,
-        initial: LanderInitial {
-            mass_kg: s.initial.mass_kg,
-            position_m: s.initial.position_m,
-            velocity_m_s: s.initial.velocity_m_s,
-        },
-        target: LanderTarget {
-            position_m: s.target.position_m,
-            velocity_m_s: s.target.velocity_m_s,
-        },
+        initial: s.initial.clone(),
+        target: s.target.clone(),
         tau_a_s: s.phases.tau_a_guess_s,
         tau_p_s: s.phases.tau_p_guess_s,
         fixed_dilations: s.phases.fixed,
         tau_min_s: s.phases.tau_min_s,
         tau_max_s: s.phases.tau_max_s,
-        scales: LanderScales {
-            position_m: s.scaling.position_m,
-            velocity_m_s: s.scaling.velocity_m_s,
-            mass_kg: s.scaling.mass_kg,
-            dilation_s: s.scaling.dilation_s,
-        },
+        scales: s.scaling.clone(),
         thrust_min_ctcs_scale: s.thrust_min_ctcs_scale,
     };
     Lander::new(params).map_err(|e| {

@@ -12,9 +12,9 @@ pub struct LanderInitial {
     pub velocity_m_s: [f64; 3],
 }
 
-/// Landing target (the final mass is free).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// Landing target (the final mass is free); the pad at rest by default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
 pub struct LanderTarget {
     pub position_m: [f64; 3],
     pub velocity_m_s: [f64; 3],
@@ -29,6 +29,17 @@ pub struct LanderScales {
     pub velocity_m_s: f64,
     pub mass_kg: f64,
     pub dilation_s: f64,
+}
+
+impl Default for LanderScales {
+    fn default() -> Self {
+        Self {
+            position_m: 1000.0,
+            velocity_m_s: 100.0,
+            mass_kg: 1000.0,
+            dilation_s: 10.0,
+        }
+    }
 }
 
 /// Everything the lander's equations and constraints read.

@@ -7,44 +7,10 @@ use super::check::Checker;
 use super::error::ScenarioError;
 use super::optimizer::OptimizerSettings;
 use super::phases::Phases;
+// One definition of the boundary conditions and scales, shared with the
+// model's parameters.
+pub use crate::lander::{LanderInitial, LanderScales, LanderTarget};
 use serde::{Deserialize, Serialize};
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LanderInitial {
-    pub mass_kg: f64,
-    pub position_m: [f64; 3],
-    pub velocity_m_s: [f64; 3],
-}
-
-/// Landing target (the final mass is free); the pad at rest by default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields, default)]
-pub struct LanderTarget {
-    pub position_m: [f64; 3],
-    pub velocity_m_s: [f64; 3],
-}
-
-/// Nondimensionalization of the lander's transcription.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LanderScales {
-    pub position_m: f64,
-    pub velocity_m_s: f64,
-    pub mass_kg: f64,
-    pub dilation_s: f64,
-}
-
-impl Default for LanderScales {
-    fn default() -> Self {
-        Self {
-            position_m: 1000.0,
-            velocity_m_s: 100.0,
-            mass_kg: 1000.0,
-            dilation_s: 10.0,
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
