@@ -18,8 +18,8 @@
 //! price is quartic in a violation: on the reference booster it left q-alpha
 //! 6.3% and the angular rate 1.7% over their limits, and the optimizer crept
 //! along the constraint boundary for 100 iterations trading fuel against
-//! violation. Priced linearly in y, both solves converge (44 and 64
-//! iterations) with every sampled path constraint within 0.2% of its limit.
+//! violation. Priced linearly in y, both solves converge with every sampled
+//! path constraint within 0.3% of its limit (BENCHMARKS.md).
 //! Every penalty slack is stored in units of its price (see
 //! [`crate::optim::transcription::SlackUnits`]): with the prices of 1000
 //! and 100 on 1,120 columns Clarabel took about 40 interior-point
@@ -403,7 +403,8 @@ impl<'a, M: Model> Problem<'a, M> {
     }
 
     /// Diagonal of the subproblem's quadratic cost: the trust weight on the
-    /// trajectory variables, 2 w_l on the CTCS end values.
+    /// trajectory variables and, with `squared` CTCS pricing, 2 w_l on the
+    /// CTCS end values (in their slack units).
     fn fill_quadratic(&self, l: &Layout, p_diag: &mut [f64], trust: f64) {
         p_diag.iter_mut().for_each(|v| *v = 0.0);
         p_diag[..l.n_trajectory()]
@@ -796,16 +797,20 @@ pub fn first_subproblem<M: Model>(
     let z_ref = l.pack(&reference);
     let mut rows = ConeRows::default();
     let mut index = RowIndex::default();
-    problem.rows(l, &reference, &z_ref, &lin, &mut rows, &mut index);
-    rows.shift_origin(&z_ref);
-    let mut p_diag = vec![0.0; l.n_vars()];
-    problem.fill_quadratic(l, &mut p_diag, settings.trust_weight_init);
+    let mut form = Form::new(&problem, l.clone(), ConvexProblem::new(l.n_vars()));
+    let about = About {
+        reference: &reference,
+        z_ref: &z_ref,
+        lin: &lin,
+        trust: settings.trust_weight_init,
+    };
+    form.build(&problem, &about, &mut rows, &mut index);
     Ok(Subproblem {
-        layout: l.clone(),
+        layout: form.layout,
         reference,
         rows,
-        p_diag,
-        q: problem.objective_q(l),
+        p_diag: form.p_diag,
+        q: form.q,
         defect_rows: index.defect,
     })
 }
@@ -852,15 +857,14 @@ impl Form {
         }
     }
 
-    fn solve<M: Model>(
+    /// Fills `rows`, `index` and the quadratic cost about `about`.
+    fn build<M: Model>(
         &mut self,
         problem: &Problem<'_, M>,
         about: &About<'_>,
         rows: &mut ConeRows,
         index: &mut RowIndex,
-        timing: &mut FormTiming,
-    ) -> Result<SubSolution, SubproblemError> {
-        let ta = Instant::now();
+    ) {
         problem.rows(
             &self.layout,
             about.reference,
@@ -874,6 +878,18 @@ impl Form {
         // predicts and the solver's tolerances apply to the step.
         rows.shift_origin(about.z_ref);
         problem.fill_quadratic(&self.layout, &mut self.p_diag, about.trust);
+    }
+
+    fn solve<M: Model>(
+        &mut self,
+        problem: &Problem<'_, M>,
+        about: &About<'_>,
+        rows: &mut ConeRows,
+        index: &mut RowIndex,
+        timing: &mut FormTiming,
+    ) -> Result<SubSolution, SubproblemError> {
+        let ta = Instant::now();
+        self.build(problem, about, rows, index);
         timing.assemble_s += ta.elapsed().as_secs_f64();
         let ts = Instant::now();
         let sub = self.convex.solve(&self.p_diag, &self.q, rows);
@@ -933,14 +949,15 @@ pub fn solve<M: Model>(
         if try_exact {
             let sub = exact.solve(&problem, &about, &mut rows, &mut index, &mut timing);
             match sub {
-                Ok(sub) if problem.penalty_is_exact(&sub.y, &index) => attempt = Some(Ok(sub)),
+                Ok(sub) if problem.penalty_is_exact(&sub.y, &index) => attempt = Some(sub),
                 _ => exact_failed = true,
             }
         }
         let used_exact = attempt.is_some();
-        let sub = attempt.unwrap_or_else(|| {
-            penalized.solve(&problem, &about, &mut rows, &mut index, &mut timing)
-        });
+        let sub = match attempt {
+            Some(sub) => Ok(sub),
+            None => penalized.solve(&problem, &about, &mut rows, &mut index, &mut timing),
+        };
         let form = if used_exact { &exact } else { &penalized };
         let FormTiming {
             assemble_s,
@@ -1140,9 +1157,9 @@ mod tests {
     use crate::optim::guess;
 
     /// Solves the subproblem about `reference` in both forms; returns the
-    /// trajectory steps, whether the exact form's solution passed
-    /// `penalty_is_exact`, and the largest virtual control of the penalized
-    /// solution.
+    /// penalized form's trajectory step, the exact form's step if its
+    /// solution passed `penalty_is_exact`, and the largest virtual control
+    /// of the penalized solution.
     fn both_forms(
         model: &Lander,
         reference: Iterate,

@@ -77,9 +77,10 @@ pub struct Layout {
 /// off-ray slack) is stored in units of its price: the column holds
 /// `price * slack`, its cost coefficient is 1 and its coefficients in the
 /// rows are divided by the price. It is the same problem; Clarabel's
-/// equilibration (bounded to a factor 1e4) left a price of 1000 on 880
-/// columns out of range, and the booster subproblems needed 16% more
-/// interior-point iterations (1,734 against 1,452 over one min-fuel solve).
+/// equilibration (bounded to a factor 1e4) left the prices of 1000 and 100
+/// on 1,120 columns out of range, and a booster min-fuel solve needed about
+/// 40 interior-point iterations per subproblem instead of about 20 (1,979
+/// over 44 subproblems against 1,010 over 45).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlackUnits {
     pub defect: f64,
