@@ -9,6 +9,7 @@
 
 mod axis;
 mod convergence;
+mod cost;
 mod error;
 mod font;
 mod geometry;
@@ -18,6 +19,7 @@ mod theme;
 mod trajectory;
 
 pub use convergence::convergence;
+pub use cost::cost_per_result;
 pub use error::PlotError;
 pub use reach::{
     expansion_routes, hull_projections, subproblem_histogram, volume_comparison, volume_history,

@@ -6,3 +6,4 @@ pub mod engine;
 pub mod execute;
 pub mod hull;
 pub mod sampler;
+pub mod synthetic;

@@ -29,6 +29,10 @@
 use std::collections::HashMap;
 
 use serde::{Deserialize, Serialize};
+
+mod surface;
+pub use surface::{FaceChanges, FaceCursor, FaceId, FaceView};
+use surface::{FlagTree, RunningSum};
 use thiserror::Error;
 
 use crate::scalar::{add, cross, dot, norm, sub};
@@ -136,6 +140,25 @@ pub struct Hull {
     vertex_round: Vec<u64>,
     /// Per point: (round, horizon edge starting at it).
     horizon_slot: Vec<(u64, usize)>,
+    // Kept up to date face by face (see the `surface` module).
+    /// Per face slot: how many faces it has held.
+    serial: Vec<u32>,
+    born: Vec<FaceId>,
+    died: Vec<FaceId>,
+    /// Per point: live faces through it, and one of them.
+    incident: Vec<u32>,
+    any_face: Vec<usize>,
+    /// Corners of the triangulation, unordered, and each one's place there.
+    surface: Vec<usize>,
+    surface_slot: Vec<u32>,
+    /// Per point: whether it is a vertex (the normal-cone test).
+    vertex_flags: FlagTree,
+    bbox: Option<(Point, Point)>,
+    /// Six times the volume: tetrahedra on the hull point `apex`.
+    six_volume: RunningSum,
+    apex: usize,
+    /// Points whose faces changed in the current insertion.
+    touched: Vec<usize>,
 }
 
 impl Default for Hull {
@@ -159,6 +182,18 @@ impl Hull {
             round: 0,
             vertex_round: Vec::new(),
             horizon_slot: Vec::new(),
+            serial: Vec::new(),
+            born: Vec::new(),
+            died: Vec::new(),
+            incident: Vec::new(),
+            any_face: Vec::new(),
+            surface: Vec::new(),
+            surface_slot: Vec::new(),
+            vertex_flags: FlagTree::default(),
+            bbox: None,
+            six_volume: RunningSum::default(),
+            apex: 0,
+            touched: Vec::new(),
         }
     }
 
@@ -185,6 +220,7 @@ impl Hull {
         self.points.push(p);
         self.vertex_round.push(0);
         self.horizon_slot.push((0, 0));
+        self.track_point();
         self.magnitude = p.iter().fold(self.magnitude, |m, c| m.max(c.abs()));
         let changed = match self.dim {
             _ if index == 0 => {
@@ -200,7 +236,9 @@ impl Hull {
             self.points.pop();
             self.vertex_round.pop();
             self.horizon_slot.pop();
+            self.untrack_point();
         }
+        self.settle_touched();
         changed
     }
 
@@ -231,38 +269,7 @@ impl Hull {
         if self.dim < 3 {
             return self.surface_point_ids();
         }
-        // Per point: one incident normal, the incident normal least aligned
-        // with it, and the largest component of any incident normal along
-        // their cross product (zero when the normal cone is flat).
-        let n = self.points.len();
-        let mut first: Vec<Option<Point>> = vec![None; n];
-        let mut other: Vec<(f64, Point)> = vec![(f64::INFINITY, [0.0; 3]); n];
-        for (f, face) in self.live_faces() {
-            let normal = plane_normal(&self.planes[f]);
-            for &v in &face.v {
-                let n0 = *first[v].get_or_insert(normal);
-                let alignment = dot(n0, normal);
-                if alignment < other[v].0 {
-                    other[v] = (alignment, normal);
-                }
-            }
-        }
-        let axis: Vec<Option<Point>> = (0..n)
-            .map(|v| first[v].map(|n0| cross(n0, other[v].1)))
-            .map(|k| k.filter(|k| norm(*k) > NORMAL_CONE_TOLERANCE).map(unit))
-            .collect();
-        let mut thickness = vec![0.0f64; n];
-        for (f, face) in self.live_faces() {
-            let normal = plane_normal(&self.planes[f]);
-            for &v in &face.v {
-                if let Some(k) = axis[v] {
-                    thickness[v] = thickness[v].max(dot(normal, k).abs());
-                }
-            }
-        }
-        (0..n)
-            .filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE)
-            .collect()
+        self.vertex_flags.ones().collect()
     }
 
     /// Points the triangulation uses as corners, ascending: the hull vertices
@@ -275,13 +282,9 @@ impl Hull {
             ids.dedup();
             return ids;
         }
-        let mut is_vertex = vec![false; self.points.len()];
-        for face in self.faces.iter().filter(|f| f.alive) {
-            for &v in &face.v {
-                is_vertex[v] = true;
-            }
-        }
-        (0..self.points.len()).filter(|&i| is_vertex[i]).collect()
+        let mut ids = self.surface.clone();
+        ids.sort_unstable();
+        ids
     }
 
     /// Hull vertex coordinates, in the order of [`Hull::vertex_ids`].
@@ -307,21 +310,10 @@ impl Hull {
             .collect()
     }
 
+    /// Enclosed volume (0 while the hull is not full-dimensional), kept up
+    /// to date by each insertion.
     pub fn volume(&self) -> f64 {
-        let Some((_, first)) = self.live_faces().next() else {
-            return 0.0;
-        };
-        // Tetrahedra from a hull vertex keep the products small and exact for
-        // the faces through it (they contribute zero).
-        let apex = self.points[first.v[0]];
-        let six_volume: f64 = self
-            .live_faces()
-            .map(|(_, face)| {
-                let [a, b, c] = face.v.map(|v| sub(self.points[v], apex));
-                dot(a, cross(b, c))
-            })
-            .sum();
-        six_volume / 6.0
+        self.running_volume()
     }
 
     /// Sum of facet areas (0 while the hull is not full-dimensional).
@@ -640,6 +632,10 @@ impl Hull {
             self.planes.push(self.plane_of(v));
         }
         self.link_all_faces()?;
+        self.apex = a;
+        for f in 0..4 {
+            self.face_born(f);
+        }
         self.dim = 3;
         self.flat.clear();
         for i in polygon {
@@ -709,6 +705,7 @@ impl Hull {
         let horizon = self.horizon_cycle(i, &region, round)?;
         let m = horizon.len();
         for &f in &region {
+            self.face_died(f);
             self.faces[f].alive = false;
             self.planes[f] = DEAD_PLANE;
             self.free.push(f);
@@ -741,6 +738,9 @@ impl Hull {
             if let Some(j) = (0..3).find(|&j| out.v[j] == b && out.v[(j + 1) % 3] == a) {
                 out.nbr[j] = id;
             }
+        }
+        for &id in &new_ids {
+            self.face_born(id);
         }
         Ok(true)
     }
@@ -990,18 +990,38 @@ fn perpendicular(n: Point) -> Point {
     unit(cross(n, axis))
 }
 
-/// Stored form: the points and the triangles; everything else is derived.
+/// Stored form: the points and the triangles; everything else is derived,
+/// but for the running volume sum, kept so that a restored hull reports the
+/// same volume to the last bit (it is checked against the faces).
 #[derive(Serialize, Deserialize)]
 struct HullRecord {
     points: Vec<Point>,
     faces: Vec<[usize; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    volume_sum: Option<VolumeSum>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct VolumeSum {
+    apex: usize,
+    sum: f64,
+    carry: f64,
 }
 
 impl From<Hull> for HullRecord {
     fn from(hull: Hull) -> Self {
+        let volume_sum = (hull.dim == 3).then(|| {
+            let (sum, carry) = hull.six_volume.parts();
+            VolumeSum {
+                apex: hull.apex,
+                sum,
+                carry,
+            }
+        });
         HullRecord {
             faces: hull.live_faces().map(|(_, f)| f.v).collect(),
             points: hull.points,
+            volume_sum,
         }
     }
 }
@@ -1052,6 +1072,9 @@ impl TryFrom<HullRecord> for Hull {
         hull.points = record.points;
         hull.vertex_round = vec![0; count];
         hull.horizon_slot = vec![(0, 0); count];
+        for _ in 0..count {
+            hull.track_point();
+        }
         hull.dim = 3;
         hull.faces = record
             .faces
@@ -1065,11 +1088,28 @@ impl TryFrom<HullRecord> for Hull {
             .collect();
         hull.planes = record.faces.iter().map(|&v| hull.plane_of(v)).collect();
         hull.link_all_faces()?;
+        hull.apex = record.faces[0][0];
+        for f in 0..hull.faces.len() {
+            hull.face_born(f);
+        }
+        hull.settle_touched();
         let volume = hull.volume();
         if volume.is_nan() || volume <= 0.0 {
             return Err(HullError::BadTopology {
                 reason: format!("faces enclose volume {volume}; they must face outward"),
             });
+        }
+        if let Some(stored) = record.volume_sum {
+            let stored_volume = (stored.sum + stored.carry) / 6.0;
+            if stored.apex >= count || (stored_volume - volume).abs() > 1e-9 * volume {
+                return Err(HullError::BadTopology {
+                    reason: format!(
+                        "stored volume {stored_volume} does not match the faces' {volume}"
+                    ),
+                });
+            }
+            hull.apex = stored.apex;
+            hull.six_volume = RunningSum::from_parts(stored.sum, stored.carry);
         }
         Ok(hull)
     }
@@ -1101,6 +1141,107 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The vertex test of [`Hull::vertex_ids`] as one pass over every face.
+    fn vertex_ids_by_scan(hull: &Hull) -> Vec<usize> {
+        let n = hull.points.len();
+        let mut first: Vec<Option<Point>> = vec![None; n];
+        let mut other: Vec<(f64, Point)> = vec![(f64::INFINITY, [0.0; 3]); n];
+        for (f, face) in hull.live_faces() {
+            let normal = plane_normal(&hull.planes[f]);
+            for &v in &face.v {
+                let n0 = *first[v].get_or_insert(normal);
+                let alignment = dot(n0, normal);
+                if alignment < other[v].0 {
+                    other[v] = (alignment, normal);
+                }
+            }
+        }
+        let axis: Vec<Option<Point>> = (0..n)
+            .map(|v| first[v].map(|n0| cross(n0, other[v].1)))
+            .map(|k| k.filter(|k| norm(*k) > NORMAL_CONE_TOLERANCE).map(unit))
+            .collect();
+        let mut thickness = vec![0.0f64; n];
+        for (f, face) in hull.live_faces() {
+            let normal = plane_normal(&hull.planes[f]);
+            for &v in &face.v {
+                if let Some(k) = axis[v] {
+                    thickness[v] = thickness[v].max(dot(normal, k).abs());
+                }
+            }
+        }
+        (0..n).filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE).collect()
+    }
+
+    /// What the hull keeps up to date, recomputed from its faces.
+    fn assert_bookkeeping(hull: &Hull) {
+        let vertices = vertex_ids_by_scan(hull);
+        assert_eq!(hull.vertex_ids(), vertices);
+        assert_eq!(hull.vertex_count(), vertices.len());
+        for (k, &v) in vertices.iter().enumerate() {
+            assert_eq!(hull.vertex_at(k), Some(v));
+        }
+        let mut corners: Vec<usize> = hull.live_faces().flat_map(|(_, f)| f.v).collect();
+        corners.sort_unstable();
+        corners.dedup();
+        assert_eq!(hull.surface_point_ids(), corners);
+        let apex = hull.points[corners[0]];
+        let six: f64 = hull
+            .live_faces()
+            .map(|(_, f)| {
+                let [a, b, c] = f.v.map(|v| sub(hull.points[v], apex));
+                dot(a, cross(b, c))
+            })
+            .sum();
+        assert!((hull.volume() - six / 6.0).abs() <= 1e-12 * six.abs());
+        let (lo, hi) = hull.bounding_box().unwrap();
+        for k in 0..3 {
+            let coords = corners.iter().map(|&v| hull.points[v][k]);
+            assert_eq!(lo[k], coords.clone().fold(f64::INFINITY, f64::min));
+            assert_eq!(hi[k], coords.fold(f64::NEG_INFINITY, f64::max));
+        }
+        // The journal's live faces are the live faces.
+        let changes = hull.face_changes(FaceCursor::default());
+        let mut live: Vec<[usize; 3]> = changes
+            .born
+            .iter()
+            .filter_map(|&id| hull.face(id).map(|f| f.vertices))
+            .collect();
+        let mut expected: Vec<[usize; 3]> = hull.live_faces().map(|(_, f)| f.v).collect();
+        live.sort_unstable();
+        expected.sort_unstable();
+        assert_eq!(live, expected);
+        // Support by ascent equals the scan's value.
+        for d in [[1.0, 0.2, -0.3], [-0.4, 0.9, 0.1], [0.0, 0.0, -1.0]] {
+            let d = unit(d);
+            let (_, by_scan) = hull.support_vertex(d).unwrap();
+            let (_, by_ascent) = hull.support_vertex_from(corners[0], d).unwrap();
+            assert_eq!(by_scan, by_ascent);
+        }
+    }
+
+    #[test]
+    fn kept_up_to_date_state_matches_a_recomputation() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut hull = Hull::new();
+        for k in 0..3000 {
+            let v: Point = [0, 1, 2].map(|_| 2.0 * rng.random::<f64>() - 1.0);
+            let r = norm(v).max(1e-3);
+            // Sphere points, interior points and a lattice (flat facets,
+            // points on edges that stop being vertices).
+            let p = match k % 4 {
+                0 => v.map(|c| 3.0 * c / r),
+                1 => v.map(|c| 0.5 * c),
+                2 => v.map(|c| (c * 2.0).round()),
+                _ => v.map(|c| 2.9 * c / r),
+            };
+            hull.insert(p).unwrap();
+            if hull.dimension() == 3 && (k < 100 || k % 37 == 0) {
+                assert_bookkeeping(&hull);
+            }
+        }
+        assert_bookkeeping(&hull);
     }
 
     #[test]

@@ -50,10 +50,15 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 
-use super::hull::{Facet, Hull, HullError, Point};
+mod facets;
+mod outer;
+
+use super::hull::{Hull, HullError, Point};
 use crate::scalar::{dot, norm, sub};
+use facets::FacetIndex;
+use outer::OuterEstimate;
 
 /// How the next expansion direction is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -164,6 +169,7 @@ pub struct Sampler {
     rng: ChaCha8Rng,
     records: Vec<SupportRecord>,
     outer: OuterEstimate,
+    facets: FacetIndex,
     /// Facets (sorted vertex triples) already handed out: a facet is probed
     /// once. A success bounds its normal through the records; a failure
     /// would repeat, since the same facet gives the same subproblem; and
@@ -184,24 +190,6 @@ pub const CLOSED_RELATIVE_GAP: f64 = 1e-9;
 /// subproblems, and further support solves only confirm local maxima.
 pub const EXPLORE_RELATIVE_GAP: f64 = 1e-3;
 
-/// The polar-dual form of the recorded support halfspaces.
-#[derive(Debug, Clone, Default)]
-struct OuterEstimate {
-    center: Option<Point>,
-    /// Per record: the bound used, at least the inner hull's support.
-    bounds: Vec<f64>,
-    dual: Hull,
-    records_used: usize,
-    points_seen: usize,
-    /// Facets of the dual hull, to tell whether a cached support is current.
-    dual_facets: HashSet<[usize; 3]>,
-    /// Per inner facet: outer support along its normal and the dual facet
-    /// attaining it (`None`: unbounded without a dual facet to blame).
-    facet_cache: HashMap<[usize; 3], (f64, Option<[usize; 3]>)>,
-    /// Hull diameter and the number of points it covers.
-    diameter: (usize, f64),
-}
-
 impl Sampler {
     pub fn new(kind: SamplerKind, seed: u64) -> Self {
         Sampler {
@@ -210,6 +198,7 @@ impl Sampler {
             rng: ChaCha8Rng::seed_from_u64(seed),
             records: Vec::new(),
             outer: OuterEstimate::default(),
+            facets: FacetIndex::default(),
             probed: HashSet::new(),
             span_probes: (usize::MAX, 0),
             span_direction: [0.0; 3],
@@ -264,33 +253,20 @@ impl Sampler {
             SamplerKind::Random => Ok(self.random_ray(hull)),
             SamplerKind::Facet if hull.dimension() < 3 => Ok(self.complete_span(hull)),
             SamplerKind::Facet => {
-                let tol = self.closed_tolerance(hull);
-                let gaps = self.facet_gaps(hull)?;
-                let facets = hull.facets();
-                let mut best: Option<((bool, f64), &Facet)> = None;
-                for (facet, gap) in facets.iter().zip(gaps) {
-                    if gap <= tol || self.probed.contains(&facet_key(facet.vertices)) {
-                        continue;
-                    }
-                    // Unbounded gaps rank by area, bounded ones by gap.
-                    let key = (
-                        gap.is_infinite(),
-                        if gap.is_infinite() { facet.area } else { gap },
-                    );
-                    if best.is_none_or(|(b, _)| key > b) {
-                        best = Some((key, facet));
-                    }
-                }
+                self.sync(hull)?;
+                let tol = closed_tolerance(hull);
+                let best = self.facets.best_open(tol, &self.probed);
                 // Settled to the estimate's resolution: what is left is
                 // beyond the support solves' local maxima.
-                let settled = best.is_some_and(|((unbounded, gap), _)| {
-                    !unbounded && gap < EXPLORE_RELATIVE_GAP * self.outer.diameter(hull)
+                let settled = best.as_ref().is_some_and(|f| {
+                    f.gap.is_finite() && f.gap < EXPLORE_RELATIVE_GAP * self.outer.diameter(hull)
                 });
                 match best.filter(|_| !settled) {
-                    Some((_, facet)) => {
+                    Some(facet) => {
+                        self.facets.take(&facet);
                         self.probed.insert(facet_key(facet.vertices));
                         Ok(Expansion::Support {
-                            warm_point: warm_point(hull, facet.normal),
+                            warm_point: facet_warm_point(hull, &facet.vertices, facet.normal),
                             direction: facet.normal,
                             facet: Some(facet.vertices),
                         })
@@ -312,53 +288,33 @@ impl Sampler {
         if hull.dimension() < 3 {
             return Ok(f64::INFINITY);
         }
-        let largest = self.facet_gaps(hull)?.into_iter().fold(0.0f64, f64::max);
+        self.sync(hull)?;
+        let largest = self.facets.largest_gap().max(0.0);
         Ok(largest / self.outer.diameter(hull))
     }
 
-    /// Gap of every facet, in the order of [`Hull::facets`].
-    fn facet_gaps(&mut self, hull: &Hull) -> Result<Vec<f64>, SamplerError> {
-        self.outer.sync(hull, &self.records)?;
-        let mut previous = std::mem::take(&mut self.outer.facet_cache);
-        let mut gaps = Vec::new();
-        for (vertices, normal, offset) in hull.facet_planes() {
-            // A cached outer support stays exact while the dual facet that
-            // attained it survives: the dual only grows, so the gauge can only
-            // drop, and it is still attained there.
-            let cached = previous
-                .remove(&vertices)
-                .filter(|(_, hit)| hit.is_some_and(|t| self.outer.dual_facets.contains(&t)));
-            let (support, hit) = cached.unwrap_or_else(|| self.outer.support(normal));
-            self.outer.facet_cache.insert(vertices, (support, hit));
-            gaps.push(support - offset);
+    /// Brings the outer estimate and the facet gaps up to date with new
+    /// records and the faces the hull made or removed since the last call.
+    fn sync(&mut self, hull: &Hull) -> Result<(), SamplerError> {
+        if self.facets.follows_another(hull) || self.outer.follows_another(hull, &self.records) {
+            self.facets = FacetIndex::default();
+            self.outer = OuterEstimate::default();
         }
-        Ok(gaps)
+        let change = self.outer.sync(hull, &self.records)?;
+        self.facets.sync(hull, &self.outer, &change);
+        Ok(())
     }
 
     /// The paper's expansion: a uniformly random hull vertex as origin and a
     /// uniformly random direction.
     fn random_ray(&mut self, hull: &Hull) -> Expansion {
-        let ids = hull.vertex_ids();
-        let origin_point = ids[self.rng.random_range(0..ids.len())];
+        let k = self.rng.random_range(0..hull.vertex_count());
+        let origin_point = hull.vertex_at(k).expect("k below the vertex count");
         Expansion::Ray {
             origin_point,
             origin: hull.points()[origin_point],
             direction: random_unit(&mut self.rng),
         }
-    }
-
-    fn closed_tolerance(&self, hull: &Hull) -> f64 {
-        let corners = hull.surface_point_ids();
-        let (lo, hi) = corners.iter().map(|&i| hull.points()[i]).fold(
-            ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
-            |(lo, hi), v| {
-                (
-                    [0, 1, 2].map(|k| lo[k].min(v[k])),
-                    [0, 1, 2].map(|k| hi[k].max(v[k])),
-                )
-            },
-        );
-        (CLOSED_RELATIVE_GAP * norm(sub(hi, lo))).max(hull.tolerance())
     }
 
     fn complete_span(&mut self, hull: &Hull) -> Expansion {
@@ -393,11 +349,20 @@ impl Sampler {
             _ => random_unit(&mut self.rng),
         };
         Expansion::Support {
-            warm_point: warm_point(hull, direction),
+            warm_point: hull.support_vertex(direction).map_or(0, |(i, _)| i),
             direction,
             facet: None,
         }
     }
+}
+
+/// Gap below which a facet is closed: [`CLOSED_RELATIVE_GAP`] of the
+/// bounding-box diagonal, at least the hull's tolerance.
+fn closed_tolerance(hull: &Hull) -> f64 {
+    let diagonal = hull
+        .bounding_box()
+        .map_or(0.0, |(lo, hi)| norm(sub(hi, lo)));
+    (CLOSED_RELATIVE_GAP * diagonal).max(hull.tolerance())
 }
 
 fn facet_key(mut vertices: [usize; 3]) -> [usize; 3] {
@@ -405,25 +370,23 @@ fn facet_key(mut vertices: [usize; 3]) -> [usize; 3] {
     vertices
 }
 
-fn warm_point(hull: &Hull, direction: Point) -> usize {
-    hull.support_vertex(direction).map_or(0, |(i, _)| i)
-}
-
-/// Adds the polar point of the halfspace `direction · x <= bound` about
-/// `center` to the dual hull.
-fn insert_dual(
-    dual: &mut Hull,
-    center: Point,
-    direction: Point,
-    bound: f64,
-) -> Result<(), SamplerError> {
-    let t = bound - dot(direction, center);
-    // The center is inside the hull, so t > 0 unless rounding says otherwise;
-    // such a record carries no usable bound.
-    if t > 0.0 {
-        dual.insert(direction.map(|c| c / t))?;
+/// Warm start of a facet's support subproblem: the hull vertex furthest
+/// along its normal, as [`Hull::support_vertex`] finds it (the first in its
+/// scan on a tie), looked for among the facet's corners (the maximizers) and
+/// their neighbours (equal to rounding when nearly coplanar) instead of over
+/// every face.
+fn facet_warm_point(hull: &Hull, vertices: &[usize; 3], normal: Point) -> usize {
+    let mut candidates: Vec<usize> = vertices.to_vec();
+    for &v in vertices {
+        candidates.extend(hull.surface_neighbours(v));
     }
-    Ok(())
+    let along = |i: usize| dot(normal, hull.points()[i]);
+    let top = candidates.iter().map(|&i| along(i)).fold(f64::NEG_INFINITY, f64::max);
+    candidates
+        .into_iter()
+        .filter(|&i| along(i) == top)
+        .min_by_key(|&i| hull.scan_order(i))
+        .unwrap_or(vertices[0])
 }
 
 /// Uniform on the unit sphere (Marsaglia 1972).
@@ -439,110 +402,3 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Point {
     }
 }
 
-impl OuterEstimate {
-    /// Brings the dual hull up to date with new records and new hull points.
-    fn sync(&mut self, hull: &Hull, records: &[SupportRecord]) -> Result<(), SamplerError> {
-        if hull.points().len() < self.points_seen || records.len() < self.records_used {
-            // A different hull or sampler history: start over.
-            *self = OuterEstimate::default();
-        }
-        let center = match self.center {
-            Some(c) => c,
-            None => {
-                let vertices = hull.vertices();
-                let k = vertices.len() as f64;
-                let c = vertices
-                    .iter()
-                    .fold([0.0; 3], |m, v| [0, 1, 2].map(|j| m[j] + v[j] / k));
-                self.center = Some(c);
-                self.points_seen = hull.points().len();
-                self.dual = Hull::new();
-                self.dual.insert([0.0; 3])?;
-                c
-            }
-        };
-        let tol = hull.tolerance();
-        let mut raised = false;
-        for x in &hull.points()[self.points_seen..] {
-            for (bound, record) in self.bounds.iter_mut().zip(records) {
-                let s = dot(record.direction, *x);
-                if s > *bound + tol {
-                    *bound = s;
-                    raised = true;
-                }
-            }
-        }
-        self.points_seen = hull.points().len();
-        if raised {
-            self.facet_cache.clear();
-            self.dual = Hull::new();
-            self.dual.insert([0.0; 3])?;
-            for (record, &bound) in records.iter().zip(&self.bounds) {
-                insert_dual(&mut self.dual, center, record.direction, bound)?;
-            }
-        }
-        for record in &records[self.records_used..] {
-            let bound = record.value.max(hull.support(record.direction));
-            self.bounds.push(bound);
-            insert_dual(&mut self.dual, center, record.direction, bound)?;
-        }
-        if raised || self.records_used < records.len() {
-            self.dual_facets = self.dual.facet_planes().map(|(v, _, _)| v).collect();
-        }
-        self.records_used = records.len();
-        Ok(())
-    }
-
-    /// Hull diameter, updated with the points added since the last call (the
-    /// diameter only grows, and a new largest pair contains a new point).
-    fn diameter(&mut self, hull: &Hull) -> f64 {
-        let (seen, mut d2) = self.diameter;
-        if seen > hull.points().len() {
-            self.diameter = (0, 0.0);
-            return self.diameter(hull);
-        }
-        // Corners of the triangulation: the vertices plus points on flat
-        // facets, which never widen the diameter.
-        let corners: Vec<Point> = hull
-            .surface_point_ids()
-            .into_iter()
-            .map(|i| hull.points()[i])
-            .collect();
-        for x in &hull.points()[seen..] {
-            for v in &corners {
-                let xv = sub(*x, *v);
-                d2 = d2.max(dot(xv, xv));
-            }
-        }
-        self.diameter = (hull.points().len(), d2);
-        d2.sqrt()
-    }
-
-    /// Support value of the outer estimate in unit direction `n` (+inf where
-    /// the records do not bound it) and the dual facet attaining it.
-    fn support(&self, n: Point) -> (f64, Option<[usize; 3]>) {
-        let Some(center) = self.center else {
-            return (f64::INFINITY, None);
-        };
-        let tol = self.dual.tolerance();
-        let mut gauge = 0.0f64;
-        let mut hit = None;
-        for (v, m, o) in self.dual.facet_planes() {
-            let mn = dot(m, n);
-            if mn <= 0.0 {
-                continue;
-            }
-            if o <= tol {
-                return (f64::INFINITY, Some(v));
-            }
-            if mn / o > gauge {
-                gauge = mn / o;
-                hit = Some(v);
-            }
-        }
-        match hit {
-            Some(_) => (dot(n, center) + gauge, hit),
-            None => (f64::INFINITY, None),
-        }
-    }
-}
