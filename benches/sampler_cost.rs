@@ -16,10 +16,7 @@
 //! result (a stretch of expensive results shows in the mean), with the
 //! median over the run so far at 1,000, 10,000 and 100,000 results.
 
-#[allow(dead_code)]
-#[path = "../src/plots/mod.rs"]
-mod plots;
-
+use ignition::plots;
 use ignition_shared::reach::hull::Hull;
 use ignition_shared::reach::sampler::{Expansion, Sampler, SamplerKind};
 use ignition_shared::reach::synthetic::{SyntheticAnswer, SyntheticSet};
@@ -60,7 +57,9 @@ fn apply_and_plan(
     {
         hull.insert(point).expect("finite point");
         if let (Expansion::Support { direction, .. }, Some(v)) = (expansion, support_value) {
-            sampler.record_support(*direction, v).expect("unit direction");
+            sampler
+                .record_support(*direction, v)
+                .expect("unit direction");
         }
     }
     std::hint::black_box(sampler.gap(hull).expect("gap"));
@@ -223,5 +222,9 @@ fn main() {
         .collect();
     let png = out.join("sampler_cost.png");
     plots::cost_per_result(&png, &series).expect("figure written");
-    println!("\nwrote {} and {}", out.join("sampler_cost.csv").display(), png.display());
+    println!(
+        "\nwrote {} and {}",
+        out.join("sampler_cost.csv").display(),
+        png.display()
+    );
 }

@@ -14,11 +14,29 @@
 //! IGNITION_BENCH_WARMUP_S (default 10), IGNITION_BENCH_REPEATS (default 3),
 //! IGNITION_BENCH_ITERATIONS (tasks per job, default 1000000: the job
 //! outlasts the phase, which cancels it).
+//!
+//! `IGNITION_BENCH_PART=simulated` runs the server-cost part instead: a
+//! `kerbin-rtls` job of IGNITION_BENCH_RESULTS (default 10000) results,
+//! posted through the real work protocol by IGNITION_BENCH_SIM_WORKERS
+//! (default 4) simulated workers of IGNITION_BENCH_SIM_THREADS (default 4)
+//! slots each. A slot claims a task, sleeps IGNITION_BENCH_TASK_MS (default
+//! 200, the booster's median subproblem) and posts a booster-size result: the
+//! real initial solve's certificate, with the ignition point a synthetic
+//! booster-sized set gives for the task (`reach::synthetic`). It reports the
+//! server's CPU per result and share of a core per stretch of results, and
+//! its resident memory as the job grows.
 
+use ignition_shared::mission::Mission;
+use ignition_shared::reach::execute::execute_task;
+use ignition_shared::reach::sampler::Expansion;
+use ignition_shared::reach::synthetic::{SyntheticAnswer, SyntheticSet};
+use ignition_shared::scenario::Scenario;
+use ignition_shared::wire::{ExpansionTask, Objective, Outcome, TaskResult, TaskSpec};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const TOKEN: &str = "bench-token";
@@ -256,7 +274,244 @@ fn summary(values: &[f64]) -> (f64, f64, f64) {
     (median, v[0], v[n - 1])
 }
 
+/// Resident memory of process `pid`, MiB (0 where /proc cannot tell).
+fn rss_mib(pid: u32) -> f64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// The answer a simulated worker posts for `task`.
+fn simulated_result(
+    task: &ExpansionTask,
+    initial: &TaskResult,
+    set: &Mutex<SyntheticSet>,
+    task_ms: u64,
+) -> TaskResult {
+    let expansion = match task.spec {
+        TaskSpec::Initial { .. } => return initial.clone(),
+        TaskSpec::Ray { origin, direction } => Expansion::Ray {
+            origin_point: 0,
+            origin,
+            direction,
+        },
+        TaskSpec::Support { direction } => Expansion::Support {
+            warm_point: 0,
+            direction,
+            facet: None,
+        },
+    };
+    let answer = set.lock().expect("synthetic set").answer(&expansion);
+    let mut result = initial.clone();
+    result.stats.wall_s = task_ms as f64 / 1000.0;
+    match answer {
+        SyntheticAnswer::Accepted {
+            point,
+            support_value,
+        } => {
+            result.ignition_point = Some(point);
+            result.support_value = support_value;
+            if let Some(t) = result.trajectory.as_mut() {
+                t.ignition_point = point;
+            }
+        }
+        SyntheticAnswer::Rejected => {
+            result.outcome = Outcome::NotConverged;
+            result.ignition_point = None;
+            result.trajectory = None;
+            result.support_value = None;
+            result.message = Some("simulated rejection".into());
+        }
+    }
+    result
+}
+
+/// What the simulated worker slots share.
+struct Simulation {
+    http: reqwest::Client,
+    url: String,
+    threads: u64,
+    initial: TaskResult,
+    set: Mutex<SyntheticSet>,
+    task_ms: u64,
+    stop: std::sync::atomic::AtomicBool,
+}
+
+/// One simulated worker slot: claim, sleep, post, until the job is done.
+async fn simulated_slot(sim: Arc<Simulation>, name: String) {
+    use std::sync::atomic::Ordering;
+    let Simulation {
+        http,
+        url,
+        threads,
+        initial,
+        set,
+        task_ms,
+        stop,
+    } = &*sim;
+    let (threads, task_ms) = (*threads, *task_ms);
+    while !stop.load(Ordering::Relaxed) {
+        let claim = http
+            .post(format!("{url}/v1/tasks/claim"))
+            .bearer_auth(TOKEN)
+            .json(&json!({"worker_id": name, "capacity": 1, "threads": threads, "wait_ms": 1000}))
+            .send()
+            .await;
+        let Ok(claim) = claim else { continue };
+        let body: Value = claim.json().await.expect("claim json");
+        for leased in body["tasks"].as_array().into_iter().flatten() {
+            let task: ExpansionTask = serde_json::from_value(leased["task"].clone()).expect("task");
+            tokio::time::sleep(Duration::from_millis(task_ms)).await;
+            let result = simulated_result(&task, initial, set, task_ms);
+            let id = leased["task_id"].as_i64().expect("task id");
+            let ack = http
+                .post(format!("{url}/v1/tasks/{id}/result"))
+                .bearer_auth(TOKEN)
+                .json(&json!({"attempt_token": leased["attempt_token"], "result": result}))
+                .send()
+                .await
+                .expect("result posted");
+            assert!(
+                ack.status().is_success(),
+                "result refused: {}",
+                ack.status()
+            );
+        }
+    }
+}
+
+/// The server's cost per result on a job of booster-size results.
+fn simulated(dir: &Path) {
+    let results = env_or("IGNITION_BENCH_RESULTS", 10_000);
+    let workers = env_or("IGNITION_BENCH_SIM_WORKERS", 4);
+    let threads = env_or("IGNITION_BENCH_SIM_THREADS", 4);
+    let task_ms = env_or("IGNITION_BENCH_TASK_MS", 200);
+    eprintln!("initial solve of kerbin-rtls for the certificate every result carries");
+    let mission =
+        Mission::new(&Scenario::bundled("kerbin-rtls").expect("bundled")).expect("valid scenario");
+    let initial = execute_task(
+        &mission,
+        &ExpansionTask {
+            spec: TaskSpec::Initial {
+                objective: Objective::MinFuel,
+            },
+            warm_start: None,
+            warm_point: None,
+        },
+    );
+    assert_eq!(initial.outcome, Outcome::Accepted);
+    let payload = serde_json::to_string(&initial).expect("json").len();
+    let (server, url) = start_server(dir);
+    let server_pid = server.0.id();
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let http = reqwest::Client::new();
+    rt.block_on(async {
+        let rss0 = rss_mib(server_pid);
+        let created: Value = http
+            .post(format!("{url}/v1/jobs"))
+            .json(&json!({"scenario": {"bundled": "kerbin-rtls"},
+                          "settings": {"iterations": results, "sampler": "facet", "seed": 1}}))
+            .send()
+            .await
+            .expect("job submission")
+            .json()
+            .await
+            .expect("job json");
+        let job = created["id"].as_str().expect("job id").to_string();
+        let sim = Arc::new(Simulation {
+            http: http.clone(),
+            url: url.clone(),
+            threads,
+            initial,
+            set: Mutex::new(SyntheticSet::booster_like(1)),
+            task_ms,
+            stop: std::sync::atomic::AtomicBool::new(false),
+        });
+        let mut slots = Vec::new();
+        for w in 0..workers {
+            for t in 0..threads {
+                slots.push(tokio::spawn(simulated_slot(
+                    sim.clone(),
+                    format!("sim-{w}-{t}"),
+                )));
+            }
+        }
+        println!(
+            "simulated: {workers} workers x {threads} slots, {task_ms} ms per task, \
+             {results} results of {:.0} KiB each, facet sampler",
+            payload as f64 / 1024.0
+        );
+        println!("| results | server CPU per result | server share of a core | server RSS |");
+        println!("|---|---|---|---|");
+        let start = Instant::now();
+        let cpu_start = cpu_seconds(server_pid);
+        let (mut last_done, mut last_cpu, mut last_t) = (0u64, cpu_start, 0.0);
+        let mut per_result = Vec::new();
+        let mut peak_rss = rss0;
+        loop {
+            tokio::time::sleep(Duration::from_millis(500)).await;
+            let status = job_status(&http, &url, &job).await;
+            let done = status["progress"]["done"].as_u64().expect("progress.done");
+            peak_rss = peak_rss.max(rss_mib(server_pid));
+            let finished = status["status"] != "queued" && status["status"] != "running";
+            if done >= last_done + 1000 || finished {
+                let cpu = cpu_seconds(server_pid);
+                let t = start.elapsed().as_secs_f64();
+                let n = (done - last_done).max(1) as f64;
+                per_result.push((cpu - last_cpu) / n);
+                println!(
+                    "| {last_done} to {done} | {:.2} ms | {:.1}% | {:.0} MiB |",
+                    1e3 * (cpu - last_cpu) / n,
+                    100.0 * (cpu - last_cpu) / (t - last_t),
+                    rss_mib(server_pid)
+                );
+                (last_done, last_cpu, last_t) = (done, cpu, t);
+            }
+            if finished {
+                assert_eq!(status["status"], "done", "{status}");
+                assert_eq!(done, results);
+                break;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(3600),
+                "job not done in an hour"
+            );
+        }
+        sim.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for s in slots {
+            let _ = s.await;
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let (m, lo, hi) = summary(&per_result);
+        println!(
+            "{results} results in {wall:.1} s ({:.1}/s); server CPU per result by stretch: \
+             median {:.2} ms, min {:.2}, max {:.2}; whole job {:.1}% of a core; \
+             RSS {rss0:.0} MiB before the job, peak {peak_rss:.0} MiB",
+            results as f64 / wall,
+            1e3 * m,
+            1e3 * lo,
+            1e3 * hi,
+            100.0 * (last_cpu - cpu_start) / wall
+        );
+    });
+    drop(server);
+}
+
 fn main() {
+    if std::env::var("IGNITION_BENCH_PART").as_deref() == Ok("simulated") {
+        let dir =
+            std::env::temp_dir().join(format!("ignition-server-bench-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        simulated(&dir);
+        let _ = std::fs::remove_dir_all(&dir);
+        return;
+    }
     let window = Duration::from_secs(env_or("IGNITION_BENCH_WINDOW_S", 60));
     let warmup = Duration::from_secs(env_or("IGNITION_BENCH_WARMUP_S", 10));
     let repeats = env_or("IGNITION_BENCH_REPEATS", 3).max(1);

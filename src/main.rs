@@ -1,9 +1,8 @@
 //! `ignition`: the command-line front end of the Ignition reachability system.
 
 mod cmd;
-// Not every figure is used by every subcommand.
-#[allow(dead_code, unused_imports)]
-mod plots;
+
+use ignition::plots;
 
 use clap::{Parser, Subcommand};
 

@@ -13,7 +13,7 @@ use ignition_shared::trajectory::Trajectory;
 use ignition_shared::wire::{ExpansionTask, Outcome, TaskResult, TaskSpec};
 use serde::Serialize;
 use sqlx::{Row, SqliteConnection};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::time::Duration;
 
 /// A leased task as a worker receives it.
@@ -335,12 +335,34 @@ fn push_tasks(
     Ok(())
 }
 
-/// One pass of the sweeper: expired leases back to the queue, queues topped up.
+/// Drops the in-memory state of jobs that are no longer active (finished,
+/// failed, cancelled or deleted): a finished job's hull is rebuilt from its
+/// points when it is read, and is not kept.
+async fn evict_inactive(
+    tx: &mut SqliteConnection,
+    runtimes: &mut HashMap<String, JobRuntime>,
+) -> ApiResult<()> {
+    if runtimes.is_empty() {
+        return Ok(());
+    }
+    let active: HashSet<String> =
+        sqlx::query_scalar("SELECT id FROM jobs WHERE status IN ('queued', 'running')")
+            .fetch_all(&mut *tx)
+            .await?
+            .into_iter()
+            .collect();
+    runtimes.retain(|id, _| active.contains(id));
+    Ok(())
+}
+
+/// One pass of the sweeper: expired leases back to the queue, queues topped
+/// up, the state of inactive jobs dropped.
 pub async fn sweep(ctx: &ApiContext) -> ApiResult<u64> {
     let now = now_ms();
     let (rescued, created) = write_tx!(ctx, |tx, runtimes| {
         let rescued = requeue_expired(ctx, tx, now).await?;
         let created = top_up(ctx, tx, runtimes, now).await?;
+        evict_inactive(tx, runtimes).await?;
         (rescued, created)
     })?;
     if rescued + created > 0 {
@@ -965,6 +987,9 @@ async fn apply_result(
         .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("job {job_id} vanished")))?;
     if initial_failed {
         job_status = "failed".into();
+    }
+    if job_status != "queued" && job_status != "running" {
+        writer.runtimes.remove(job_id);
     }
     if let Some(leased_at) = lease.leased_at {
         ctx.metrics

@@ -70,9 +70,13 @@ impl Figure for CostFigure<'_> {
             .light_line_style(RGBColor(240, 240, 240))
             .draw()?;
         for (i, (_, points)) in self.runs.iter().enumerate() {
-            let positive = points
-                .iter()
-                .map(|&(px, py)| if px > 0.0 && py > 0.0 { (px, py) } else { (f64::NAN, f64::NAN) });
+            let positive = points.iter().map(|&(px, py)| {
+                if px > 0.0 && py > 0.0 {
+                    (px, py)
+                } else {
+                    (f64::NAN, f64::NAN)
+                }
+            });
             draw_polyline(&mut chart, positive, line_style(series_color(i)), false)?;
         }
         Ok(())

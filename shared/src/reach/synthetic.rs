@@ -121,10 +121,10 @@ impl SyntheticSet {
         let local = [0, 1, 2].map(|k| dot(self.axes[k], direction) * self.semi_axes[k]);
         let scale = dot(local, local).sqrt();
         let mut x = self.center;
-        for k in 0..3 {
-            let w = local[k] * self.semi_axes[k] / scale;
-            for (j, xj) in x.iter_mut().enumerate() {
-                *xj += w * self.axes[k][j];
+        for ((l, semi), axis) in local.iter().zip(self.semi_axes).zip(self.axes) {
+            let w = l * semi / scale;
+            for (xj, aj) in x.iter_mut().zip(axis) {
+                *xj += w * aj;
             }
         }
         x
@@ -157,9 +157,9 @@ mod tests {
                 );
                 let local = [th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()];
                 let mut y = set.center;
-                for k in 0..3 {
-                    for (m, ym) in y.iter_mut().enumerate() {
-                        *ym += local[k] * set.semi_axes[k] * set.axes[k][m];
+                for ((l, semi), axis) in local.iter().zip(set.semi_axes).zip(set.axes) {
+                    for (ym, am) in y.iter_mut().zip(axis) {
+                        *ym += l * semi * am;
                     }
                 }
                 best = best.max(dot(d, y));

@@ -1171,7 +1171,9 @@ mod tests {
                 }
             }
         }
-        (0..n).filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE).collect()
+        (0..n)
+            .filter(|&v| thickness[v] > NORMAL_CONE_TOLERANCE)
+            .collect()
     }
 
     /// What the hull keeps up to date, recomputed from its faces.

@@ -295,7 +295,16 @@ impl Hull {
         }
         self.faces_around(v)
             .into_iter()
-            .map(|f| (f, self.faces[f].v.iter().position(|&u| u == v).expect("incident")))
+            .map(|f| {
+                (
+                    f,
+                    self.faces[f]
+                        .v
+                        .iter()
+                        .position(|&u| u == v)
+                        .expect("incident"),
+                )
+            })
             .min()
             .expect("a surface point has faces")
     }

@@ -110,7 +110,12 @@ impl FacetIndex {
         let changes = hull.face_changes(self.cursor);
         for id in changes.died {
             let slot = id.slot as usize;
-            if self.slots.get(slot).and_then(|e| e.as_ref()).is_some_and(|e| e.id == *id) {
+            if self
+                .slots
+                .get(slot)
+                .and_then(|e| e.as_ref())
+                .is_some_and(|e| e.id == *id)
+            {
                 self.slots[slot] = None;
                 self.live -= 1;
             }
@@ -232,7 +237,11 @@ impl FacetIndex {
     /// The open facet of largest rank: not closed (gap above `tol`), not
     /// probed. Closed and probed facets leave the heap for good (a facet's
     /// gap only changes by a re-evaluation, which pushes it anew).
-    pub(super) fn best_open(&mut self, tol: f64, probed: &HashSet<[usize; 3]>) -> Option<OpenFacet> {
+    pub(super) fn best_open(
+        &mut self,
+        tol: f64,
+        probed: &HashSet<[usize; 3]>,
+    ) -> Option<OpenFacet> {
         while let Some(top) = self.open.peek().copied() {
             let Some(entry) = self.current(&top) else {
                 self.open.pop();

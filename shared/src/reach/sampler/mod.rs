@@ -381,7 +381,10 @@ fn facet_warm_point(hull: &Hull, vertices: &[usize; 3], normal: Point) -> usize 
         candidates.extend(hull.surface_neighbours(v));
     }
     let along = |i: usize| dot(normal, hull.points()[i]);
-    let top = candidates.iter().map(|&i| along(i)).fold(f64::NEG_INFINITY, f64::max);
+    let top = candidates
+        .iter()
+        .map(|&i| along(i))
+        .fold(f64::NEG_INFINITY, f64::max);
     candidates
         .into_iter()
         .filter(|&i| along(i) == top)
@@ -401,4 +404,3 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Point {
         }
     }
 }
-

@@ -8,6 +8,9 @@
 //! origin, which no incremental hull can do: the dual is rebuilt, and the
 //! facets named by the same triple before and after (none of them through a
 //! raised record) are the same planes, so supports they attained stay exact.
+//! Rebuilds are spaced by [`REBUILD_RECORDS_PER_POINT`]; until the next one,
+//! a raised record keeps its old bound in the dual (the estimate is then a
+//! little tighter than the records allow near it).
 
 use std::collections::{HashMap, HashSet};
 
@@ -42,7 +45,18 @@ pub(super) struct OuterEstimate {
     diameter: (usize, f64),
     /// Where the inner hull's support ascent starts (a surface point).
     ascent_start: usize,
+    /// Records raised since the dual was last rebuilt, and the inner hull's
+    /// point count then.
+    raised: HashSet<usize>,
+    points_at_rebuild: usize,
 }
+
+/// A rebuild of the dual costs one insertion per record, so with raises
+/// pending it waits until the inner hull has gained one point per this many
+/// records (at once while there are fewer): the cost per result stays about
+/// this many dual insertions, and the raised bounds reach the estimate within
+/// `records / REBUILD_RECORDS_PER_POINT` points.
+pub(super) const REBUILD_RECORDS_PER_POINT: usize = 64;
 
 impl OuterEstimate {
     /// Whether `hull` or `records` are not the ones this estimate followed
@@ -67,28 +81,28 @@ impl OuterEstimate {
                     .fold([0.0; 3], |m, v| [0, 1, 2].map(|j| m[j] + v[j] / k));
                 self.center = Some(c);
                 self.points_seen = hull.points().len();
+                self.points_at_rebuild = self.points_seen;
                 self.dual = Hull::new();
                 self.dual.insert([0.0; 3])?;
                 c
             }
         };
         let tol = hull.tolerance();
-        let mut raised = Vec::new();
         for x in &hull.points()[self.points_seen..] {
             for (k, (bound, record)) in self.bounds.iter_mut().zip(records).enumerate() {
                 let s = dot(record.direction, *x);
                 if s > *bound + tol {
                     *bound = s;
-                    raised.push(k);
+                    self.raised.insert(k);
                 }
             }
         }
         self.points_seen = hull.points().len();
         let mut change = DualChange::default();
-        if !raised.is_empty() {
-            raised.sort_unstable();
-            raised.dedup();
-            let moved: HashSet<usize> = raised.iter().map(|k| k + 1).collect();
+        let gained = self.points_seen - self.points_at_rebuild;
+        if !self.raised.is_empty() && gained * REBUILD_RECORDS_PER_POINT >= self.bounds.len() {
+            let moved: HashSet<usize> = self.raised.drain().map(|k| k + 1).collect();
+            self.points_at_rebuild = self.points_seen;
             let before = std::mem::take(&mut self.dual_facets);
             self.dual = Hull::new();
             self.dual.insert([0.0; 3])?;
@@ -106,12 +120,13 @@ impl OuterEstimate {
         }
         for record in &records[self.records_used..] {
             let start = self.ascent_start_for(hull);
-            let inner = hull
-                .support_vertex_from(start, record.direction)
-                .map_or(f64::NEG_INFINITY, |(i, s)| {
+            let inner = hull.support_vertex_from(start, record.direction).map_or(
+                f64::NEG_INFINITY,
+                |(i, s)| {
                     self.ascent_start = i;
                     s
-                });
+                },
+            );
             let bound = record.value.max(inner);
             self.bounds.push(bound);
             insert_dual(&mut self.dual, center, record.direction, bound)?;
