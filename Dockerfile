@@ -1,7 +1,11 @@
 # One image for both roles of the reachability service:
 #   docker run -p 8080:8080 -v ignition-data:/var/lib/ignition/data \
 #     -e IGNITION_SERVER__WORKER_TOKEN=secret IMAGE            (server)
-#   docker run IMAGE work --server http://HOST:8080 --token secret --threads 8   (worker)
+#   docker run -v "$PWD/token:/run/secrets/ignition-token:ro" IMAGE \
+#     work --server http://HOST:8080 --token-file /run/secrets/ignition-token --threads 8   (worker)
+# deploy/k8s runs this image for both roles: the server with its database on a
+# volume at /var/lib/ignition/data, as the numeric user below (Kubernetes'
+# runAsNonRoot can only check a numeric USER).
 
 FROM rust:1-slim-bookworm AS build
 WORKDIR /src
@@ -9,11 +13,12 @@ COPY . .
 RUN cargo build --release --locked --bin ignition
 
 FROM debian:bookworm-slim
-RUN useradd --system --create-home --home-dir /var/lib/ignition ignition \
-    && mkdir -p /var/lib/ignition/data && chown ignition /var/lib/ignition/data
+RUN groupadd --system --gid 10001 ignition \
+    && useradd --system --uid 10001 --gid 10001 --create-home --home-dir /var/lib/ignition ignition \
+    && mkdir -p /var/lib/ignition/data && chown 10001:10001 /var/lib/ignition/data
 COPY --from=build /src/target/release/ignition /usr/local/bin/ignition
 COPY configs/ /etc/ignition/
-USER ignition
+USER 10001:10001
 WORKDIR /var/lib/ignition
 ENV IGNITION_SERVER__BIND=0.0.0.0:8080 \
     IGNITION_SERVER__DATABASE=/var/lib/ignition/data/ignition.sqlite
