@@ -30,8 +30,13 @@ pub struct WorkArgs {
     /// Server URL, e.g. http://10.0.0.5:8080.
     #[arg(long)]
     pub server: Option<String>,
+    /// The server's worker token (visible to other users in the process
+    /// list; prefer --token-file or IGNITION_WORKER__TOKEN).
     #[arg(long)]
     pub token: Option<String>,
+    /// File holding the token (trimmed); replaces --token when given.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
     /// Tasks solved at once (0: one per core).
     #[arg(long)]
     pub threads: Option<u32>,
@@ -67,6 +72,9 @@ pub fn work(args: WorkArgs) -> Result<()> {
     }
     if let Some(v) = args.token {
         overrides.push(("token".to_string(), v));
+    }
+    if let Some(v) = args.token_file {
+        overrides.push(("token_file".to_string(), v.display().to_string()));
     }
     if let Some(v) = args.threads {
         overrides.push(("threads".to_string(), v.to_string()));

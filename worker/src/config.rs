@@ -4,7 +4,7 @@
 
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 pub const ENV_PREFIX: &str = "IGNITION_WORKER__";
@@ -16,6 +16,9 @@ pub struct WorkerConfig {
     pub server: String,
     /// The server's worker token.
     pub token: String,
+    /// File holding the token (surrounding whitespace trimmed); when set, it
+    /// replaces `token`, so the secret need not be on a command line.
+    pub token_file: PathBuf,
     /// Tasks solved at once; 0 = one per CPU core.
     pub threads: u32,
     /// Name in the server's records; empty = host name and process id.
@@ -33,6 +36,10 @@ pub struct WorkerConfig {
     /// After SIGTERM, running tasks get this long before they are cancelled
     /// and their leases released, s.
     pub shutdown_grace_seconds: u64,
+    /// Stop by itself (as on SIGTERM) after this long without a task, s;
+    /// 0 = never. For batch schedulers, so that workers give their
+    /// allocation back once the queue is empty.
+    pub idle_exit_seconds: u64,
 }
 
 impl Default for WorkerConfig {
@@ -40,6 +47,7 @@ impl Default for WorkerConfig {
         WorkerConfig {
             server: "http://127.0.0.1:8080".into(),
             token: String::new(),
+            token_file: PathBuf::new(),
             threads: 0,
             worker_id: String::new(),
             backoff_initial_ms: 200,
@@ -48,6 +56,7 @@ impl Default for WorkerConfig {
             claim_wait_ms: 10_000,
             request_timeout_ms: 30_000,
             shutdown_grace_seconds: 60,
+            idle_exit_seconds: 0,
         }
     }
 }
@@ -56,9 +65,31 @@ impl WorkerConfig {
     /// Defaults, then `file`, then `IGNITION_WORKER__*` variables, then
     /// `overrides` (key, value) pairs as the CLI passes them.
     pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<Self, ConfigError> {
-        let config: WorkerConfig = load_layered(file, ENV_PREFIX, std::env::vars(), overrides)?;
+        let mut config: WorkerConfig = load_layered(file, ENV_PREFIX, std::env::vars(), overrides)?;
+        config.read_token_file()?;
         config.validate()?;
         Ok(config)
+    }
+
+    /// If `token_file` is set, reads the token from it (trimmed) into `token`.
+    pub fn read_token_file(&mut self) -> Result<(), ConfigError> {
+        if self.token_file.as_os_str().is_empty() {
+            return Ok(());
+        }
+        let invalid = |reason: String| ConfigError::Invalid {
+            origin: "settings".into(),
+            key: "token_file".into(),
+            value: self.token_file.display().to_string(),
+            reason,
+        };
+        let text = std::fs::read_to_string(&self.token_file)
+            .map_err(|e| invalid(format!("cannot read it: {e}")))?;
+        let token = text.trim();
+        if token.is_empty() {
+            return Err(invalid("the file is empty".into()));
+        }
+        self.token = token.to_string();
+        Ok(())
     }
 
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -72,7 +103,11 @@ impl WorkerConfig {
             return Err(bad("server", &self.server, "must be an http:// URL"));
         }
         if self.token.is_empty() {
-            return Err(bad("token", "", "must be set to the server's worker_token"));
+            return Err(bad(
+                "token",
+                "",
+                "must be set to the server's worker_token (or token_file to a file holding it)",
+            ));
         }
         for (key, v) in [
             ("backoff_initial_ms", self.backoff_initial_ms),
@@ -170,6 +205,46 @@ mod tests {
             matches!(e, ConfigError::Invalid { ref key, .. } if key == "threads"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn token_file_replaces_the_token_trimmed() {
+        let dir =
+            std::env::temp_dir().join(format!("ignition-worker-token-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("token");
+        std::fs::write(&path, "  s3cret\n").unwrap();
+        let overrides = vec![
+            ("token".to_string(), "from-flag".to_string()),
+            ("token-file".to_string(), path.display().to_string()),
+        ];
+        let mut c: WorkerConfig =
+            load_layered(None, ENV_PREFIX, std::iter::empty(), &overrides).unwrap();
+        c.read_token_file().unwrap();
+        assert_eq!(c.token, "s3cret");
+        c.validate().unwrap();
+
+        let env = vec![("IGNITION_WORKER__TOKEN".to_string(), "from-env".to_string())];
+        let mut c: WorkerConfig = load_layered(None, ENV_PREFIX, env.into_iter(), &[]).unwrap();
+        c.read_token_file().unwrap();
+        assert_eq!(c.token, "from-env", "without a token file the token stays");
+
+        std::fs::write(&path, "\n \n").unwrap();
+        let mut c = WorkerConfig {
+            token_file: path.clone(),
+            ..WorkerConfig::default()
+        };
+        let e = c.read_token_file().unwrap_err();
+        assert!(
+            matches!(e, ConfigError::Invalid { ref key, .. } if key == "token_file"),
+            "{e}"
+        );
+        let mut c = WorkerConfig {
+            token_file: dir.join("missing"),
+            ..WorkerConfig::default()
+        };
+        assert!(c.read_token_file().is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -98,6 +98,8 @@ struct Shared {
     /// their leases released.
     abandon: AtomicBool,
     running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
+    /// When a slot last had a task (claimed or running).
+    last_busy: Mutex<std::time::Instant>,
 }
 
 /// Works for the server in `config` until `shutdown` resolves, then drains.
@@ -127,6 +129,7 @@ pub async fn run(
         stopping: stop_rx,
         abandon: AtomicBool::new(false),
         running: Mutex::new(HashMap::new()),
+        last_busy: Mutex::new(std::time::Instant::now()),
     });
     tracing::info!(worker = %shared.worker_id, threads, server = %shared.config.server, "worker started");
     let mut slots = tokio::task::JoinSet::new();
@@ -136,6 +139,12 @@ pub async fn run(
     tokio::pin!(shutdown);
     tokio::select! {
         _ = &mut shutdown => {}
+        _ = idle_timeout(&shared) => {
+            tracing::info!(
+                idle_exit_seconds = shared.config.idle_exit_seconds,
+                "no task for the idle limit"
+            );
+        }
         _ = async { while slots.join_next().await.is_some() {} } => {
             return Ok(());
         }
@@ -160,6 +169,38 @@ pub async fn run(
     }
     tracing::info!("worker stopped");
     Ok(())
+}
+
+fn mark_busy(shared: &Shared) {
+    *shared.last_busy.lock().unwrap_or_else(|p| p.into_inner()) = std::time::Instant::now();
+}
+
+/// Resolves once no task has been claimed or running for
+/// `idle_exit_seconds`; never if that is 0.
+async fn idle_timeout(shared: &Shared) {
+    if shared.config.idle_exit_seconds == 0 {
+        return std::future::pending().await;
+    }
+    let limit = Duration::from_secs(shared.config.idle_exit_seconds);
+    loop {
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        let busy = !shared
+            .running
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .is_empty();
+        if busy {
+            mark_busy(shared);
+        } else if shared
+            .last_busy
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .elapsed()
+            >= limit
+        {
+            return;
+        }
+    }
 }
 
 fn stopping(shared: &Shared) -> bool {
@@ -205,6 +246,9 @@ async fn slot(shared: Arc<Shared>) {
                 continue;
             }
         };
+        if !tasks.is_empty() {
+            mark_busy(&shared);
+        }
         for task in tasks {
             if stopping(&shared) {
                 release(&shared, &task).await;
@@ -255,6 +299,7 @@ async fn run_task(shared: &Arc<Shared>, leased: LeasedTask) {
         tokio::task::spawn_blocking(move || executor.execute(&scenario, &task, &flag)).await;
     let _ = done_tx.send(true);
     let _ = heartbeats.await;
+    mark_busy(shared);
     shared
         .running
         .lock()

@@ -1,0 +1,53 @@
+//! `idle_exit_seconds`: a worker with the real solver finishes a lander job,
+//! then stops by itself once no task has come for the idle limit, without
+//! any signal. A worker never exits while it has work.
+
+mod service_support;
+
+use ignition_worker::{SolverExecutor, WorkerConfig};
+use serde_json::json;
+use service_support::*;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_with_an_idle_limit_finishes_the_job_then_exits() {
+    let dir = temp_dir("idle-exit");
+    let url = start(config(&dir)).await;
+    let client = Client::new(&url);
+    let job = client
+        .submit(json!({ "iterations": 6, "sampler": "facet", "seed": 1 }))
+        .await;
+    let worker = WorkerConfig {
+        server: url.clone(),
+        token: TOKEN.into(),
+        threads: 1,
+        worker_id: "idle-exit".into(),
+        claim_wait_ms: 500,
+        heartbeat_interval_ms: 500,
+        idle_exit_seconds: 2,
+        ..WorkerConfig::default()
+    };
+    let started = Instant::now();
+    let run = ignition_worker::run(
+        worker,
+        Arc::new(SolverExecutor::with_threads(1).unwrap()),
+        std::future::pending::<()>(),
+    );
+    tokio::time::timeout(Duration::from_secs(120), run)
+        .await
+        .expect("the worker stops by itself once idle")
+        .unwrap();
+    let ran = started.elapsed();
+    let job = client.job(&job).await;
+    assert_eq!(
+        job["status"], "done",
+        "the worker left work behind: {job:#}"
+    );
+    assert_eq!(job["progress"]["done"], 6, "{job:#}");
+    assert!(
+        ran >= Duration::from_secs(2),
+        "exited before the idle limit: {ran:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
