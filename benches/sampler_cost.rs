@@ -9,8 +9,14 @@
 //! IGNITION_BENCH_SAMPLERS (default `random,facet`),
 //! IGNITION_BENCH_REPEATS (runs per sampler, different seeds, default 1),
 //! IGNITION_BENCH_REPLAY (a `points.csv` of `ignition reach --out`, replayed
-//! after the synthetic runs), IGNITION_BENCH_OUT (directory for
+//! after the synthetic runs; default the stored 1,000-subproblem booster run
+//! `benches/data/kerbin-rtls-facet-seed1-1000.points.csv`, `none` for none),
+//! IGNITION_BENCH_OUT (directory for
 //! `sampler_cost.csv` and `sampler_cost.png`, default `target/bench`).
+//!
+//! Resident memory is printed every 10,000 results (run one sampler per
+//! process, `IGNITION_BENCH_SAMPLERS=facet`, to read it as the memory of
+//! one job's hull and sampler).
 //!
 //! Reported per window of 500 results: the median and the mean cost per
 //! result (a stretch of expensive results shows in the mean), with the
@@ -68,7 +74,20 @@ fn apply_and_plan(
     (start.elapsed().as_secs_f64(), next)
 }
 
+/// Resident memory of this process, MiB.
+fn rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
 fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
+    eprintln!("  {kind} seed {seed}: resident memory before {:.1} MiB", rss_mib());
     let mut set = SyntheticSet::booster_like(seed);
     let mut hull = Hull::new();
     hull.insert(set.initial_point()).expect("finite");
@@ -83,10 +102,11 @@ fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
         expansion = next;
         if (i + 1) % 10_000 == 0 {
             eprintln!(
-                "  {kind} seed {seed}: {} results, {:.1} s, {} vertices",
+                "  {kind} seed {seed}: {} results, {:.1} s, {} vertices, resident memory {:.1} MiB",
                 i + 1,
                 started.elapsed().as_secs_f64(),
-                hull.vertex_ids().len()
+                hull.vertex_count(),
+                rss_mib()
             );
         }
     }
@@ -113,6 +133,12 @@ fn replay_run(path: &str, kind: SamplerKind) -> Run {
         col("z_m").expect("z_m column"),
     );
     let outcome = col("outcome").expect("outcome column");
+    let kind_col = col("kind").expect("kind column");
+    let dir = [
+        col("dir_x").expect("dir_x column"),
+        col("dir_y").expect("dir_y column"),
+        col("dir_z").expect("dir_z column"),
+    ];
     let mut hull = Hull::new();
     let mut sampler = Sampler::new(kind, 1);
     let mut costs = Vec::new();
@@ -124,13 +150,24 @@ fn replay_run(path: &str, kind: SamplerKind) -> Run {
         let p = [ox, oy, oz].map(|k| f[k].parse::<f64>().expect("coordinate"));
         let start = Instant::now();
         hull.insert(p).expect("finite point");
+        if f[kind_col] == "support" {
+            // A support subproblem's value is direction · r(1/2).
+            let d = dir.map(|k| f[k].parse::<f64>().expect("direction"));
+            let value = d[0] * p[0] + d[1] * p[1] + d[2] * p[2];
+            sampler.record_support(d, value).expect("unit direction");
+        }
         std::hint::black_box(sampler.gap(&hull).expect("gap"));
         std::hint::black_box(hull.volume());
         std::hint::black_box(sampler.next(&hull).expect("next"));
         costs.push(start.elapsed().as_secs_f64());
     }
     Run {
-        label: format!("{kind}, replay of {path}"),
+        label: format!(
+            "{kind}, replay of {}",
+            std::path::Path::new(path)
+                .file_name()
+                .map_or(path.into(), |n| n.to_string_lossy())
+        ),
         volume: hull.volume(),
         vertices: hull.vertex_ids().len(),
         gap: sampler.gap(&hull).expect("gap"),
@@ -165,9 +202,16 @@ fn main() {
             runs.push(synthetic_run(kind, seed, n));
         }
     }
-    if let Ok(path) = std::env::var("IGNITION_BENCH_REPLAY") {
+    let replay = std::env::var("IGNITION_BENCH_REPLAY").unwrap_or_else(|_| {
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/benches/data/kerbin-rtls-facet-seed1-1000.points.csv"
+        )
+        .into()
+    });
+    if replay != "none" {
         for &kind in &samplers {
-            runs.push(replay_run(&path, kind));
+            runs.push(replay_run(&replay, kind));
         }
     }
     let mut csv = String::from("run,results,window_median_us,window_mean_us\n");
