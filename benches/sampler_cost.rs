@@ -42,7 +42,8 @@ fn env_or(name: &str, default: usize) -> usize {
 struct Run {
     label: String,
     costs: Vec<f64>,
-    volume: f64,
+    /// Volume as printed: relative to the exact set (synthetic) or in m^3.
+    volume: String,
     vertices: usize,
     gap: f64,
 }
@@ -112,7 +113,7 @@ fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
     }
     Run {
         label: format!("{kind}, synthetic, seed {seed}"),
-        volume: hull.volume() / set.volume(),
+        volume: format!("{:.4} of the exact set", hull.volume() / set.volume()),
         vertices: hull.vertex_ids().len(),
         gap: sampler.gap(&hull).expect("gap"),
         costs,
@@ -168,7 +169,7 @@ fn replay_run(path: &str, kind: SamplerKind) -> Run {
                 .file_name()
                 .map_or(path.into(), |n| n.to_string_lossy())
         ),
-        volume: hull.volume(),
+        volume: format!("{:.4e} m^3", hull.volume()),
         vertices: hull.vertex_ids().len(),
         gap: sampler.gap(&hull).expect("gap"),
         costs,
@@ -218,7 +219,7 @@ fn main() {
     for run in &runs {
         println!("\n{}", run.label);
         println!(
-            "  final: {} vertices, volume {:.4} (of the exact set, synthetic), gap {:.3e}",
+            "  final: {} vertices, volume {}, gap {:.3e}",
             run.vertices, run.volume, run.gap
         );
         println!("  | results | median so far | window median | window mean | worst window mean |");

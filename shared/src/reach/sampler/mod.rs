@@ -36,6 +36,15 @@
 //! to it: a certified point beyond a recorded bound proves the bound was a
 //! local maximum.
 //!
+//! Cost. Nothing a decision needs is recomputed over every facet: the hull
+//! reports the faces each insertion made and removed (its journal), each
+//! facet's gap is computed once when the facet is born and again only when
+//! the dual facet it was attained at changes ([`facets`]), and the best open
+//! facet and the largest gap come from heaps. The dual is rebuilt for raised
+//! records only at intervals ([`outer`]), so the cost per result stays
+//! bounded as the job grows (BENCHMARKS.md, "Cost per result"). Until the
+//! next rebuild a raised record keeps its old bound in the dual.
+//!
 //! While the hull has fewer than three dimensions the Facet sampler asks for
 //! the directions that can complete it: a random direction for one point, a
 //! random perpendicular and its opposite (twice) for a segment, the plane's
