@@ -88,7 +88,10 @@ fn rss_mib() -> f64 {
 }
 
 fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
-    eprintln!("  {kind} seed {seed}: resident memory before {:.1} MiB", rss_mib());
+    eprintln!(
+        "  {kind} seed {seed}: resident memory before {:.1} MiB",
+        rss_mib()
+    );
     let mut set = SyntheticSet::booster_like(seed);
     let mut hull = Hull::new();
     hull.insert(set.initial_point()).expect("finite");
