@@ -237,3 +237,143 @@ async fn job_finishes_after_the_server_process_is_sigkilled_and_restarted() {
     }
     drop(server);
 }
+
+/// The volume after each accepted result of a local engine run (one thread)
+/// on the lander: (results finished, volume). `iterations` counts the
+/// initial solve, as a job's `iterations` does (the engine's do not).
+fn engine_volume_history(iterations: usize, seed: u64) -> Vec<(u64, f64)> {
+    use ignition_shared::mission::Mission;
+    use ignition_shared::reach::engine::{run_reach, ReachConfig};
+    use ignition_shared::reach::sampler::SamplerKind;
+    use ignition_shared::scenario::Scenario;
+    use ignition_shared::wire::Objective;
+    let mission = Mission::new(&Scenario::bundled("lander-3dof").unwrap()).unwrap();
+    let local = run_reach(
+        &mission,
+        &ReachConfig {
+            iterations: iterations - 1,
+            sampler: SamplerKind::Facet,
+            seed,
+            threads: 1,
+            objective: Objective::MinFuel,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    // The server records the history at accepted points; the engine after
+    // every result.
+    local
+        .volume_history
+        .iter()
+        .zip(&local.records)
+        .filter(|(_, r)| r.hull_id.is_some())
+        .map(|(v, _)| (v.iteration as u64 + 1, v.volume_m3))
+        .collect()
+}
+
+async fn served_volume_history(c: &Client, id: &str) -> Vec<(u64, f64)> {
+    let (_, served) = c.get(&format!("/v1/jobs/{id}/volume-history")).await;
+    served["items"]
+        .as_array()
+        .expect("volume history items")
+        .iter()
+        .map(|r| {
+            (
+                r["tasks_finished"].as_u64().unwrap(),
+                r["volume"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn assert_same_history(engine: &[(u64, f64)], server: &[(u64, f64)]) {
+    assert_eq!(engine.len(), server.len(), "{engine:?}\n{server:?}");
+    for (e, s) in engine.iter().zip(server) {
+        assert_eq!(e.0, s.0, "result order");
+        assert_eq!(e.1.to_bits(), s.1.to_bits(), "volume after result {}", e.0);
+    }
+}
+
+const SAME_HISTORY_ITERATIONS: usize = 24;
+
+/// The local engine and a live server with one worker thread drive the same
+/// state machine: with one task outstanding at a time (the engine's rounds
+/// of one), the same seed gives the same tasks, so the same solves, and the
+/// same volume history to the last bit.
+#[test]
+fn local_engine_and_server_give_the_same_volume_history_bit_for_bit() {
+    let from_engine = engine_volume_history(SAME_HISTORY_ITERATIONS, 3);
+    let dir = temp_dir("same-history");
+    let mut config = config(&dir);
+    config.outstanding_factor = 1;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let from_server = rt.block_on(async {
+        let url = start(config).await;
+        let client = Client::new(&url);
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let worker = tokio::spawn(ignition_worker::run(
+            WorkerConfig {
+                server: url.clone(),
+                token: TOKEN.into(),
+                threads: 1,
+                worker_id: "only".into(),
+                claim_wait_ms: 1000,
+                ..WorkerConfig::default()
+            },
+            Arc::new(SolverExecutor::new()),
+            async {
+                let _ = stop_rx.await;
+            },
+        ));
+        let id = client
+            .submit(json!({"iterations": SAME_HISTORY_ITERATIONS, "sampler": "facet", "seed": 3}))
+            .await;
+        client
+            .wait_job(&id, Duration::from_secs(300), |j| j["status"] == "done")
+            .await;
+        let history = served_volume_history(&client, &id).await;
+        let _ = stop_tx.send(());
+        worker.await.unwrap().unwrap();
+        history
+    });
+    assert_same_history(&from_engine, &from_server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A server SIGKILLed mid-job restores the job's state by replaying its
+/// stored events, plans the same tasks again, and so ends with the volume
+/// history of an uninterrupted local run, bit for bit.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn server_restarted_from_sqlite_resumes_to_the_same_state() {
+    let from_engine =
+        tokio::task::spawn_blocking(|| engine_volume_history(SAME_HISTORY_ITERATIONS, 3))
+            .await
+            .unwrap();
+    let dir = temp_dir("same-history-restart");
+    let mut cfg = lease_config(&dir);
+    cfg.outstanding_factor = 1;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    cfg.bind = format!("127.0.0.1:{port}");
+    let server = ServerProcess::start(&cfg, &dir);
+    let worker = WorkerProcess::start(&server.url, "only");
+    let c = Client::new(&server.url);
+    let id = c
+        .submit(json!({"iterations": SAME_HISTORY_ITERATIONS, "sampler": "facet", "seed": 3}))
+        .await;
+    c.wait_job(&id, Duration::from_secs(300), |j| {
+        finished(j) || j["progress"]["done"].as_i64() >= Some(10)
+    })
+    .await;
+    server.kill();
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let server = ServerProcess::start(&cfg, &dir);
+    let job = c.wait_job(&id, Duration::from_secs(600), finished).await;
+    check_finished(&c, &id, &job).await;
+    assert_same_history(&from_engine, &served_volume_history(&c, &id).await);
+    assert!(worker.sigterm(Duration::from_secs(30)).success());
+    drop(server);
+}

@@ -221,7 +221,7 @@ pub async fn create(ctx: &ApiContext, body: CreateJob) -> ApiResult<String> {
         .bind(now)
         .execute(&mut *tx)
         .await?;
-        sqlx::query("INSERT INTO tasks (job_id, seq, spec, state, created_at) VALUES (?, 0, ?, 'queued', ?)")
+        sqlx::query("INSERT INTO tasks (job_id, seq, spec, state, created_at, planned_after) VALUES (?, 0, ?, 'queued', ?, 0)")
             .bind(&id)
             .bind(&initial)
             .bind(now)
@@ -451,16 +451,16 @@ pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Value> {
         let vertices: Vec<Value> = rt
             .vertex_pids()
             .into_iter()
-            .map(|pid| json!({ "pid": pid, "point": rt.points[pid as usize] }))
+            .map(|pid| json!({ "pid": pid, "point": rt.points()[pid as usize] }))
             .collect();
         json!({
             "job_id": id,
-            "points": rt.points.len(),
+            "points": rt.points().len(),
             "volume": rt.volume(),
             "gap": gap,
             "vertices": vertices,
             "facets": rt.facet_pids(),
-            "summary": rt.hull.summary(),
+            "summary": rt.hull().summary(),
             "estimate_note": "the hull of certified points: an estimate of the reachable set, neither an inner nor an outer bound",
         })
     })
@@ -468,7 +468,7 @@ pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Value> {
 }
 
 pub async fn hull_obj(ctx: &ApiContext, id: &str) -> ApiResult<String> {
-    with_runtime(ctx, id, |rt| rt.hull.to_obj()).await
+    with_runtime(ctx, id, |rt| rt.hull().to_obj()).await
 }
 
 pub async fn vertex_pids(ctx: &ApiContext, id: &str) -> ApiResult<HashSet<u64>> {

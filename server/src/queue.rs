@@ -263,7 +263,7 @@ async fn top_up_job(
     if made.is_empty() {
         return Ok(0);
     }
-    insert_tasks(tx, job_id, tasks_created, &made, now).await?;
+    insert_tasks(tx, job_id, tasks_created, tasks_finished, &made, now).await?;
     sqlx::query("UPDATE jobs SET tasks_created = tasks_created + ?, updated_at = ? WHERE id = ?")
         .bind(made.len() as i64)
         .bind(now)
@@ -291,21 +291,24 @@ async fn insert_tasks(
     tx: &mut SqliteConnection,
     job_id: &str,
     first_seq: i64,
+    planned_after: i64,
     made: &[(TaskSpec, Option<u64>)],
     now: i64,
 ) -> ApiResult<()> {
     let mut batch = Batch::default();
-    push_tasks(&mut batch, job_id, first_seq, made, now)?;
+    push_tasks(&mut batch, job_id, first_seq, planned_after, made, now)?;
     batch.run(tx).await?;
     Ok(())
 }
 
-/// The INSERT of `made` (seq from `first_seq` on) as one statement of
-/// `batch`; nothing when `made` is empty.
+/// The INSERT of `made` (seq from `first_seq` on, planned when the job had
+/// finished `planned_after` tasks) as one statement of `batch`; nothing when
+/// `made` is empty.
 fn push_tasks(
     batch: &mut Batch,
     job_id: &str,
     first_seq: i64,
+    planned_after: i64,
     made: &[(TaskSpec, Option<u64>)],
     now: i64,
 ) -> ApiResult<()> {
@@ -316,11 +319,11 @@ fn push_tasks(
     const ROWS: usize = 500;
     for (c, chunk) in made.chunks(ROWS).enumerate() {
         let mut sql = String::from(
-            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at) VALUES ",
+            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at, planned_after) VALUES ",
         );
         for i in 0..chunk.len() {
             sql.push_str(if i == 0 { "" } else { ", " });
-            sql.push_str("(?, ?, ?, ?, 'queued', ?)");
+            sql.push_str("(?, ?, ?, ?, 'queued', ?, ?)");
         }
         batch.sql(&sql);
         for (i, (spec, warm_point)) in chunk.iter().enumerate() {
@@ -329,7 +332,8 @@ fn push_tasks(
                 .bind(first_seq + (c * ROWS + i) as i64)
                 .bind(serde_json::to_string(spec)?)
                 .bind(warm_point.map(|p| p as i64))
-                .bind(now);
+                .bind(now)
+                .bind(planned_after);
         }
     }
     Ok(())
@@ -879,11 +883,12 @@ async fn apply_result(
         .message
         .as_ref()
         .map(|m| m.chars().take(4000).collect());
+    let finished = lease.tasks_finished + 1;
     let mut batch = Batch::default();
     batch
         .sql(
             "UPDATE tasks SET state = 'done', outcome = ?, message = ?, support_value = ?, scp_iterations = ?,
-                    wall_s = ?, finished_at = ?
+                    wall_s = ?, finished_at = ?, finish_seq = ?
              WHERE id = ?",
         )
         .bind(result.outcome.as_str())
@@ -892,29 +897,26 @@ async fn apply_result(
         .bind(result.stats.scp_iterations as i64)
         .bind(result.stats.wall_s)
         .bind(now)
+        .bind(finished)
         .bind(task_id);
     // Loaded (when missing) before this result's writes are sent, so a
-    // fresh load does not already hold the support value recorded below.
+    // fresh load does not already hold this result.
     let Writer { conn, runtimes, .. } = &mut *writer;
     let rt = runtime(conn, runtimes, job_id).await?;
-    if let (TaskSpec::Support { direction }, Some(value)) = (spec, result.support_value) {
-        rt.record_support(*direction, value);
-    }
+    let applied = rt.apply(
+        spec,
+        result.outcome,
+        result.ignition_point,
+        result.support_value,
+    );
     let accepted = result.outcome == Outcome::Accepted;
-    let point = if accepted {
-        let (Some(p), Some(traj)) = (result.ignition_point, &result.trajectory) else {
-            unreachable!("validated: accepted results carry point and trajectory")
-        };
-        let pid = rt.points.len() as i64;
-        rt.add_point(p);
-        Some((pid, p, serde_json::to_string(traj)?))
-    } else {
-        None
+    let point = match (applied.pid, result.ignition_point, &result.trajectory) {
+        (Some(pid), Some(p), Some(traj)) => Some((pid as i64, p, serde_json::to_string(traj)?)),
+        _ => None,
     };
-    let volume = rt.volume();
-    let gap = rt.gap();
+    let volume = applied.volume;
+    let gap = Some(applied.gap).filter(|g| g.is_finite());
     let initial_failed = lease.seq == 0 && !accepted;
-    let finished = lease.tasks_finished + 1;
     let completes = !initial_failed && finished >= lease.iterations;
     // Tasks to make now, from the hull with this point in it.
     let made = if initial_failed || completes {
@@ -942,7 +944,14 @@ async fn apply_result(
         .bind(completes as i64)
         .bind(now)
         .bind(job_id.to_string());
-    push_tasks(&mut batch, job_id, lease.tasks_created, &made, now)?;
+    push_tasks(
+        &mut batch,
+        job_id,
+        lease.tasks_created,
+        finished,
+        &made,
+        now,
+    )?;
     let mut point_id = None;
     if let Some((pid, p, traj)) = point {
         batch

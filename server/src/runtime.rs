@@ -1,128 +1,119 @@
-//! The in-memory state of one active job: its hull (rebuilt from the points
-//! table in acceptance order) and its sampler. The sampler lives in memory
-//! while the process runs; after a restart it is re-derived from the
-//! database: seeded with the job's seed plus the number of tasks made so far
-//! (so it does not repeat the directions it already handed out) and given
-//! back every support value recorded, in the order they were recorded.
+//! The in-memory state of one active job: the library's reachability state
+//! machine ([`Reachability`]), restored from the database by replaying its
+//! events in the order they happened. Each task row says how many results
+//! the job had finished when it was planned (`planned_after`) and each
+//! result its place in the job's order of results (`finish_seq`), so a
+//! restarted server plans again exactly the tasks it had stored, and checks
+//! that it does. Rows from before those columns existed are replayed the
+//! old way: results in finishing order, and a sampler seeded with the job's
+//! seed plus the number of tasks made so far, so that it does not repeat
+//! the directions it already handed out.
 
 use crate::http::error::ApiError;
-use ignition_shared::reach::hull::Hull;
-use ignition_shared::reach::sampler::{Expansion, Sampler, SamplerKind};
-use ignition_shared::wire::TaskSpec;
-use sqlx::{Row, SqliteConnection};
+use ignition_shared::reach::sampler::SamplerKind;
+use ignition_shared::reach::state::{Applied, Reachability, ResultFacts};
+use ignition_shared::wire::{Outcome, TaskSpec};
+use sqlx::SqliteConnection;
 
 pub struct JobRuntime {
-    pub hull: Hull,
-    pub sampler: Sampler,
-    /// Ignition point of each pid.
-    pub points: Vec<[f64; 3]>,
-    /// pid of each hull point (a point the hull refused has no hull index).
-    hull_pids: Vec<u64>,
+    pub reach: Reachability,
 }
 
 /// Sampler names as the API spells them.
 pub fn parse_sampler(name: &str) -> Option<SamplerKind> {
-    match name {
-        "random" => Some(SamplerKind::Random),
-        "facet" => Some(SamplerKind::Facet),
-        _ => None,
-    }
+    name.parse().ok()
 }
 
 pub const SAMPLER_NAMES: [&str; 2] = ["random", "facet"];
 
-/// Seed of a sampler made fresh after `tasks_created` tasks, so that a job
-/// whose stored sampler state is unusable still continues deterministically.
+/// Seed of a sampler made fresh after `tasks_created` tasks (the replay of
+/// rows without an event order).
 fn reseed(seed: u64, tasks_created: u64) -> u64 {
     seed.wrapping_add(tasks_created)
+}
+
+#[derive(sqlx::FromRow)]
+struct JobRow {
+    sampler: String,
+    seed: i64,
+    tasks_created: i64,
+}
+
+/// A task row as the replay needs it.
+#[derive(sqlx::FromRow)]
+struct TaskEvent {
+    seq: i64,
+    spec: String,
+    planned_after: Option<i64>,
+    finish_seq: Option<i64>,
+    state: String,
+    finished_at: Option<i64>,
+    pid: Option<i64>,
+    outcome: Option<String>,
+    support_value: Option<f64>,
+    x: Option<f64>,
+    y: Option<f64>,
+    z: Option<f64>,
+}
+
+impl TaskEvent {
+    fn outcome(&self) -> Outcome {
+        self.outcome
+            .as_deref()
+            .and_then(|o| Outcome::ALL.into_iter().find(|k| k.as_str() == o))
+            .unwrap_or(Outcome::NumericalFailure)
+    }
+
+    fn point(&self) -> Option<[f64; 3]> {
+        Some([self.x?, self.y?, self.z?])
+    }
 }
 
 impl JobRuntime {
     /// Rebuilds the runtime of `job_id` from what the database holds.
     pub async fn load(conn: &mut SqliteConnection, job_id: &str) -> Result<JobRuntime, ApiError> {
-        let job = sqlx::query("SELECT sampler, seed, tasks_created FROM jobs WHERE id = ?")
-            .bind(job_id)
-            .fetch_optional(&mut *conn)
-            .await?
-            .ok_or_else(|| ApiError::NotFound(format!("job {job_id}")))?;
-        let sampler_name: String = job.get(0);
-        let seed: i64 = job.get(1);
-        let tasks_created: i64 = job.get(2);
-        let kind = parse_sampler(&sampler_name).ok_or_else(|| {
+        let job: JobRow =
+            sqlx::query_as("SELECT sampler, seed, tasks_created FROM jobs WHERE id = ?")
+                .bind(job_id)
+                .fetch_optional(&mut *conn)
+                .await?
+                .ok_or_else(|| ApiError::NotFound(format!("job {job_id}")))?;
+        let kind = parse_sampler(&job.sampler).ok_or_else(|| {
             ApiError::Internal(anyhow::anyhow!(
-                "job {job_id} has unknown sampler {sampler_name}"
+                "job {job_id} has unknown sampler {}",
+                job.sampler
             ))
         })?;
-        let mut sampler = Sampler::new(kind, reseed(seed as u64, tasks_created as u64));
-        let records = sqlx::query(
-            "SELECT spec, support_value FROM tasks
-             WHERE job_id = ? AND state = 'done' AND support_value IS NOT NULL
-             ORDER BY finished_at, id",
+        let events: Vec<TaskEvent> = sqlx::query_as(
+            "SELECT t.seq, t.spec, t.planned_after, t.finish_seq, t.state, t.finished_at,
+                    p.pid, t.outcome, t.support_value, p.x, p.y, p.z
+             FROM tasks t LEFT JOIN points p ON p.task_id = t.id
+             WHERE t.job_id = ?
+             ORDER BY t.seq",
         )
         .bind(job_id)
         .fetch_all(&mut *conn)
         .await?;
-        for row in records {
-            let spec: String = row.get(0);
-            if let Ok(TaskSpec::Support { direction }) = serde_json::from_str(&spec) {
-                let _ = sampler.record_support(direction, row.get(1));
-            }
-        }
-        let rows = sqlx::query("SELECT x, y, z FROM points WHERE job_id = ? ORDER BY pid")
-            .bind(job_id)
-            .fetch_all(&mut *conn)
-            .await?;
-        let mut runtime = JobRuntime {
-            hull: Hull::new(),
-            sampler,
-            points: Vec::with_capacity(rows.len()),
-            hull_pids: Vec::with_capacity(rows.len()),
+        let ordered = events
+            .iter()
+            .all(|e| e.planned_after.is_some() && (e.state != "done" || e.finish_seq.is_some()));
+        let reach = if ordered {
+            replay(kind, job.seed as u64, &events, job_id)
+        } else {
+            replay_unordered(
+                kind,
+                reseed(job.seed as u64, job.tasks_created as u64),
+                events,
+            )
         };
-        for row in rows {
-            runtime.add_point([row.get(0), row.get(1), row.get(2)]);
-        }
-        Ok(runtime)
+        Ok(JobRuntime { reach })
     }
 
-    /// Adds an accepted point (pid = number of points before it); returns
-    /// whether the hull grew. A point the hull cannot take (degenerate
-    /// geometry) stays a certified point outside the hull.
-    pub fn add_point(&mut self, p: [f64; 3]) -> bool {
-        let pid = self.points.len() as u64;
-        self.points.push(p);
-        match self.hull.insert(p) {
-            Ok(grew) => {
-                self.hull_pids.push(pid);
-                grew
-            }
-            Err(e) => {
-                tracing::warn!(pid, error = %e, "point left out of the hull");
-                false
-            }
-        }
-    }
-
-    fn pid(&self, hull_index: usize) -> u64 {
-        self.hull_pids[hull_index]
-    }
-
-    /// The next expansion task: its spec and the pid it warm-starts from
-    /// (None while the hull holds no point to start from).
+    /// The next task: its spec and the pid it warm-starts from (None while
+    /// the hull holds no point to start from).
     pub fn next_task(&mut self) -> Option<(TaskSpec, Option<u64>)> {
-        match self.sampler.next(&self.hull) {
-            Ok(Expansion::Ray {
-                origin_point,
-                origin,
-                direction,
-            }) => Some((
-                TaskSpec::Ray { origin, direction },
-                Some(self.pid(origin_point)),
-            )),
-            Ok(Expansion::Support {
-                warm_point,
-                direction,
-                ..
-            }) => Some((TaskSpec::Support { direction }, Some(self.pid(warm_point)))),
+        match self.reach.next_task() {
+            Ok(t) => Some((t.spec, Some(t.warm_pid as u64))),
             Err(e) => {
                 tracing::warn!(error = %e, "sampler produced no task");
                 None
@@ -130,37 +121,125 @@ impl JobRuntime {
         }
     }
 
-    pub fn record_support(&mut self, direction: [f64; 3], value: f64) {
-        if let Err(e) = self.sampler.record_support(direction, value) {
-            tracing::warn!(error = %e, "support value not recorded");
+    /// Applies a result (see the state machine for the rules).
+    pub fn apply(
+        &mut self,
+        spec: &TaskSpec,
+        outcome: Outcome,
+        point: Option<[f64; 3]>,
+        support_value: Option<f64>,
+    ) -> Applied {
+        let applied = self.reach.apply(ResultFacts {
+            spec,
+            outcome,
+            point,
+            support_value,
+        });
+        if let Some(e) = &applied.hull_error {
+            tracing::warn!(pid = applied.pid, error = %e, "point left out of the hull");
         }
+        applied
+    }
+
+    pub fn hull(&self) -> &ignition_shared::reach::hull::Hull {
+        self.reach.hull()
+    }
+
+    /// Ignition point of each pid.
+    pub fn points(&self) -> &[[f64; 3]] {
+        self.reach.points()
     }
 
     pub fn volume(&self) -> f64 {
-        self.hull.volume()
-    }
-
-    /// The sampler's convergence measure; None while it is unbounded (hull
-    /// not yet full-dimensional, or facets never probed).
-    pub fn gap(&mut self) -> Option<f64> {
-        self.sampler.gap(&self.hull).ok().filter(|g| g.is_finite())
+        self.reach.volume()
     }
 
     /// Pids of the hull's vertices.
     pub fn vertex_pids(&self) -> Vec<u64> {
-        self.hull
-            .vertex_ids()
+        self.reach
+            .vertex_pids()
             .into_iter()
-            .map(|i| self.pid(i))
+            .map(|p| p as u64)
             .collect()
     }
 
     /// Corners of each facet as pids, outward by the right-hand rule.
     pub fn facet_pids(&self) -> Vec<[u64; 3]> {
-        self.hull
-            .facets()
+        self.reach
+            .facet_pids()
             .into_iter()
-            .map(|f| f.vertices.map(|i| self.pid(i)))
+            .map(|f| f.map(|p| p as u64))
             .collect()
     }
+
+    /// The sampler's convergence measure; None while it is unbounded (hull
+    /// not yet full-dimensional, or facets never probed).
+    pub fn gap(&mut self) -> Option<f64> {
+        Some(self.reach.gap()).filter(|g| g.is_finite())
+    }
+}
+
+/// Results in their order, tasks planned again where they were planned;
+/// a re-planned task that differs from the stored one is reported.
+fn replay(kind: SamplerKind, seed: u64, events: &[TaskEvent], job_id: &str) -> Reachability {
+    let mut reach = Reachability::new(kind, seed);
+    let mut results: Vec<&TaskEvent> = events.iter().filter(|e| e.finish_seq.is_some()).collect();
+    results.sort_by_key(|e| e.finish_seq);
+    let mut planned: Vec<&TaskEvent> = events.iter().collect();
+    planned.sort_by_key(|e| (e.planned_after, e.seq));
+    let mut next_result = 0;
+    let mut apply_until = |reach: &mut Reachability, finished: i64| {
+        while let Some(r) = results.get(next_result) {
+            if r.finish_seq.is_some_and(|k| k > finished) {
+                break;
+            }
+            let spec: Option<TaskSpec> = serde_json::from_str(&r.spec).ok();
+            if let Some(spec) = spec {
+                reach.apply(ResultFacts {
+                    spec: &spec,
+                    outcome: r.outcome(),
+                    point: r.point(),
+                    support_value: r.support_value,
+                });
+            }
+            next_result += 1;
+        }
+    };
+    for task in planned {
+        apply_until(&mut reach, task.planned_after.unwrap_or(0));
+        let stored: Option<TaskSpec> = serde_json::from_str(&task.spec).ok();
+        if matches!(stored, Some(TaskSpec::Initial { .. })) {
+            continue;
+        }
+        let again = reach.next_task().ok().map(|t| t.spec);
+        if again != stored {
+            tracing::warn!(
+                job_id,
+                seq = task.seq,
+                "replay planned a different task than the one stored; continuing from the replayed state"
+            );
+        }
+    }
+    apply_until(&mut reach, i64::MAX);
+    reach
+}
+
+/// Rows without an event order: results in finishing order, fresh seed.
+fn replay_unordered(kind: SamplerKind, seed: u64, mut events: Vec<TaskEvent>) -> Reachability {
+    let mut reach = Reachability::new(kind, seed);
+    events.retain(|e| e.state == "done");
+    // Accepted results in point-id order, which is the order they were
+    // applied in; the others by when they finished.
+    events.sort_by_key(|e| (e.finished_at, e.pid.unwrap_or(i64::MAX), e.seq));
+    for e in &events {
+        if let Ok(spec) = serde_json::from_str::<TaskSpec>(&e.spec) {
+            reach.apply(ResultFacts {
+                spec: &spec,
+                outcome: e.outcome(),
+                point: e.point(),
+                support_value: e.support_value,
+            });
+        }
+    }
+    reach
 }

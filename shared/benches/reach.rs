@@ -79,7 +79,7 @@ fn main() {
                 );
             }
         }
-        finals.push((sampler, run.hull.volume()));
+        finals.push((sampler, run.hull().volume()));
     }
     let volume_of = |kind: SamplerKind| finals.iter().find(|(k, _)| *k == kind).map(|(_, v)| *v);
     if let (Some(random), Some(facet)) = (

@@ -33,18 +33,19 @@ fn booster_short_run_grows_a_certified_hull() {
     };
     let run = run_reach(&mission, &config, &mut |_, _| {}).expect("reach run");
     let counts = run.outcome_counts();
-    let volume = run.hull.volume();
-    println!("booster hull after {SUBPROBLEMS} subproblems: volume {volume:.4e} m^3, {} vertices; outcomes {counts:?}", run.hull.vertex_ids().len());
+    let volume = run.hull().volume();
+    println!("booster hull after {SUBPROBLEMS} subproblems: volume {volume:.4e} m^3, {} vertices; outcomes {counts:?}", run.hull().vertex_ids().len());
     assert_eq!(run.records.len(), SUBPROBLEMS + 1);
     assert_eq!(run.records[0].outcome, Outcome::Accepted, "initial solve");
     assert!(volume > 0.0, "hull volume {volume}");
-    assert_eq!(run.hull.points().len(), run.certificates.len());
+    assert_eq!(run.hull().points().len(), run.certificates.len());
 
     let mut worst_miss: f64 = 0.0;
-    for id in run.hull.vertex_ids() {
-        let vertex = run.hull.points()[id];
+    for id in run.hull().vertex_ids() {
+        let vertex = run.hull().points()[id];
         // Through the file format, as a user re-checking a vertex would.
-        let text = serde_json::to_string(&run.certificates[id]).expect("serialize");
+        let text = serde_json::to_string(run.hull_certificate(id).expect("certificate"))
+            .expect("serialize");
         let file: Trajectory = serde_json::from_str(&text).expect("parse");
         assert_eq!(
             file.ignition_point, vertex,

@@ -104,7 +104,7 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
         objective: Objective::MinFuel,
     };
     let run = run_reach(&mission, &config, &mut |_, _| {}).expect("reach run");
-    let volume = run.hull.volume();
+    let volume = run.hull().volume();
     let counts = run.outcome_counts();
     println!(
         "exact set ({EXACT_DIRECTIONS} directions): inner {inner_volume:.6e} m^3, outer {outer_volume:.6e} m^3; \
@@ -114,7 +114,7 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
     );
     // Every vertex is inside the exact set: d . v <= h(d) for all directions,
     // to a tolerance of the discretization difference (0.5 m).
-    for v in run.hull.vertices() {
+    for v in run.hull().vertices() {
         for (d, h) in &supports {
             let dv = d[0] * v[0] + d[1] * v[1] + d[2] * v[2];
             assert!(

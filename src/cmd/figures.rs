@@ -78,8 +78,9 @@ pub fn series(mission: &Mission, name: &str, samples: &[Sample]) -> TrajectorySe
 /// Reachability figure data: hull, accepted points, the trajectories through
 /// the six axis-extreme vertices and the chains of origins that led to them.
 pub fn reach_data(run: &ReachRun) -> ReachPlotData {
-    let summary = run.hull.summary();
-    let points = run.hull.points();
+    let summary = run.hull().summary();
+    // Every index here is a point id: points, certificates, records.
+    let points = run.reach.points();
     let accepted: Vec<[f64; 3]> = points.to_vec();
     let mut extremal = Vec::new();
     let mut routes = Vec::new();

@@ -73,9 +73,9 @@ pub fn run(args: Args) -> Result<()> {
     println!(
         "done in {:.1} s: hull of {} points, {} vertices, volume {:.6e} m^3; outcomes {:?}",
         run.wall_s,
-        run.hull.points().len(),
-        run.hull.vertex_ids().len(),
-        run.hull.volume(),
+        run.hull().points().len(),
+        run.hull().vertex_ids().len(),
+        run.hull().volume(),
         counts
     );
     println!(
@@ -121,8 +121,8 @@ pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
         );
     }
     std::fs::write(dir.join("points.csv"), csv)?;
-    write_json(&dir.join("hull.json"), &run.hull.summary())?;
-    std::fs::write(dir.join("hull.obj"), run.hull.to_obj())?;
+    write_json(&dir.join("hull.json"), &run.hull().summary())?;
+    std::fs::write(dir.join("hull.obj"), run.hull().to_obj())?;
     let mut vh = String::from("iteration,wall_s,volume_m3,gap\n");
     for v in &run.volume_history {
         let _ = writeln!(
@@ -132,8 +132,8 @@ pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<()> {
         );
     }
     std::fs::write(dir.join("volume_history.csv"), vh)?;
-    let vertices = if run.hull.dimension() == 3 {
-        run.hull.vertex_ids()
+    let vertices = if run.hull().dimension() == 3 {
+        run.reach.vertex_pids()
     } else {
         (0..run.certificates.len()).collect()
     };

@@ -5,7 +5,8 @@
 
 use super::execute::execute_task;
 use super::hull::{Hull, HullError};
-use super::sampler::{Expansion, Sampler, SamplerError, SamplerKind};
+use super::sampler::{Expansion, SamplerError, SamplerKind};
+use super::state::{PlannedTask, Reachability, ResultFacts};
 use crate::mission::Mission;
 use crate::trajectory::Trajectory;
 use crate::wire::{ExpansionTask, Objective, Outcome, TaskResult, TaskSpec};
@@ -67,15 +68,25 @@ pub struct Progress {
 /// Everything a run produced.
 #[derive(Debug, Clone)]
 pub struct ReachRun {
-    pub hull: Hull,
+    /// The job's state at the end: hull, sampler, points.
+    pub reach: Reachability,
     pub records: Vec<PointRecord>,
-    /// Certificate of every hull point, by hull point id.
+    /// Certificate of every accepted point, by point id.
     pub certificates: Vec<Trajectory>,
     pub volume_history: Vec<VolumeSample>,
     pub wall_s: f64,
 }
 
 impl ReachRun {
+    pub fn hull(&self) -> &Hull {
+        self.reach.hull()
+    }
+
+    /// Certificate of hull point `hull_index`.
+    pub fn hull_certificate(&self, hull_index: usize) -> Option<&Trajectory> {
+        self.certificates.get(self.reach.pid_of(hull_index))
+    }
+
     /// Count of records per outcome.
     pub fn outcome_counts(&self) -> BTreeMap<&'static str, usize> {
         let mut m: BTreeMap<&'static str, usize> =
@@ -103,27 +114,6 @@ pub enum ReachError {
     Threads(String),
 }
 
-/// The task an expansion becomes.
-pub fn expansion_task(expansion: &Expansion, certificates: &[Trajectory]) -> ExpansionTask {
-    let warm = expansion.warm_point();
-    let spec = match expansion {
-        Expansion::Ray {
-            origin, direction, ..
-        } => TaskSpec::Ray {
-            origin: *origin,
-            direction: *direction,
-        },
-        Expansion::Support { direction, .. } => TaskSpec::Support {
-            direction: *direction,
-        },
-    };
-    ExpansionTask {
-        spec,
-        warm_start: certificates.get(warm).cloned(),
-        warm_point: Some(warm as u64),
-    }
-}
-
 /// Runs the initial solve and `config.iterations` expansions.
 pub fn run_reach(
     mission: &Mission,
@@ -135,150 +125,109 @@ pub fn run_reach(
         .num_threads(config.threads.max(1))
         .build()
         .map_err(|e| ReachError::Threads(e.to_string()))?;
+    let initial_spec = TaskSpec::Initial {
+        objective: config.objective,
+    };
     let initial = execute_task(
         mission,
         &ExpansionTask {
-            spec: TaskSpec::Initial {
-                objective: config.objective,
-            },
+            spec: initial_spec.clone(),
             warm_start: None,
             warm_point: None,
         },
     );
-    let mut run = ReachRun {
-        hull: Hull::new(),
-        records: Vec::new(),
-        certificates: Vec::new(),
-        volume_history: Vec::new(),
-        wall_s: 0.0,
-    };
-    let first = record(0, &initial, None, None, "initial");
     if initial.outcome != Outcome::Accepted {
         return Err(ReachError::Initialization {
             outcome: initial.outcome.as_str(),
             message: initial.message.unwrap_or_default(),
         });
     }
-    let mut sampler = Sampler::new(config.sampler, config.seed);
-    merge(
-        &mut run,
-        &mut sampler,
-        first,
-        initial,
-        None,
-        start.elapsed().as_secs_f64(),
-    )?;
-    let mut rejected = 0usize;
-    let mut accepted = 1usize;
-    let report = |run: &ReachRun, rejected: usize, accepted: usize| Progress {
-        done: run.records.len() - 1,
-        target: config.iterations,
-        accepted,
-        rejected,
-        volume_m3: run.hull.volume(),
-        gap: run.volume_history.last().map(|v| v.gap).unwrap_or(f64::NAN),
-        elapsed_s: start.elapsed().as_secs_f64(),
+    let mut run = ReachRun {
+        reach: Reachability::new(config.sampler, config.seed),
+        records: Vec::new(),
+        certificates: Vec::new(),
+        volume_history: Vec::new(),
+        wall_s: 0.0,
     };
-    progress(&report(&run, rejected, accepted), &run.records[0]);
-    let mut done = 0usize;
-    while done < config.iterations {
-        let batch = config.threads.max(1).min(config.iterations - done);
-        let mut expansions = Vec::with_capacity(batch);
-        for _ in 0..batch {
-            expansions.push(sampler.next(&run.hull)?);
-        }
-        let tasks: Vec<ExpansionTask> = expansions
-            .iter()
-            .map(|e| expansion_task(e, &run.certificates))
-            .collect();
-        let results: Vec<TaskResult> =
-            pool.install(|| tasks.par_iter().map(|t| execute_task(mission, t)).collect());
-        for (exp, res) in expansions.iter().zip(results) {
-            done += 1;
-            let kind = match exp {
-                Expansion::Ray { .. } => "ray",
-                Expansion::Support { .. } => "support",
-            };
-            let rec = record(
-                done,
-                &res,
-                Some(exp.warm_point()),
-                Some(exp.direction()),
-                kind,
-            );
-            if res.outcome == Outcome::Accepted {
+    let (mut accepted, mut rejected) = (0usize, 0usize);
+    let mut merge =
+        |run: &mut ReachRun, spec: &TaskSpec, planned: Option<&PlannedTask>, res: TaskResult| {
+            let iteration = run.records.len();
+            let applied = run.reach.apply(ResultFacts {
+                spec,
+                outcome: res.outcome,
+                point: res.ignition_point,
+                support_value: res.support_value,
+            });
+            if let Some(e) = &applied.hull_error {
+                tracing::warn!(iteration, error = %e, "point left out of the hull");
+            }
+            if applied.pid.is_some() {
                 accepted += 1;
+                run.certificates.push(
+                    res.trajectory
+                        .clone()
+                        .expect("an accepted result carries its certificate"),
+                );
             } else {
                 rejected += 1;
             }
-            let support = match exp {
-                Expansion::Support { direction, .. } if res.outcome == Outcome::Accepted => {
-                    res.support_value.map(|v| (*direction, v))
-                }
-                _ => None,
+            run.volume_history.push(VolumeSample {
+                iteration,
+                wall_s: start.elapsed().as_secs_f64(),
+                volume_m3: applied.volume,
+                gap: applied.gap,
+            });
+            run.records.push(PointRecord {
+                iteration,
+                outcome: res.outcome,
+                point: res.ignition_point,
+                hull_id: applied.pid,
+                origin_point: planned.map(|p| p.warm_pid),
+                direction: planned.map(|p| p.expansion.direction()),
+                kind: match planned.map(|p| &p.expansion) {
+                    None => "initial",
+                    Some(Expansion::Ray { .. }) => "ray",
+                    Some(Expansion::Support { .. }) => "support",
+                },
+                scp_iterations: res.stats.scp_iterations,
+                wall_s: res.stats.wall_s,
+                message: res.message,
+            });
+            let report = Progress {
+                done: iteration,
+                target: config.iterations,
+                accepted,
+                rejected,
+                volume_m3: applied.volume,
+                gap: applied.gap,
+                elapsed_s: start.elapsed().as_secs_f64(),
             };
-            merge(
-                &mut run,
-                &mut sampler,
-                rec,
-                res,
-                support,
-                start.elapsed().as_secs_f64(),
-            )?;
-            let last = run.records.last().expect("just merged").clone();
-            progress(&report(&run, rejected, accepted), &last);
+            progress(&report, run.records.last().expect("just pushed"));
+        };
+    merge(&mut run, &initial_spec, None, initial);
+    let mut done = 0usize;
+    while done < config.iterations {
+        let batch = config.threads.max(1).min(config.iterations - done);
+        let mut planned = Vec::with_capacity(batch);
+        for _ in 0..batch {
+            planned.push(run.reach.next_task()?);
+        }
+        let tasks: Vec<ExpansionTask> = planned
+            .iter()
+            .map(|p| ExpansionTask {
+                spec: p.spec.clone(),
+                warm_start: run.certificates.get(p.warm_pid).cloned(),
+                warm_point: Some(p.warm_pid as u64),
+            })
+            .collect();
+        let results: Vec<TaskResult> =
+            pool.install(|| tasks.par_iter().map(|t| execute_task(mission, t)).collect());
+        for (p, res) in planned.iter().zip(results) {
+            done += 1;
+            merge(&mut run, &p.spec, Some(p), res);
         }
     }
     run.wall_s = start.elapsed().as_secs_f64();
     Ok(run)
-}
-
-fn record(
-    iteration: usize,
-    res: &TaskResult,
-    origin_point: Option<usize>,
-    direction: Option<[f64; 3]>,
-    kind: &'static str,
-) -> PointRecord {
-    PointRecord {
-        iteration,
-        outcome: res.outcome,
-        point: res.ignition_point,
-        hull_id: None,
-        origin_point,
-        direction,
-        kind,
-        scp_iterations: res.stats.scp_iterations,
-        wall_s: res.stats.wall_s,
-        message: res.message.clone(),
-    }
-}
-
-fn merge(
-    run: &mut ReachRun,
-    sampler: &mut Sampler,
-    mut rec: PointRecord,
-    res: TaskResult,
-    support: Option<([f64; 3], f64)>,
-    elapsed_s: f64,
-) -> Result<(), ReachError> {
-    if res.outcome == Outcome::Accepted {
-        if let (Some(p), Some(traj)) = (res.ignition_point, res.trajectory) {
-            run.hull.insert(p)?;
-            rec.hull_id = Some(run.certificates.len());
-            run.certificates.push(traj);
-        }
-    }
-    if let Some((d, v)) = support {
-        sampler.record_support(d, v)?;
-    }
-    let gap = sampler.gap(&run.hull).unwrap_or(f64::NAN);
-    run.volume_history.push(VolumeSample {
-        iteration: rec.iteration,
-        wall_s: elapsed_s,
-        volume_m3: run.hull.volume(),
-        gap,
-    });
-    run.records.push(rec);
-    Ok(())
 }

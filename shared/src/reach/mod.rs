@@ -6,4 +6,5 @@ pub mod engine;
 pub mod execute;
 pub mod hull;
 pub mod sampler;
+pub mod state;
 pub mod synthetic;

@@ -1,0 +1,191 @@
+//! One reachability job as a state machine: the hull of certified points,
+//! the sampler and its support records, what a result changes and which
+//! task comes next. Pure: no I/O, no clock, no threads. The local engine
+//! ([`super::engine`]) and the job server both drive it, so the same seed
+//! and the same results in the same order give the same tasks and the same
+//! volume history, bit for bit, whoever drives it.
+//!
+//! The rules, in one place:
+//! - a result's point joins the set only if the result is accepted; a point
+//!   the hull cannot take (a geometric degeneracy, reported in
+//!   [`Applied::hull_error`]) stays a certified point outside the hull,
+//!   never a failure of the job;
+//! - a support value is recorded only for an accepted support result: the
+//!   value of an unconverged or rejected solve bounds nothing;
+//! - after every result the gap is recomputed (the sampler's bookkeeping
+//!   advances one result at a time, so how often a driver asks for tasks
+//!   does not change its later choices).
+//!
+//! A state is restored by replaying its events in order
+//! ([`Reachability::next_task`] and [`Reachability::apply`] as they
+//! happened): the server stores, for each task, how many results had been
+//! applied when it was planned, and for each result its order.
+
+use super::hull::{Hull, HullError, Point};
+use super::sampler::{Expansion, Sampler, SamplerError, SamplerKind};
+use crate::wire::{Outcome, TaskSpec};
+
+/// A task the sampler chose, as it is sent to a solver.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedTask {
+    pub spec: TaskSpec,
+    /// Point id whose certificate warm-starts the task.
+    pub warm_pid: usize,
+    pub expansion: Expansion,
+}
+
+/// What one result changed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Applied {
+    /// Point id of the accepted point (None for a rejected result).
+    pub pid: Option<usize>,
+    /// Whether the hull grew.
+    pub hull_grew: bool,
+    /// Why the hull could not take the point, if it could not.
+    pub hull_error: Option<HullError>,
+    pub volume: f64,
+    /// The sampler's gap after the result (+inf while unbounded).
+    pub gap: f64,
+}
+
+/// The result of one task, as the state machine needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResultFacts<'a> {
+    pub spec: &'a TaskSpec,
+    pub outcome: Outcome,
+    pub point: Option<Point>,
+    pub support_value: Option<f64>,
+}
+
+/// See the module documentation.
+#[derive(Debug, Clone)]
+pub struct Reachability {
+    hull: Hull,
+    sampler: Sampler,
+    /// Ignition point of each accepted result, by point id.
+    points: Vec<Point>,
+    /// Point id of each hull point, by hull index.
+    hull_pids: Vec<usize>,
+    results: usize,
+}
+
+impl Reachability {
+    pub fn new(sampler: SamplerKind, seed: u64) -> Self {
+        Reachability {
+            hull: Hull::new(),
+            sampler: Sampler::new(sampler, seed),
+            points: Vec::new(),
+            hull_pids: Vec::new(),
+            results: 0,
+        }
+    }
+
+    /// The next task: an expansion from the current hull (an error while
+    /// the set has no point to start from).
+    pub fn next_task(&mut self) -> Result<PlannedTask, SamplerError> {
+        let expansion = self.sampler.next(&self.hull)?;
+        let spec = match &expansion {
+            Expansion::Ray {
+                origin, direction, ..
+            } => TaskSpec::Ray {
+                origin: *origin,
+                direction: *direction,
+            },
+            Expansion::Support { direction, .. } => TaskSpec::Support {
+                direction: *direction,
+            },
+        };
+        Ok(PlannedTask {
+            spec,
+            warm_pid: self.hull_pids[expansion.warm_point()],
+            expansion,
+        })
+    }
+
+    /// Applies one result (see the module documentation for the rules).
+    pub fn apply(&mut self, result: ResultFacts<'_>) -> Applied {
+        self.results += 1;
+        let mut applied = Applied {
+            pid: None,
+            hull_grew: false,
+            hull_error: None,
+            volume: 0.0,
+            gap: f64::INFINITY,
+        };
+        if result.outcome == Outcome::Accepted {
+            if let Some(p) = result.point {
+                let pid = self.points.len();
+                self.points.push(p);
+                applied.pid = Some(pid);
+                match self.hull.insert(p) {
+                    Ok(grew) => {
+                        self.hull_pids.push(pid);
+                        applied.hull_grew = grew;
+                    }
+                    Err(e) => applied.hull_error = Some(e),
+                }
+                if let (TaskSpec::Support { direction }, Some(value)) =
+                    (result.spec, result.support_value)
+                {
+                    // Directions come from the sampler (unit, finite) and
+                    // values are validated finite, so this cannot fail for
+                    // a result of one of this machine's tasks.
+                    let _ = self.sampler.record_support(*direction, value);
+                }
+            }
+        }
+        applied.volume = self.hull.volume();
+        applied.gap = self.sampler.gap(&self.hull).unwrap_or(f64::INFINITY);
+        applied
+    }
+
+    pub fn hull(&self) -> &Hull {
+        &self.hull
+    }
+
+    pub fn sampler_kind(&self) -> SamplerKind {
+        self.sampler.kind()
+    }
+
+    /// Ignition point of every accepted result, by point id.
+    pub fn points(&self) -> &[Point] {
+        &self.points
+    }
+
+    /// Results applied so far.
+    pub fn results(&self) -> usize {
+        self.results
+    }
+
+    /// Point id of hull point `hull_index`.
+    pub fn pid_of(&self, hull_index: usize) -> usize {
+        self.hull_pids[hull_index]
+    }
+
+    pub fn volume(&self) -> f64 {
+        self.hull.volume()
+    }
+
+    /// The sampler's gap (+inf while unbounded).
+    pub fn gap(&mut self) -> f64 {
+        self.sampler.gap(&self.hull).unwrap_or(f64::INFINITY)
+    }
+
+    /// Point ids of the hull's vertices, ascending by hull index.
+    pub fn vertex_pids(&self) -> Vec<usize> {
+        self.hull
+            .vertex_ids()
+            .into_iter()
+            .map(|i| self.hull_pids[i])
+            .collect()
+    }
+
+    /// Corners of each facet as point ids, outward by the right-hand rule.
+    pub fn facet_pids(&self) -> Vec<[usize; 3]> {
+        self.hull
+            .facets()
+            .into_iter()
+            .map(|f| f.vertices.map(|i| self.hull_pids[i]))
+            .collect()
+    }
+}
