@@ -22,6 +22,8 @@
 //! result (a stretch of expensive results shows in the mean), with the
 //! median over the run so far at 1,000, 10,000 and 100,000 results.
 
+mod common;
+
 use ignition::plots;
 use ignition_shared::reach::hull::Hull;
 use ignition_shared::reach::sampler::{Expansion, Sampler, SamplerKind};
@@ -75,22 +77,10 @@ fn apply_and_plan(
     (start.elapsed().as_secs_f64(), next)
 }
 
-/// Resident memory of this process, MiB.
-fn rss_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("VmRSS:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
-
 fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
     eprintln!(
         "  {kind} seed {seed}: resident memory before {:.1} MiB",
-        rss_mib()
+        common::rss_mib("self")
     );
     let mut set = SyntheticSet::booster_like(seed);
     let mut hull = Hull::new();
@@ -110,7 +100,7 @@ fn synthetic_run(kind: SamplerKind, seed: u64, n: usize) -> Run {
                 i + 1,
                 started.elapsed().as_secs_f64(),
                 hull.vertex_count(),
-                rss_mib()
+                common::rss_mib("self")
             );
         }
     }

@@ -26,6 +26,8 @@
 //! server's CPU per result and share of a core per stretch of results, and
 //! its resident memory as the job grows.
 
+mod common;
+
 use ignition_shared::mission::Mission;
 use ignition_shared::reach::execute::execute_task;
 use ignition_shared::reach::sampler::Expansion;
@@ -274,18 +276,6 @@ fn summary(values: &[f64]) -> (f64, f64, f64) {
     (median, v[0], v[n - 1])
 }
 
-/// Resident memory of process `pid`, MiB (0 where /proc cannot tell).
-fn rss_mib(pid: u32) -> f64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("VmRSS:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
-}
-
 /// The answer a simulated worker posts for `task`.
 fn simulated_result(
     task: &ExpansionTask,
@@ -411,7 +401,7 @@ fn simulated(dir: &Path) {
     let rt = tokio::runtime::Runtime::new().expect("runtime");
     let http = reqwest::Client::new();
     rt.block_on(async {
-        let rss0 = rss_mib(server_pid);
+        let rss0 = common::rss_mib(&server_pid.to_string());
         let created: Value = http
             .post(format!("{url}/v1/jobs"))
             .json(&json!({"scenario": {"bundled": "kerbin-rtls"},
@@ -457,7 +447,7 @@ fn simulated(dir: &Path) {
             tokio::time::sleep(Duration::from_millis(500)).await;
             let status = job_status(&http, &url, &job).await;
             let done = status["progress"]["done"].as_u64().expect("progress.done");
-            peak_rss = peak_rss.max(rss_mib(server_pid));
+            peak_rss = peak_rss.max(common::rss_mib(&server_pid.to_string()));
             let finished = status["status"] != "queued" && status["status"] != "running";
             if done >= last_done + 1000 || finished {
                 let cpu = cpu_seconds(server_pid);
@@ -468,7 +458,7 @@ fn simulated(dir: &Path) {
                     "| {last_done} to {done} | {:.2} ms | {:.1}% | {:.0} MiB |",
                     1e3 * (cpu - last_cpu) / n,
                     100.0 * (cpu - last_cpu) / (t - last_t),
-                    rss_mib(server_pid)
+                    common::rss_mib(&server_pid.to_string())
                 );
                 (last_done, last_cpu, last_t) = (done, cpu, t);
             }
