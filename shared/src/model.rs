@@ -58,17 +58,19 @@ impl Affine {
     }
     /// Value at (x, u).
     pub fn eval(&self, x: &[f64], u: &[f64]) -> f64 {
-        self.constant
-            + self
-                .terms
-                .iter()
-                .map(|(v, c)| {
-                    c * match v {
-                        Var::X(i) => x[*i],
-                        Var::U(i) => u[*i],
-                    }
-                })
-                .sum::<f64>()
+        self.constant + self.term_values(x, u).sum::<f64>()
+    }
+    /// |constant| + sum of |coefficient * variable| at (x, u).
+    pub fn magnitude(&self, x: &[f64], u: &[f64]) -> f64 {
+        self.constant.abs() + self.term_values(x, u).map(f64::abs).sum::<f64>()
+    }
+    fn term_values<'a>(&'a self, x: &'a [f64], u: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+        self.terms.iter().map(move |(v, c)| {
+            c * match v {
+                Var::X(i) => x[*i],
+                Var::U(i) => u[*i],
+            }
+        })
     }
 }
 
@@ -87,6 +89,17 @@ impl NodalConstraint {
     pub fn name(&self) -> &'static str {
         match self {
             Self::NonNeg(n, _) | Self::Soc(n, _, _) => n,
+        }
+    }
+    /// Size of the constraint's terms at (x, u) (|constant| plus each
+    /// |coefficient * variable|; for a cone, of t and of every component):
+    /// the scale a violation is measured against.
+    pub fn magnitude(&self, x: &[f64], u: &[f64]) -> f64 {
+        match self {
+            Self::NonNeg(_, a) => a.magnitude(x, u),
+            Self::Soc(_, t, v) => {
+                t.magnitude(x, u) + v.iter().map(|a| a.magnitude(x, u)).sum::<f64>()
+            }
         }
     }
     /// Violation at (x, u): positive when the constraint is broken.

@@ -4,7 +4,7 @@
 
 use crate::integrate::dopri::Tolerance;
 use crate::integrate::simulate::{simulate, ControlHistory, Sample};
-use crate::model::{Model, PathValue};
+use crate::model::{ignition_node, Model, PathValue, Phase};
 use crate::optim::transcription::Iterate;
 use serde::Serialize;
 
@@ -21,6 +21,29 @@ pub struct WorstPath {
     pub t_s: f64,
 }
 
+/// How far beyond its limit a re-integrated value may lie before the check
+/// calls it violated. A value at an active limit lands a hair on either side
+/// of it: the optimizer meets the limit to its convergence tolerance, the
+/// integrator adds its own error, and nodal constraints are imposed at the
+/// nodes only. Within these bounds a value is at its limit, not beyond it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ViolationTolerance {
+    /// Of a path constraint: (value - limit) / |limit|.
+    pub path_relative: f64,
+    /// Of a nodal constraint between nodes: violation / magnitude of the
+    /// constraint's terms ([`crate::model::NodalConstraint::magnitude`]).
+    pub nodal_relative: f64,
+}
+
+impl Default for ViolationTolerance {
+    fn default() -> Self {
+        ViolationTolerance {
+            path_relative: 1e-3,
+            nodal_relative: 1e-3,
+        }
+    }
+}
+
 /// What re-integration found.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Verification {
@@ -35,11 +58,26 @@ pub struct Verification {
     pub final_state: Vec<f64>,
     pub ignition_point: [f64; 3],
     pub worst: Vec<WorstPath>,
-    /// Largest nodal-constraint violation sampled between nodes (physical units).
+    /// Largest nodal-constraint violation sampled between nodes: `value` in
+    /// physical units, `relative_violation` against the constraint's
+    /// magnitude there, `limit` 0.
     pub nodal_worst: Vec<WorstPath>,
 }
 
 impl Verification {
+    /// The path and nodal constraints broken beyond `tol`.
+    pub fn violations(&self, tol: &ViolationTolerance) -> Vec<&WorstPath> {
+        let path = self
+            .worst
+            .iter()
+            .filter(|w| w.relative_violation > tol.path_relative);
+        let nodal = self
+            .nodal_worst
+            .iter()
+            .filter(|w| w.relative_violation > tol.nodal_relative);
+        path.chain(nodal).collect()
+    }
+
     /// Largest relative violation over all path quantities.
     pub fn max_relative_violation(&self) -> f64 {
         self.worst
@@ -120,27 +158,18 @@ pub fn verify<M: Model>(
         if !rel.is_finite() {
             return;
         }
+        let entry = || WorstPath {
+            name: name.into(),
+            unit: unit.into(),
+            value,
+            limit,
+            relative_violation: rel,
+            t_s: t,
+        };
         match list.iter_mut().find(|w| w.name == name) {
-            Some(w) => {
-                if rel > w.relative_violation {
-                    *w = WorstPath {
-                        name: name.into(),
-                        unit: unit.into(),
-                        value,
-                        limit,
-                        relative_violation: rel,
-                        t_s: t,
-                    };
-                }
-            }
-            None => list.push(WorstPath {
-                name: name.into(),
-                unit: unit.into(),
-                value,
-                limit,
-                relative_violation: rel,
-                t_s: t,
-            }),
+            Some(w) if rel > w.relative_violation => *w = entry(),
+            Some(_) => {}
+            None => list.push(entry()),
         }
     };
     for s in &samples {
@@ -169,12 +198,19 @@ pub fn verify<M: Model>(
                 s.t,
             );
         }
-        // Nodal constraints of the node whose interval holds the sample
-        // (the powered half uses the later node so thrust constraints apply).
-        let k = ((s.tau * (nodes - 1) as f64).round() as usize).min(nodes - 1);
+        // Nodal constraints of the nearest node of the sample's own phase:
+        // a sample at the end of the aerodynamic phase (engine still off)
+        // is held to the last aerodynamic node's constraints, not to the
+        // ignition node's thrust limits.
+        let nearest = ((s.tau * (nodes - 1) as f64).round() as usize).min(nodes - 1);
+        let k = match s.phase {
+            Phase::Aero => nearest.min(ignition_node(nodes).saturating_sub(1)),
+            Phase::Powered => nearest.max(ignition_node(nodes)),
+        };
         for con in model.nodal_constraints(k, nodes, &s.x, &s.u) {
             let v = con.violation(&s.x, &s.u);
-            update(&mut nodal, con.name(), "physical", v, 0.0, v, s.t);
+            let rel = v / con.magnitude(&s.x, &s.u).max(f64::MIN_POSITIVE);
+            update(&mut nodal, con.name(), "physical", v, 0.0, rel, s.t);
         }
     }
     Ok((

@@ -4,14 +4,14 @@
 //! client would, shows progress, and writes the reachability outputs.
 
 use super::load_scenario;
-use crate::plots::ReachPlotData;
 use anyhow::{bail, Context, Result};
 use ignition_server::ServerConfig;
+use ignition_shared::reach::report::{ReachReport, ReportHull, ReportPoint, ReportVolume};
 use ignition_shared::trajectory::Trajectory;
 use ignition_worker::{SolverExecutor, WorkerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{json, Value};
-use std::fmt::Write as _;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -164,6 +164,8 @@ async fn get_json(client: &reqwest::Client, url: String) -> Result<Value> {
     Ok(r.json().await?)
 }
 
+/// The job's report, built from the service's replies, written as
+/// `ignition reach` writes its own (plus `job.json`).
 async fn write_outputs(
     client: &reqwest::Client,
     base: &str,
@@ -172,185 +174,100 @@ async fn write_outputs(
     job: &Value,
 ) -> Result<()> {
     let jobs = format!("{base}/v1/jobs/{id}");
-    std::fs::create_dir_all(out.join("trajectories"))?;
+    std::fs::create_dir_all(out)?;
     super::write_json(&out.join("job.json"), job)?;
     let hull = get_json(client, format!("{jobs}/hull")).await?;
-    super::write_json(&out.join("hull.json"), &hull)?;
-    let obj = client
-        .get(format!("{jobs}/hull?format=obj"))
-        .send()
-        .await?
-        .text()
-        .await?;
-    std::fs::write(out.join("hull.obj"), obj)?;
     // All points, page by page.
-    let mut points = Vec::new();
+    let mut items = Vec::new();
     loop {
         let page = get_json(
             client,
-            format!("{jobs}/points?offset={}&limit=500", points.len()),
+            format!("{jobs}/points?offset={}&limit=500", items.len()),
         )
         .await?;
-        let items = page["items"].as_array().cloned().unwrap_or_default();
+        let page_items = page["items"].as_array().cloned().unwrap_or_default();
         let total = page["total"].as_u64().unwrap_or(0) as usize;
-        if items.is_empty() {
+        if page_items.is_empty() {
             break;
         }
-        points.extend(items);
-        if points.len() >= total {
+        items.extend(page_items);
+        if items.len() >= total {
             break;
         }
     }
-    let mut csv = String::from("pid,x_m,y_m,z_m,on_hull,warm_point\n");
-    for p in &points {
-        let xyz = &p["point"];
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{}",
-            p["pid"],
-            xyz[0],
-            xyz[1],
-            xyz[2],
-            p["on_hull"],
-            p["warm_point"]
-                .as_i64()
-                .map(|v| v.to_string())
-                .unwrap_or_default()
-        );
-    }
-    std::fs::write(out.join("points.csv"), csv)?;
-    let vh = get_json(client, format!("{jobs}/volume-history")).await?;
-    let items = vh["items"].as_array().cloned().unwrap_or_default();
-    let mut vcsv = String::from("pid,tasks_finished,volume_m3,gap,at\n");
-    for v in &items {
-        let _ = writeln!(
-            vcsv,
-            "{},{},{},{},{}",
-            v["pid"],
-            v["tasks_finished"],
-            v["volume"],
-            v["gap"],
-            v["at"].as_str().unwrap_or("")
-        );
-    }
-    std::fs::write(out.join("volume_history.csv"), vcsv)?;
-    // Certificates of the hull vertices.
-    let mut vertex_trajectories: Vec<(i64, Trajectory)> = Vec::new();
-    for v in hull["vertices"].as_array().cloned().unwrap_or_default() {
-        let pid = v["pid"].as_i64().unwrap_or(-1);
-        let text = client
-            .get(format!("{jobs}/points/{pid}/trajectory"))
-            .send()
-            .await?
-            .text()
-            .await?;
-        std::fs::write(
-            out.join("trajectories")
-                .join(format!("point-{pid:05}.json")),
-            &text,
-        )?;
-        if let Ok(t) = serde_json::from_str::<Trajectory>(&text) {
-            vertex_trajectories.push((pid, t));
-        }
-    }
-    // Figures.
-    let summary = &hull["summary"];
-    let as_points = |v: &Value| -> Vec<[f64; 3]> {
-        v.as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|p| Some([p[0].as_f64()?, p[1].as_f64()?, p[2].as_f64()?]))
-                    .collect()
+    let as_pid = |v: &Value| v.as_u64().map(|v| v as usize);
+    let points: Vec<ReportPoint> = items
+        .iter()
+        .map(|p| {
+            Ok(ReportPoint {
+                pid: as_pid(&p["pid"]).context("point pid")?,
+                point: [0, 1, 2].map(|k| p["point"][k].as_f64().unwrap_or(f64::NAN)),
+                on_hull: p["on_hull"].as_bool().unwrap_or(false),
+                warm_pid: as_pid(&p["warm_point"]),
             })
-            .unwrap_or_default()
-    };
-    let faces: Vec<[usize; 3]> = summary["faces"]
+        })
+        .collect::<Result<_>>()?;
+    let vertices: Vec<usize> = hull["vertices"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| as_pid(&v["pid"])).collect())
+        .unwrap_or_default();
+    let facets: Vec<[usize; 3]> = hull["facets"]
         .as_array()
         .map(|a| {
             a.iter()
-                .filter_map(|f| {
-                    Some([
-                        f[0].as_u64()? as usize,
-                        f[1].as_u64()? as usize,
-                        f[2].as_u64()? as usize,
-                    ])
-                })
+                .filter_map(|f| Some([as_pid(&f[0])?, as_pid(&f[1])?, as_pid(&f[2])?]))
                 .collect()
         })
         .unwrap_or_default();
-    let all: Vec<[f64; 3]> = points
+    let vh = get_json(client, format!("{jobs}/volume-history")).await?;
+    let history = vh["items"].as_array().cloned().unwrap_or_default();
+    let t0 = history.first().and_then(|v| seconds_of(v["at"].as_str()?));
+    let volume_history = history
         .iter()
-        .filter_map(|p| {
-            Some([
-                p["point"][0].as_f64()?,
-                p["point"][1].as_f64()?,
-                p["point"][2].as_f64()?,
-            ])
+        .map(|v| ReportVolume {
+            tasks_finished: as_pid(&v["tasks_finished"]).unwrap_or(0),
+            points: as_pid(&v["pid"]).map(|p| p + 1).unwrap_or(0),
+            volume_m3: v["volume"].as_f64().unwrap_or(0.0),
+            gap: v["gap"].as_f64(),
+            wall_s: match (t0, v["at"].as_str().and_then(seconds_of)) {
+                (Some(a), Some(b)) => b - a,
+                _ => f64::NAN,
+            },
         })
         .collect();
-    let warm: Vec<Option<usize>> = points
-        .iter()
-        .map(|p| p["warm_point"].as_u64().map(|v| v as usize))
-        .collect();
-    let routes = vertex_trajectories
-        .iter()
-        .map(|(pid, _)| {
-            let mut chain = Vec::new();
-            let mut cur = Some(*pid as usize);
-            while let Some(c) = cur.filter(|c| *c < all.len()) {
-                chain.push(all[c]);
-                cur = warm[c].filter(|w| *w != c);
-                if chain.len() > all.len() {
-                    break;
-                }
-            }
-            chain.reverse();
-            chain
-        })
-        .collect();
-    let data = ReachPlotData {
-        hull_vertices: as_points(&summary["vertices"]),
-        hull_faces: faces,
-        accepted_points: all.clone(),
-        extremal_paths: vertex_trajectories
-            .iter()
-            .take(8)
-            .map(|(pid, t)| {
-                (
-                    format!("point {pid}"),
-                    t.states.iter().map(|x| [x[1], x[2], x[3]]).collect(),
-                )
-            })
-            .collect(),
-        routes,
-        volume_history: {
-            let t0 = items.first().and_then(|v| seconds_of(v["at"].as_str()?));
-            items
-                .iter()
-                .enumerate()
-                .map(|(i, v)| {
-                    let wall = match (t0, v["at"].as_str().and_then(seconds_of)) {
-                        (Some(a), Some(b)) => b - a,
-                        _ => f64::NAN,
-                    };
-                    (
-                        v["tasks_finished"].as_u64().unwrap_or(i as u64) as usize,
-                        wall,
-                        v["volume"].as_f64().unwrap_or(0.0),
-                    )
-                })
-                .collect()
+    // Certificates of the hull vertices.
+    let mut certificates = BTreeMap::new();
+    for &pid in &vertices {
+        let t: Trajectory = client
+            .get(format!("{jobs}/points/{pid}/trajectory"))
+            .send()
+            .await?
+            .error_for_status()?
+            .json()
+            .await
+            .with_context(|| format!("certificate of point {pid}"))?;
+        certificates.insert(pid, t);
+    }
+    let report = ReachReport {
+        points,
+        hull: ReportHull {
+            volume_m3: hull["volume"].as_f64().unwrap_or(0.0),
+            gap: hull["gap"].as_f64(),
+            vertices,
+            facets,
         },
-        subproblem_times_s: Vec::new(),
-    };
-    crate::plots::hull_projections(&out.join("hull_projections.png"), &data)?;
-    crate::plots::expansion_routes(&out.join("expansion_routes.png"), &data)?;
-    crate::plots::volume_history(&out.join("volume_history.png"), &data)?;
+        volume_history,
+        tasks: Vec::new(),
+        certificates,
+    }
+    .validated()?;
+    report.write(out)?;
+    super::reach::write_figures(out, &report)?;
     println!(
         "wrote {}: hull of {} points, volume {:.6e} m^3 (an estimate: every vertex certified by its trajectory, no inner or outer guarantee)",
         out.display(),
-        all.len(),
-        hull["volume"].as_f64().unwrap_or(0.0)
+        report.points.len(),
+        report.hull.volume_m3
     );
     Ok(())
 }

@@ -4,7 +4,7 @@ use crate::plots::{PathLimits, ReachPlotData, TrajectorySeries};
 use ignition_shared::booster::aero;
 use ignition_shared::integrate::simulate::Sample;
 use ignition_shared::mission::{Mission, Vehicle};
-use ignition_shared::reach::engine::ReachRun;
+use ignition_shared::reach::report::ReachReport;
 
 /// Path limits of a mission for the trajectory panel.
 pub fn path_limits(mission: &Mission) -> PathLimits {
@@ -75,74 +75,48 @@ pub fn series(mission: &Mission, name: &str, samples: &[Sample]) -> TrajectorySe
     s
 }
 
-/// Reachability figure data: hull, accepted points, the trajectories through
-/// the six axis-extreme vertices and the chains of origins that led to them.
-pub fn reach_data(run: &ReachRun) -> ReachPlotData {
-    let summary = run.hull().summary();
-    // Every index here is a point id: points, certificates, records.
-    let points = run.reach.points();
-    let accepted: Vec<[f64; 3]> = points.to_vec();
-    let mut extremal = Vec::new();
-    let mut routes = Vec::new();
-    let names = [
-        "max north",
-        "min north",
-        "max west",
-        "min west",
-        "max up",
-        "min up",
-    ];
-    let mut seen = Vec::new();
-    for (k, name) in names.iter().enumerate() {
-        let axis = k / 2;
-        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        let Some((id, _)) = points
-            .iter()
-            .enumerate()
-            .max_by(|a, b| (sign * a.1[axis]).total_cmp(&(sign * b.1[axis])))
-        else {
-            continue;
-        };
-        if seen.contains(&id) {
-            continue;
-        }
-        seen.push(id);
-        if let Some(t) = run.certificates.get(id) {
-            extremal.push((
-                name.to_string(),
-                t.states.iter().map(|x| [x[1], x[2], x[3]]).collect(),
-            ));
-        }
-        // Follow origins back to the first point.
-        let mut chain = vec![points[id]];
-        let mut cur = id;
-        for _ in 0..points.len() {
-            let Some(rec) = run.records.iter().find(|r| r.hull_id == Some(cur)) else {
-                break;
-            };
-            match rec.origin_point {
-                Some(o) if o != cur && o < points.len() => {
-                    chain.push(points[o]);
-                    cur = o;
-                }
-                _ => break,
-            }
-        }
-        chain.reverse();
-        routes.push(chain);
-    }
+/// Reachability figure data from a report: hull, accepted points, the
+/// certificates through the axis-extreme vertices and their expansion
+/// routes (both by the report's one rule).
+pub fn reach_data(report: &ReachReport) -> ReachPlotData {
+    let point = |pid: usize| report.points[pid].point;
+    let extremal = report.extremal();
+    let index: std::collections::HashMap<usize, usize> = report
+        .hull
+        .vertices
+        .iter()
+        .enumerate()
+        .map(|(k, &pid)| (pid, k))
+        .collect();
     ReachPlotData {
-        hull_vertices: summary.vertices,
-        hull_faces: summary.faces,
-        accepted_points: accepted,
-        extremal_paths: extremal,
-        routes,
-        volume_history: run
+        hull_vertices: report.hull.vertices.iter().map(|&pid| point(pid)).collect(),
+        hull_faces: report
+            .hull
+            .facets
+            .iter()
+            .filter_map(|f| Some([*index.get(&f[0])?, *index.get(&f[1])?, *index.get(&f[2])?]))
+            .collect(),
+        accepted_points: report.points.iter().map(|p| p.point).collect(),
+        extremal_paths: extremal
+            .iter()
+            .filter_map(|e| {
+                let t = report.certificates.get(&e.pid)?;
+                Some((
+                    e.name.to_string(),
+                    t.states.iter().map(|x| [x[1], x[2], x[3]]).collect(),
+                ))
+            })
+            .collect(),
+        routes: extremal
+            .iter()
+            .map(|e| report.route(e.pid).into_iter().map(point).collect())
+            .collect(),
+        volume_history: report
             .volume_history
             .iter()
-            .map(|v| (v.iteration, v.wall_s, v.volume_m3))
+            .map(|v| (v.tasks_finished, v.wall_s, v.volume_m3))
             .collect(),
-        subproblem_times_s: run.records.iter().skip(1).map(|r| r.wall_s).collect(),
+        subproblem_times_s: report.tasks.iter().skip(1).map(|t| t.wall_s).collect(),
     }
 }
 

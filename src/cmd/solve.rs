@@ -6,7 +6,7 @@ use super::{load_scenario, write_json};
 use anyhow::{bail, Result};
 use ignition_shared::mission::Mission;
 use ignition_shared::optim::{guess, solve, Goal, ScpStatus};
-use ignition_shared::verify::verify_default;
+use ignition_shared::verify::{verify_default, ViolationTolerance};
 use ignition_shared::wire::Objective;
 use ignition_shared::with_model;
 use std::path::PathBuf;
@@ -109,6 +109,10 @@ pub fn run(args: Args) -> Result<()> {
             print_verification(v, fuel, alt);
             traj.extra
                 .insert("verification".into(), serde_json::to_value(v)?);
+            traj.extra.insert(
+                "violation_tolerance".into(),
+                serde_json::to_value(ViolationTolerance::default())?,
+            );
         }
         Err(e) => println!("verification failed: {e}"),
     }

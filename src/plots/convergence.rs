@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use super::axis::{integer_tick_label, log_tick_label, Extent};
 use super::render::{write_png, DrawResult, Figure};
 use super::theme::{
-    draw_legend, draw_polyline, draw_title, line_style, series_color, text, Swatch, CAPTION_PX,
+    draw_polyline, draw_title, legend_and_body, line_style, series_color, text, Swatch, CAPTION_PX,
     DESC_PX, LABEL_PX, MARGIN_PX, X_LABEL_AREA_PX, Y_LABEL_AREA_PX,
 };
 use super::PlotError;
@@ -76,8 +76,7 @@ impl Figure for ConvergenceFigure<'_> {
                 (swatch, name.clone())
             })
             .collect();
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let body = legend_and_body(root, &legend)?;
 
         let mut cost = Extent::default();
         let mut iterations = 1usize;

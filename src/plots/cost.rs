@@ -10,8 +10,8 @@ use plotters::prelude::*;
 use super::axis::{log_tick_label, Extent};
 use super::render::{write_png, DrawResult, Figure};
 use super::theme::{
-    draw_legend, draw_polyline, draw_title, line_style, series_color, text, Swatch, CAPTION_PX,
-    DESC_PX, LABEL_PX, MARGIN_PX, X_LABEL_AREA_PX, Y_LABEL_AREA_PX,
+    draw_polyline, draw_title, legend_and_body, line_legend, line_style, series_color, text,
+    CAPTION_PX, DESC_PX, LABEL_PX, MARGIN_PX, X_LABEL_AREA_PX, Y_LABEL_AREA_PX,
 };
 use super::PlotError;
 
@@ -32,14 +32,8 @@ impl Figure for CostFigure<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<(), DB> {
         draw_title(root, "Cost per result")?;
-        let legend: Vec<(Swatch, String)> = self
-            .runs
-            .iter()
-            .enumerate()
-            .map(|(i, (name, _))| (Swatch::Line(series_color(i)), name.clone()))
-            .collect();
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let legend = line_legend(self.runs.iter().map(|(name, _)| name));
+        let body = legend_and_body(root, &legend)?;
         let (mut x, mut y) = (Extent::default(), Extent::default());
         for (_, points) in self.runs {
             for &(px, py) in points {

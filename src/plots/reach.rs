@@ -11,8 +11,8 @@ use super::axis::{integer_tick_label, tick_label, Extent};
 use super::geometry::{convex_hull_2d, Plane};
 use super::render::{write_png, DrawResult, Figure};
 use super::theme::{
-    draw_legend, draw_mesh, draw_polyline, draw_title, draw_vline, line_style, linear_chart,
-    series_color, Chart, Swatch, HULL_COLOR, ORIGIN_COLOR,
+    draw_mesh, draw_polyline, draw_title, draw_vline, legend_and_body, line_legend, line_style,
+    linear_chart, series_color, Chart, Swatch, HULL_COLOR, ORIGIN_COLOR,
 };
 use super::PlotError;
 
@@ -204,8 +204,7 @@ impl Figure for HullFigure<'_> {
         for (i, (name, _)) in d.extremal_paths.iter().enumerate() {
             legend.push((Swatch::Line(series_color(i)), name.clone()));
         }
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let body = legend_and_body(root, &legend)?;
         let mut extra: Vec<&[[f64; 3]]> = vec![&d.accepted_points];
         extra.extend(d.extremal_paths.iter().map(|(_, p)| p.as_slice()));
         for (cell, plane) in body.split_evenly((1, 3)).iter().zip(Plane::ALL) {
@@ -275,8 +274,7 @@ impl Figure for RoutesFigure<'_> {
         for i in 0..d.routes.len() {
             legend.push((Swatch::Line(series_color(i)), format!("route {}", i + 1)));
         }
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let body = legend_and_body(root, &legend)?;
         let extra: Vec<&[[f64; 3]]> = d.routes.iter().map(|r| r.as_slice()).collect();
         for (cell, plane) in body.split_evenly((1, 3)).iter().zip(Plane::ALL) {
             let mut chart = hull_panel(cell, d, plane, &extra, false)?;
@@ -355,14 +353,8 @@ impl Figure for VolumeFigure<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<(), DB> {
         draw_title(root, self.title)?;
-        let legend: Vec<(Swatch, String)> = self
-            .runs
-            .iter()
-            .enumerate()
-            .map(|(i, (name, _))| (Swatch::Line(series_color(i)), name.clone()))
-            .collect();
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let legend = line_legend(self.runs.iter().map(|(name, _)| name));
+        let body = legend_and_body(root, &legend)?;
         let cells = body.split_evenly((1, 2));
         self.panel(
             &cells[0],
@@ -458,8 +450,7 @@ impl Figure for HistogramFigure<'_> {
                 format!("mean {} s", tick_label(&a)),
             ));
         }
-        let legend_height = draw_legend(root, &legend, 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let body = legend_and_body(root, &legend)?;
 
         let (lo, hi) = match (sorted.first(), sorted.last()) {
             (Some(&a), Some(&b)) => (a, b),

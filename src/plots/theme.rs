@@ -235,6 +235,23 @@ pub(crate) fn draw_legend<DB: DrawingBackend>(
 }
 
 /// Figure title centred at the top of `area`.
+/// Draws the legend under the title and returns the area below it.
+pub(crate) fn legend_and_body<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    entries: &[(Swatch, String)],
+) -> DrawResult<DrawingArea<DB, Shift>, DB> {
+    let legend_height = draw_legend(root, entries, 50)?;
+    Ok(root.split_vertically(50 + legend_height + 6).1)
+}
+
+/// One solid-line entry per named series, in series colours.
+pub(crate) fn line_legend<'a>(names: impl Iterator<Item = &'a String>) -> Vec<(Swatch, String)> {
+    names
+        .enumerate()
+        .map(|(i, name)| (Swatch::Line(series_color(i)), name.clone()))
+        .collect()
+}
+
 pub(crate) fn draw_title<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,

@@ -11,8 +11,8 @@ use super::axis::{tick_label, Extent};
 use super::geometry::{clip_ray, Plane};
 use super::render::{write_png, DrawResult, Figure};
 use super::theme::{
-    draw_hline, draw_legend, draw_mesh, draw_polyline, draw_title, draw_vline, line_style,
-    linear_chart, series_color, Swatch, GUIDE_COLOR, LIMIT_COLOR,
+    draw_hline, draw_mesh, draw_polyline, draw_title, draw_vline, legend_and_body, line_legend,
+    line_style, linear_chart, series_color, Swatch, GUIDE_COLOR, LIMIT_COLOR,
 };
 use super::PlotError;
 
@@ -150,6 +150,19 @@ struct TimePanel {
 }
 
 impl TrajectoryFigure<'_> {
+    /// One solid curve per series: `value(series, sample)` against time.
+    fn series_curves(&self, value: impl Fn(&TrajectorySeries, usize) -> f64) -> Vec<Curve> {
+        self.series
+            .iter()
+            .enumerate()
+            .map(|(i, s)| Curve {
+                points: (0..s.t_s.len()).map(|k| (s.t_s[k], value(s, k))).collect(),
+                color: series_color(i),
+                dashed: false,
+            })
+            .collect()
+    }
+
     fn scalar_panel(
         &self,
         caption: &'static str,
@@ -158,49 +171,19 @@ impl TrajectoryFigure<'_> {
         scale: f64,
         limits: &[f64],
     ) -> TimePanel {
-        let curves = self
-            .series
-            .iter()
-            .enumerate()
-            .map(|(i, s)| Curve {
-                points: s
-                    .t_s
-                    .iter()
-                    .zip(values(s))
-                    .map(|(&t, &v)| (t, v * scale))
-                    .collect(),
-                color: series_color(i),
-                dashed: false,
-            })
-            .collect();
         TimePanel {
             caption,
             y_desc,
-            curves,
+            curves: self.series_curves(|s, k| values(s).get(k).map_or(f64::NAN, |v| v * scale)),
             limits: limits.iter().map(|l| l * scale).collect(),
         }
     }
 
     fn altitude_panel(&self) -> TimePanel {
-        let curves = self
-            .series
-            .iter()
-            .enumerate()
-            .map(|(i, s)| Curve {
-                points: s
-                    .t_s
-                    .iter()
-                    .zip(&s.position_m)
-                    .map(|(&t, p)| (t, p[2]))
-                    .collect(),
-                color: series_color(i),
-                dashed: false,
-            })
-            .collect();
         TimePanel {
             caption: "altitude",
             y_desc: "up z (m)",
-            curves,
+            curves: self.series_curves(|s, k| s.position_m.get(k).map_or(f64::NAN, |p| p[2])),
             limits: Vec::new(),
         }
     }
@@ -395,8 +378,7 @@ impl Figure for TrajectoryFigure<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<(), DB> {
         draw_title(root, "Trajectory")?;
-        let legend_height = draw_legend(root, &self.legend(), 50)?;
-        let (_, body) = root.split_vertically(50 + legend_height + 6);
+        let body = legend_and_body(root, &self.legend())?;
         let cells = body.split_evenly((3, 4));
         self.draw_path_panel(&cells[0], Plane::NorthUp, "path, north-up plane")?;
         self.draw_path_panel(&cells[1], Plane::EastUp, "path, west-up plane")?;

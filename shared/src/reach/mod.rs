@@ -5,6 +5,7 @@
 pub mod engine;
 pub mod execute;
 pub mod hull;
+pub mod report;
 pub mod sampler;
 pub mod state;
 pub mod synthetic;

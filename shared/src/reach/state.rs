@@ -57,25 +57,83 @@ pub struct ResultFacts<'a> {
     pub support_value: Option<f64>,
 }
 
+/// The hull of certified points, each named by its point id (the order in
+/// which results were accepted). A point the hull cannot take keeps its id
+/// and stays outside. Built point by point by [`Reachability`], or from a
+/// finished job's points alone (the same points in the same order give the
+/// same hull).
+#[derive(Debug, Clone, Default)]
+pub struct CertifiedHull {
+    hull: Hull,
+    /// Point id of each hull point, by hull index.
+    hull_pids: Vec<usize>,
+}
+
+impl CertifiedHull {
+    /// The hull of `points`, inserted in order; `points[k]` has id k.
+    pub fn of_points(points: &[Point]) -> Self {
+        let mut h = CertifiedHull::default();
+        for (pid, &p) in points.iter().enumerate() {
+            // A point the hull cannot take stays outside, as in a live job.
+            let _ = h.insert(pid, p);
+        }
+        h
+    }
+
+    /// Inserts point `pid`; whether the hull grew.
+    pub fn insert(&mut self, pid: usize, p: Point) -> Result<bool, HullError> {
+        let grew = self.hull.insert(p)?;
+        self.hull_pids.push(pid);
+        Ok(grew)
+    }
+
+    pub fn hull(&self) -> &Hull {
+        &self.hull
+    }
+
+    /// Point id of hull point `hull_index`.
+    pub fn pid_of(&self, hull_index: usize) -> usize {
+        self.hull_pids[hull_index]
+    }
+
+    pub fn volume(&self) -> f64 {
+        self.hull.volume()
+    }
+
+    /// Point ids of the hull's vertices, ascending by hull index.
+    pub fn vertex_pids(&self) -> Vec<usize> {
+        self.hull
+            .vertex_ids()
+            .into_iter()
+            .map(|i| self.hull_pids[i])
+            .collect()
+    }
+
+    /// Corners of each facet as point ids, outward by the right-hand rule.
+    pub fn facet_pids(&self) -> Vec<[usize; 3]> {
+        self.hull
+            .facet_planes()
+            .map(|(v, _, _)| v.map(|i| self.hull_pids[i]))
+            .collect()
+    }
+}
+
 /// See the module documentation.
 #[derive(Debug, Clone)]
 pub struct Reachability {
-    hull: Hull,
+    certified: CertifiedHull,
     sampler: Sampler,
     /// Ignition point of each accepted result, by point id.
     points: Vec<Point>,
-    /// Point id of each hull point, by hull index.
-    hull_pids: Vec<usize>,
     results: usize,
 }
 
 impl Reachability {
     pub fn new(sampler: SamplerKind, seed: u64) -> Self {
         Reachability {
-            hull: Hull::new(),
+            certified: CertifiedHull::default(),
             sampler: Sampler::new(sampler, seed),
             points: Vec::new(),
-            hull_pids: Vec::new(),
             results: 0,
         }
     }
@@ -83,7 +141,7 @@ impl Reachability {
     /// The next task: an expansion from the current hull (an error while
     /// the set has no point to start from).
     pub fn next_task(&mut self) -> Result<PlannedTask, SamplerError> {
-        let expansion = self.sampler.next(&self.hull)?;
+        let expansion = self.sampler.next(self.certified.hull())?;
         let spec = match &expansion {
             Expansion::Ray {
                 origin, direction, ..
@@ -97,7 +155,7 @@ impl Reachability {
         };
         Ok(PlannedTask {
             spec,
-            warm_pid: self.hull_pids[expansion.warm_point()],
+            warm_pid: self.certified.pid_of(expansion.warm_point()),
             expansion,
         })
     }
@@ -117,11 +175,8 @@ impl Reachability {
                 let pid = self.points.len();
                 self.points.push(p);
                 applied.pid = Some(pid);
-                match self.hull.insert(p) {
-                    Ok(grew) => {
-                        self.hull_pids.push(pid);
-                        applied.hull_grew = grew;
-                    }
+                match self.certified.insert(pid, p) {
+                    Ok(grew) => applied.hull_grew = grew,
                     Err(e) => applied.hull_error = Some(e),
                 }
                 if let (TaskSpec::Support { direction }, Some(value)) =
@@ -134,13 +189,18 @@ impl Reachability {
                 }
             }
         }
-        applied.volume = self.hull.volume();
-        applied.gap = self.sampler.gap(&self.hull).unwrap_or(f64::INFINITY);
+        applied.volume = self.certified.volume();
+        applied.gap = self.gap();
         applied
     }
 
     pub fn hull(&self) -> &Hull {
-        &self.hull
+        self.certified.hull()
+    }
+
+    /// The hull with its points named by id.
+    pub fn certified(&self) -> &CertifiedHull {
+        &self.certified
     }
 
     pub fn sampler_kind(&self) -> SamplerKind {
@@ -159,33 +219,27 @@ impl Reachability {
 
     /// Point id of hull point `hull_index`.
     pub fn pid_of(&self, hull_index: usize) -> usize {
-        self.hull_pids[hull_index]
+        self.certified.pid_of(hull_index)
     }
 
     pub fn volume(&self) -> f64 {
-        self.hull.volume()
+        self.certified.volume()
     }
 
     /// The sampler's gap (+inf while unbounded).
     pub fn gap(&mut self) -> f64 {
-        self.sampler.gap(&self.hull).unwrap_or(f64::INFINITY)
+        self.sampler
+            .gap(self.certified.hull())
+            .unwrap_or(f64::INFINITY)
     }
 
     /// Point ids of the hull's vertices, ascending by hull index.
     pub fn vertex_pids(&self) -> Vec<usize> {
-        self.hull
-            .vertex_ids()
-            .into_iter()
-            .map(|i| self.hull_pids[i])
-            .collect()
+        self.certified.vertex_pids()
     }
 
     /// Corners of each facet as point ids, outward by the right-hand rule.
     pub fn facet_pids(&self) -> Vec<[usize; 3]> {
-        self.hull
-            .facets()
-            .into_iter()
-            .map(|f| f.vertices.map(|i| self.hull_pids[i]))
-            .collect()
+        self.certified.facet_pids()
     }
 }

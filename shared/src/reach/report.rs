@@ -1,0 +1,490 @@
+//! One reachability report: what a reachability job produced, in the one
+//! form every output takes. `ignition reach` builds it from its local run,
+//! `ignition demo` (and any client) from the service's replies, and the
+//! figures read it. It is the single home of:
+//! - the columns of `points.csv`, `volume_history.csv` and `tasks.csv`;
+//! - the expansion route of a point (the chain of warm starts back to the
+//!   first point);
+//! - the extremal points (the six axis-extreme hull vertices);
+//! - the file set a report writes.
+
+use super::engine::ReachRun;
+use crate::trajectory::Trajectory;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Header of `points.csv`: one row per certified (accepted) point.
+pub const POINTS_COLUMNS: &str = "pid,x_m,y_m,z_m,on_hull,warm_pid";
+/// Header of `volume_history.csv`: one row per result the history records
+/// (every result locally, every accepted result in the service).
+pub const VOLUME_COLUMNS: &str = "tasks_finished,points,volume_m3,gap,wall_s";
+/// Header of `tasks.csv`: one row per solved task, accepted or not (only
+/// where the driver saw every task: the local engine).
+pub const TASKS_COLUMNS: &str =
+    "task,kind,outcome,pid,warm_pid,dir_x,dir_y,dir_z,x_m,y_m,z_m,scp_iterations,wall_s,message";
+
+/// A certified ignition point.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReportPoint {
+    pub pid: usize,
+    pub point: [f64; 3],
+    /// A vertex of the hull.
+    pub on_hull: bool,
+    /// Point whose certificate warm-started the solve (None for the first).
+    pub warm_pid: Option<usize>,
+}
+
+/// The hull of the certified points, in point ids.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct ReportHull {
+    pub volume_m3: f64,
+    /// The sampler's inner/outer gap (None while unbounded or unknown).
+    pub gap: Option<f64>,
+    /// Vertex point ids, ascending.
+    pub vertices: Vec<usize>,
+    /// Triangles as point ids, outward by the right-hand rule.
+    pub facets: Vec<[usize; 3]>,
+}
+
+/// One step of the volume history.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReportVolume {
+    /// Results applied, this one included.
+    pub tasks_finished: usize,
+    /// Certified points so far.
+    pub points: usize,
+    pub volume_m3: f64,
+    pub gap: Option<f64>,
+    /// Seconds since the first recorded result.
+    pub wall_s: f64,
+}
+
+/// One solved task.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReportTask {
+    /// 0 for the initial solve, then in the order results were applied.
+    pub task: usize,
+    /// `initial`, `ray` or `support`.
+    pub kind: String,
+    pub outcome: String,
+    pub pid: Option<usize>,
+    pub warm_pid: Option<usize>,
+    pub direction: Option<[f64; 3]>,
+    pub point: Option<[f64; 3]>,
+    pub scp_iterations: usize,
+    pub wall_s: f64,
+    pub message: Option<String>,
+}
+
+/// An axis-extreme hull vertex.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Extremal {
+    /// `max north`, `min north`, `max west`, `min west`, `max up`, `min up`.
+    pub name: &'static str,
+    pub pid: usize,
+}
+
+/// See the module documentation.
+#[derive(Debug, Clone, Default)]
+pub struct ReachReport {
+    /// By point id (`points[k].pid == k`).
+    pub points: Vec<ReportPoint>,
+    pub hull: ReportHull,
+    pub volume_history: Vec<ReportVolume>,
+    /// Empty where the driver did not see every task.
+    pub tasks: Vec<ReportTask>,
+    /// Certificates of (at least) the hull vertices, by point id.
+    pub certificates: BTreeMap<usize, Trajectory>,
+}
+
+/// Why a report cannot be built or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("point ids must be 0, 1, 2, ... in order: found {found} at position {position}")]
+    PointIds { position: usize, found: usize },
+    #[error("{what} names point {pid}, which is not among the {points} points")]
+    UnknownPoint {
+        what: &'static str,
+        pid: usize,
+        points: usize,
+    },
+    #[error("writing {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("writing {path}: {source}")]
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+}
+
+/// The axis names of the extremal points, in the order of [`ReachReport::extremal`].
+const EXTREMAL_NAMES: [&str; 6] = [
+    "max north",
+    "min north",
+    "max west",
+    "min west",
+    "max up",
+    "min up",
+];
+
+impl ReachReport {
+    /// Checks the report's own consistency: ids in order, every reference
+    /// to a point names one that exists. Builders call it.
+    pub fn validated(self) -> Result<Self, ReportError> {
+        for (k, p) in self.points.iter().enumerate() {
+            if p.pid != k {
+                return Err(ReportError::PointIds {
+                    position: k,
+                    found: p.pid,
+                });
+            }
+        }
+        let n = self.points.len();
+        let check = |what: &'static str, pid: usize| {
+            if pid < n {
+                Ok(())
+            } else {
+                Err(ReportError::UnknownPoint {
+                    what,
+                    pid,
+                    points: n,
+                })
+            }
+        };
+        for p in &self.points {
+            if let Some(w) = p.warm_pid {
+                check("a warm start", w)?;
+            }
+        }
+        for &v in &self.hull.vertices {
+            check("a hull vertex", v)?;
+        }
+        for f in &self.hull.facets {
+            for &v in f {
+                check("a hull facet", v)?;
+            }
+        }
+        for &pid in self.certificates.keys() {
+            check("a certificate", pid)?;
+        }
+        Ok(self)
+    }
+
+    /// The report of a local run: every task, the certificates of the
+    /// hull vertices.
+    pub fn from_run(run: &ReachRun) -> Result<Self, ReportError> {
+        let vertices = if run.hull().dimension() == 3 {
+            run.reach.vertex_pids()
+        } else {
+            // Below full dimension every point is on the (flat) hull.
+            (0..run.reach.points().len()).collect()
+        };
+        let on_hull: std::collections::HashSet<usize> = vertices.iter().copied().collect();
+        let mut warm = vec![None; run.reach.points().len()];
+        for r in &run.records {
+            if let Some(pid) = r.hull_id {
+                warm[pid] = r.origin_point;
+            }
+        }
+        let points = run
+            .reach
+            .points()
+            .iter()
+            .enumerate()
+            .map(|(pid, &point)| ReportPoint {
+                pid,
+                point,
+                on_hull: on_hull.contains(&pid),
+                warm_pid: warm[pid],
+            })
+            .collect();
+        let t0 = run.volume_history.first().map(|v| v.wall_s).unwrap_or(0.0);
+        let mut accepted = 0;
+        let volume_history = run
+            .volume_history
+            .iter()
+            .zip(&run.records)
+            .map(|(v, r)| {
+                accepted += usize::from(r.hull_id.is_some());
+                ReportVolume {
+                    tasks_finished: v.iteration + 1,
+                    points: accepted,
+                    volume_m3: v.volume_m3,
+                    gap: v.gap.is_finite().then_some(v.gap),
+                    wall_s: v.wall_s - t0,
+                }
+            })
+            .collect();
+        let tasks = run
+            .records
+            .iter()
+            .map(|r| ReportTask {
+                task: r.iteration,
+                kind: r.kind.to_string(),
+                outcome: r.outcome.as_str().to_string(),
+                pid: r.hull_id,
+                warm_pid: r.origin_point,
+                direction: r.direction,
+                point: r.point,
+                scp_iterations: r.scp_iterations,
+                wall_s: r.wall_s,
+                message: r.message.clone(),
+            })
+            .collect();
+        let certificates = vertices
+            .iter()
+            .filter_map(|&pid| run.certificates.get(pid).map(|t| (pid, t.clone())))
+            .collect();
+        let mut reach = run.reach.clone();
+        let gap = reach.gap();
+        ReachReport {
+            points,
+            hull: ReportHull {
+                volume_m3: run.reach.volume(),
+                gap: gap.is_finite().then_some(gap),
+                vertices,
+                facets: run.reach.facet_pids(),
+            },
+            volume_history,
+            tasks,
+            certificates,
+        }
+        .validated()
+    }
+
+    /// The six axis-extreme hull vertices (north, west, up; max and min),
+    /// each named once: a vertex extreme along two axes keeps its first name.
+    pub fn extremal(&self) -> Vec<Extremal> {
+        let mut out: Vec<Extremal> = Vec::new();
+        for (k, name) in EXTREMAL_NAMES.iter().enumerate() {
+            let axis = k / 2;
+            let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let best = self
+                .hull
+                .vertices
+                .iter()
+                .map(|&pid| &self.points[pid])
+                .max_by(|a, b| (sign * a.point[axis]).total_cmp(&(sign * b.point[axis])));
+            if let Some(p) = best {
+                if !out.iter().any(|e| e.pid == p.pid) {
+                    out.push(Extremal { name, pid: p.pid });
+                }
+            }
+        }
+        out
+    }
+
+    /// The expansion route to point `pid`: the points whose certificates
+    /// warm-started each other, from the first point to `pid`.
+    pub fn route(&self, pid: usize) -> Vec<usize> {
+        let mut chain = Vec::new();
+        let mut cur = Some(pid).filter(|&p| p < self.points.len());
+        while let Some(p) = cur {
+            chain.push(p);
+            // Ids only point backwards (a warm start is an earlier point),
+            // but a bound guards against a malformed report anyway.
+            cur = self.points[p]
+                .warm_pid
+                .filter(|&w| w < p && chain.len() <= self.points.len());
+        }
+        chain.reverse();
+        chain
+    }
+
+    /// `points.csv` (see [`POINTS_COLUMNS`]).
+    pub fn points_csv(&self) -> String {
+        points_csv(&self.points)
+    }
+
+    /// `volume_history.csv` (see [`VOLUME_COLUMNS`]).
+    pub fn volume_history_csv(&self) -> String {
+        let mut out = format!("{VOLUME_COLUMNS}\n");
+        for v in &self.volume_history {
+            let _ = writeln!(
+                out,
+                "{},{},{:e},{},{:.4}",
+                v.tasks_finished,
+                v.points,
+                v.volume_m3,
+                v.gap.map(|g| format!("{g:e}")).unwrap_or_default(),
+                v.wall_s
+            );
+        }
+        out
+    }
+
+    /// `tasks.csv` (see [`TASKS_COLUMNS`]).
+    pub fn tasks_csv(&self) -> String {
+        let mut out = format!("{TASKS_COLUMNS}\n");
+        let opt = |v: Option<usize>| v.map(|v| v.to_string()).unwrap_or_default();
+        let xyz = |v: Option<[f64; 3]>| {
+            v.map(|v| v.map(|c| format!("{c:e}")))
+                .unwrap_or_else(|| [String::new(), String::new(), String::new()])
+        };
+        for t in &self.tasks {
+            let d = xyz(t.direction);
+            let p = xyz(t.point);
+            let _ = writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{}",
+                t.task,
+                t.kind,
+                t.outcome,
+                opt(t.pid),
+                opt(t.warm_pid),
+                d[0],
+                d[1],
+                d[2],
+                p[0],
+                p[1],
+                p[2],
+                t.scp_iterations,
+                t.wall_s,
+                csv_text(t.message.as_deref().unwrap_or(""))
+            );
+        }
+        out
+    }
+
+    /// The hull as a Wavefront OBJ: its vertices (in point-id order) and
+    /// triangles.
+    pub fn hull_obj(&self) -> String {
+        let mut out = format!(
+            "# convex hull of certified ignition points: {} vertices, volume {:e} m^3\n",
+            self.hull.vertices.len(),
+            self.hull.volume_m3
+        );
+        let index: BTreeMap<usize, usize> = self
+            .hull
+            .vertices
+            .iter()
+            .enumerate()
+            .map(|(k, &pid)| (pid, k + 1))
+            .collect();
+        for &pid in &self.hull.vertices {
+            let p = self.points[pid].point;
+            let _ = writeln!(out, "v {:e} {:e} {:e}", p[0], p[1], p[2]);
+        }
+        for f in &self.hull.facets {
+            if let (Some(a), Some(b), Some(c)) =
+                (index.get(&f[0]), index.get(&f[1]), index.get(&f[2]))
+            {
+                let _ = writeln!(out, "f {a} {b} {c}");
+            }
+        }
+        out
+    }
+
+    /// `hull.json`: volume, gap, vertices with their points, facets.
+    pub fn hull_json(&self) -> serde_json::Value {
+        #[derive(Serialize)]
+        struct Vertex {
+            pid: usize,
+            point: [f64; 3],
+        }
+        #[derive(Serialize)]
+        struct HullFile<'a> {
+            volume_m3: f64,
+            gap: Option<f64>,
+            points: usize,
+            vertices: Vec<Vertex>,
+            facets: &'a [[usize; 3]],
+            note: &'static str,
+        }
+        serde_json::to_value(HullFile {
+            volume_m3: self.hull.volume_m3,
+            gap: self.hull.gap,
+            points: self.points.len(),
+            vertices: self
+                .hull
+                .vertices
+                .iter()
+                .map(|&pid| Vertex {
+                    pid,
+                    point: self.points[pid].point,
+                })
+                .collect(),
+            facets: &self.hull.facets,
+            note: ESTIMATE_NOTE,
+        })
+        .expect("plain data serializes")
+    }
+
+    /// Writes the report's file set into `dir`: `points.csv`,
+    /// `volume_history.csv`, `tasks.csv` (where tasks are known),
+    /// `hull.json`, `hull.obj` and `trajectories/point-NNNNN.json` for each
+    /// certificate. Returns the files written.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+        let traj_dir = dir.join("trajectories");
+        std::fs::create_dir_all(&traj_dir).map_err(|source| ReportError::Io {
+            path: traj_dir.clone(),
+            source,
+        })?;
+        let mut files = vec![
+            write_file(dir.join("points.csv"), self.points_csv())?,
+            write_file(dir.join("volume_history.csv"), self.volume_history_csv())?,
+        ];
+        if !self.tasks.is_empty() {
+            files.push(write_file(dir.join("tasks.csv"), self.tasks_csv())?);
+        }
+        files.push(write_file(dir.join("hull.obj"), self.hull_obj())?);
+        files.push(write_json(dir.join("hull.json"), &self.hull_json())?);
+        for (pid, t) in &self.certificates {
+            files.push(write_json(
+                traj_dir.join(format!("point-{pid:05}.json")),
+                t,
+            )?);
+        }
+        Ok(files)
+    }
+}
+
+fn write_file(path: PathBuf, body: String) -> Result<PathBuf, ReportError> {
+    match std::fs::write(&path, body) {
+        Ok(()) => Ok(path),
+        Err(source) => Err(ReportError::Io { path, source }),
+    }
+}
+
+fn write_json<T: Serialize>(path: PathBuf, value: &T) -> Result<PathBuf, ReportError> {
+    match serde_json::to_string_pretty(value) {
+        Ok(body) => write_file(path, body),
+        Err(source) => Err(ReportError::Json { path, source }),
+    }
+}
+
+/// What `hull.json` and the service say of the hull's meaning.
+pub const ESTIMATE_NOTE: &str = "the hull of certified points: an estimate of the reachable set, neither an inner nor an outer bound";
+
+/// `points.csv` of any list of points (see [`POINTS_COLUMNS`]); the
+/// service's CSV download uses it too.
+pub fn points_csv(points: &[ReportPoint]) -> String {
+    let mut out = format!("{POINTS_COLUMNS}\n");
+    for p in points {
+        let _ = writeln!(
+            out,
+            "{},{:e},{:e},{:e},{},{}",
+            p.pid,
+            p.point[0],
+            p.point[1],
+            p.point[2],
+            p.on_hull,
+            p.warm_pid.map(|w| w.to_string()).unwrap_or_default()
+        );
+    }
+    out
+}
+
+/// A CSV field: quoted when it holds a comma, quote or line break.
+fn csv_text(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
