@@ -11,8 +11,8 @@ use super::axis::{tick_label, Extent};
 use super::geometry::{clip_ray, Plane};
 use super::render::{write_png, DrawResult, Figure};
 use super::theme::{
-    draw_hline, draw_mesh, draw_polyline, draw_title, draw_vline, legend_and_body, line_legend,
-    line_style, linear_chart, series_color, Swatch, GUIDE_COLOR, LIMIT_COLOR,
+    draw_hline, draw_mesh, draw_polyline, draw_title, draw_vline, legend_and_body, line_style,
+    linear_chart, series_color, Swatch, GUIDE_COLOR, LIMIT_COLOR,
 };
 use super::PlotError;
 
