@@ -5,22 +5,15 @@
 
 mod service_support;
 
+use ignition_shared::protocol::{
+    ClaimResponse, ConflictReason, Hull, JobPage, JobSettingsRequest, JobStatus, Objective,
+    PointPage, SamplerKind, TaskSpec, Trajectory, VolumeHistory,
+};
 use ignition_shared::wire::Outcome;
 use reqwest::StatusCode;
-use serde_json::{json, Value};
+use serde_json::json;
 use service_support::*;
 use std::time::Duration;
-
-/// Entry point of the child server process of the SIGKILL tests.
-#[test]
-#[ignore = "runs only as the child server process of another test"]
-fn child_server_process() {
-    child_server_main();
-}
-
-fn spec_kind(task: &Value) -> &str {
-    task["task"]["spec"]["kind"].as_str().unwrap()
-}
 
 /// Each test gets its own time bound.
 async fn bounded<F: std::future::Future<Output = ()>>(secs: u64, f: F) {
@@ -29,30 +22,120 @@ async fn bounded<F: std::future::Future<Output = ()>>(secs: u64, f: F) {
         .expect("test timed out");
 }
 
+fn random(iterations: u64, seed: u64) -> JobSettingsRequest {
+    JobSettingsRequest {
+        sampler: Some(SamplerKind::Random),
+        seed: Some(seed),
+        ..settings(iterations)
+    }
+}
+
+/// Readers see each result once it has committed (the snapshot the writer
+/// publishes), and a finished job's hull rebuilt from its stored points
+/// after a restart is the very one served before it.
+#[tokio::test]
+async fn hull_reads_follow_each_result_and_survive_a_restart() {
+    bounded(60, async {
+        let mut app = spawn_app("snapshots").await;
+        let id = app.api.submit(random(6, 5)).await;
+        let points = [
+            [0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [0.0, 2.0, 0.0],
+            [0.0, 0.0, 2.0],
+            [0.1, 0.1, 0.1],
+            [2.0, 2.0, 2.0],
+        ];
+        // Hull volume after each point: flat until the fourth, then the
+        // corner tetrahedron (8/6), an interior point, and the far corner
+        // adding the tetrahedron (e1, e2, e3, (2,2,2)) of |det|/6 = 16/6.
+        let volumes = [0.0, 0.0, 0.0, 8.0 / 6.0, 8.0 / 6.0, 4.0];
+        for (k, p) in points.iter().enumerate() {
+            let tasks = app.api.claim("w1", 1).await;
+            assert_eq!(tasks.len(), 1);
+            let ack = app.api.result(&tasks[0], &accepted(*p)).await.ok();
+            assert_eq!(ack.point_id, Some(k as u64));
+            let hull: Hull = app.api.get_as(&format!("/v1/jobs/{id}/hull")).await.ok();
+            assert_eq!(hull.points, k as u64 + 1);
+            assert!(
+                (hull.volume - volumes[k]).abs() < 1e-12,
+                "after point {k}: {}",
+                hull.volume
+            );
+            let page: PointPage = app.api.get_as(&format!("/v1/jobs/{id}/points")).await.ok();
+            let on_hull: Vec<u64> = page
+                .items
+                .iter()
+                .filter(|p| p.on_hull)
+                .map(|p| p.pid)
+                .collect();
+            let mut vertices: Vec<u64> = hull.vertices.iter().map(|v| v.pid).collect();
+            vertices.sort();
+            assert_eq!(on_hull, vertices, "after point {k}");
+            // The summary's corners are named by pid and sit at their points.
+            for (corner, pid) in hull.summary.vertices.iter().zip(&hull.summary.point_ids) {
+                assert_eq!(*corner, points[*pid as usize]);
+            }
+        }
+        assert!(app.api.job(&id).await.status == JobStatus::Done);
+        let served: Hull = app.api.get_as(&format!("/v1/jobs/{id}/hull")).await.ok();
+        assert!(
+            !served.vertices.iter().any(|v| v.pid == 4),
+            "interior point"
+        );
+        let (_, _, obj) = app
+            .api
+            .get_text(&format!("/v1/jobs/{id}/hull?format=obj"), None)
+            .await;
+
+        app.restart_server().await;
+        let rebuilt: Hull = app.api.get_as(&format!("/v1/jobs/{id}/hull")).await.ok();
+        assert_eq!(rebuilt, served);
+        let (_, _, rebuilt_obj) = app
+            .api
+            .get_text(&format!("/v1/jobs/{id}/hull?format=obj"), None)
+            .await;
+        assert_eq!(rebuilt_obj, obj);
+
+        // Deleted: its snapshot is never served again.
+        assert_eq!(
+            app.api.delete(&format!("/v1/jobs/{id}")).await,
+            StatusCode::NO_CONTENT
+        );
+        let (status, _) = app.api.get(&format!("/v1/jobs/{id}/hull")).await;
+        assert_eq!(status, StatusCode::NOT_FOUND);
+        let (status, _) = app.api.get(&format!("/v1/jobs/{id}/points")).await;
+        assert_eq!(status, StatusCode::NOT_FOUND);
+    })
+    .await;
+}
+
 #[tokio::test]
 async fn job_runs_to_done_with_exact_hull_points_and_history() {
     bounded(60, async {
-        let dir = temp_dir("flow");
-        let c = Client::new(&start(config(&dir)).await);
-        let id = c
-            .submit(json!({"iterations": 6, "sampler": "random", "seed": 3}))
-            .await;
+        let app = spawn_app("flow").await;
+        let c = &app.api;
+        let id = c.submit(random(6, 3)).await;
         let job = c.job(&id).await;
-        assert_eq!(job["status"], "queued");
-        assert_eq!(job["progress"]["target"], 6);
+        assert_eq!(job.status, JobStatus::Queued);
+        assert_eq!(job.progress.target, 6);
 
         // Only the initial task exists until it is accepted.
         let first = c.claim("w1", 4).await;
         assert_eq!(first.len(), 1);
-        assert_eq!(spec_kind(&first[0]), "initial");
-        assert_eq!(first[0]["task"]["spec"]["objective"]["kind"], "min-fuel");
-        assert_eq!(first[0]["attempt"], 1);
-        assert!(first[0]["task"]["warm_start"].is_null());
+        assert_eq!(
+            first[0].task.spec,
+            TaskSpec::Initial {
+                objective: Objective::MinFuel
+            }
+        );
+        assert_eq!(first[0].attempt, 1);
+        assert!(first[0].task.warm_start.is_none());
         assert!(
             c.claim("w1", 4).await.is_empty(),
             "nothing else before the first point"
         );
-        assert_eq!(c.job(&id).await["status"], "running");
+        assert_eq!(c.job(&id).await.status, JobStatus::Running);
 
         // A tetrahedron, then a point beyond its slanted face.
         let points = [
@@ -62,13 +145,12 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
             [0.0, 0.0, 1.0],
             [1.0, 1.0, 1.0],
         ];
-        let (status, ack) = c.result(&first[0], &accepted(points[0])).await;
-        assert_eq!(status, StatusCode::OK, "{ack}");
-        assert_eq!(ack["applied"], true);
-        assert_eq!(ack["point_id"], 0);
+        let ack = c.result(&first[0], &accepted(points[0])).await.ok();
+        assert!(ack.applied);
+        assert_eq!(ack.point_id, Some(0));
 
         let mut next = 1;
-        let mut task_ids = vec![first[0]["task_id"].as_i64().unwrap()];
+        let mut task_ids = vec![first[0].task_id];
         while next < points.len() {
             let tasks = c.claim("w1", 1).await;
             assert_eq!(
@@ -77,64 +159,49 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
                 "a task is always available while the target is not reached"
             );
             let t = &tasks[0];
-            assert_eq!(spec_kind(t), "ray");
+            assert!(matches!(t.task.spec, TaskSpec::Ray { .. }), "{t:?}");
             // Warm start: the stored certificate of the point it expands from.
-            let warm = t["task"]["warm_point"].as_u64().unwrap() as usize;
+            let warm = t.task.warm_point.unwrap() as usize;
             assert!(warm < next);
-            let expected = serde_json::to_value(trajectory(points[warm])).unwrap();
-            assert_eq!(t["task"]["warm_start"], expected);
-            let (status, ack) = c.result(t, &accepted(points[next])).await;
-            assert_eq!(status, StatusCode::OK, "{ack}");
-            assert_eq!(ack["point_id"], next as i64);
-            task_ids.push(t["task_id"].as_i64().unwrap());
+            assert_eq!(t.task.warm_start, Some(trajectory(points[warm])));
+            let ack = c.result(t, &accepted(points[next])).await.ok();
+            assert_eq!(ack.point_id, Some(next as u64));
+            task_ids.push(t.task_id);
             next += 1;
         }
         let last = c.claim("w1", 3).await;
         assert_eq!(last.len(), 1, "no more tasks than the target");
-        let (status, ack) = c.result(&last[0], &rejected(Outcome::NotConverged)).await;
-        assert_eq!(status, StatusCode::OK, "{ack}");
-        assert_eq!(ack["job_status"], "done");
+        let ack = c
+            .result(&last[0], &rejected(Outcome::NotConverged))
+            .await
+            .ok();
+        assert_eq!(ack.job_status, JobStatus::Done);
         assert!(c.claim("w1", 3).await.is_empty());
 
         let job = c.job(&id).await;
-        assert_eq!(job["status"], "done");
-        let p = &job["progress"];
-        assert_eq!(
-            (p["done"].as_i64(), p["accepted"].as_i64()),
-            (Some(6), Some(5))
-        );
-        assert_eq!(p["rejected"]["not_converged"], 1);
-        assert_eq!(p["rejected"]["landing_miss"], 0);
-        assert_eq!(
-            (p["rejected_total"].as_i64(), p["dead"].as_i64()),
-            (Some(1), Some(0))
-        );
-        assert_eq!(
-            (p["in_flight"].as_i64(), p["queued"].as_i64()),
-            (Some(0), Some(0))
-        );
+        assert_eq!(job.status, JobStatus::Done);
+        let p = &job.progress;
+        assert_eq!((p.done, p.accepted), (6, 5));
+        assert_eq!(p.rejected.not_converged, 1);
+        assert_eq!(p.rejected.landing_miss, 0);
+        assert_eq!((p.rejected_total, p.dead), (1, 0));
+        assert_eq!((p.in_flight, p.queued), (0, 0));
         // conv{0, e1, e2, e3, (1,1,1)} = unit-corner tetrahedron (1/6) plus
         // tetrahedron (e1, e2, e3, (1,1,1)) of volume |det|/6 = 2/6.
-        let volume = job["volume"].as_f64().unwrap();
-        assert!((volume - 0.5).abs() < 1e-12, "volume {volume}");
-        assert!(job["finished_at"].is_string());
+        assert!((job.volume - 0.5).abs() < 1e-12, "volume {}", job.volume);
+        assert!(job.finished_at.is_some());
 
-        let (status, hull) = c.get(&format!("/v1/jobs/{id}/hull")).await;
-        assert_eq!(status, StatusCode::OK);
-        let mut vertex_pids: Vec<i64> = hull["vertices"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v["pid"].as_i64().unwrap())
-            .collect();
+        let hull: Hull = c.get_as(&format!("/v1/jobs/{id}/hull")).await.ok();
+        let mut vertex_pids: Vec<u64> = hull.vertices.iter().map(|v| v.pid).collect();
         vertex_pids.sort();
         assert_eq!(vertex_pids, [0, 1, 2, 3, 4]);
         assert_eq!(
-            hull["facets"].as_array().unwrap().len(),
+            hull.facets.len(),
             6,
             "5 vertices in convex position: 2V - 4 facets"
         );
-        assert!((hull["volume"].as_f64().unwrap() - 0.5).abs() < 1e-12);
+        assert!((hull.volume - 0.5).abs() < 1e-12);
+        assert_eq!(hull.job_id, id);
         let (status, ct, obj) = c
             .get_text(&format!("/v1/jobs/{id}/hull?format=obj"), None)
             .await;
@@ -150,60 +217,55 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
             .await;
         assert_eq!(obj_by_accept, obj);
 
-        let (status, page) = c
-            .get(&format!("/v1/jobs/{id}/points?limit=2&offset=1"))
-            .await;
-        assert_eq!(status, StatusCode::OK);
-        assert_eq!(page["total"], 5);
-        let items = page["items"].as_array().unwrap();
-        assert_eq!(items.len(), 2);
-        assert_eq!(items[0]["pid"], 1);
-        assert_eq!(items[0]["point"], json!(points[1]));
-        assert_eq!(items[0]["task_id"], task_ids[1]);
-        assert_eq!(items[1]["on_hull"], true);
+        let page: PointPage = c
+            .get_as(&format!("/v1/jobs/{id}/points?limit=2&offset=1"))
+            .await
+            .ok();
+        assert_eq!(page.total, 5);
+        assert_eq!(page.items.len(), 2);
+        assert_eq!(page.items[0].pid, 1);
+        assert_eq!(page.items[0].point, points[1]);
+        assert_eq!(page.items[0].task_id, task_ids[1]);
+        assert!(page.items[1].on_hull);
         let (_, ct, csv) = c
             .get_text(&format!("/v1/jobs/{id}/points?format=csv"), None)
             .await;
         assert!(ct.starts_with("text/csv"));
         let rows: Vec<&str> = csv.lines().collect();
-        assert_eq!(rows[0], "pid,task_id,x,y,z,on_hull,warm_point,created_at");
+        // The columns of `ignition reach`'s points.csv.
+        assert_eq!(rows[0], ignition_shared::reach::report::POINTS_COLUMNS);
+        assert_eq!(rows[0], "pid,x_m,y_m,z_m,on_hull,warm_pid");
         assert_eq!(rows.len(), 6);
-        assert!(
-            rows[5].starts_with(&format!("4,{},1,1,1,true,", task_ids[4])),
-            "{}",
-            rows[5]
-        );
+        assert!(rows[5].starts_with("4,1e0,1e0,1e0,true,"), "{}", rows[5]);
 
-        let (_, history) = c.get(&format!("/v1/jobs/{id}/volume-history")).await;
-        let volumes: Vec<f64> = history["items"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|h| h["volume"].as_f64().unwrap())
-            .collect();
+        let history: VolumeHistory = c
+            .get_as(&format!("/v1/jobs/{id}/volume-history"))
+            .await
+            .ok();
+        assert_eq!(history.job_id, id);
+        let volumes: Vec<f64> = history.items.iter().map(|h| h.volume).collect();
         let expected = [0.0, 0.0, 0.0, 1.0 / 6.0, 0.5];
         assert_eq!(volumes.len(), expected.len());
         for (v, e) in volumes.iter().zip(expected) {
             assert!((v - e).abs() < 1e-12, "{volumes:?}");
         }
 
-        let (status, traj) = c.get(&format!("/v1/jobs/{id}/points/3/trajectory")).await;
-        assert_eq!(status, StatusCode::OK);
-        assert_eq!(traj, serde_json::to_value(trajectory(points[3])).unwrap());
-        let (status, _) = c.get(&format!("/v1/jobs/{id}/points/9/trajectory")).await;
-        assert_eq!(status, StatusCode::NOT_FOUND);
-
-        let (status, list) = c.get("/v1/jobs?status=done").await;
-        assert_eq!(status, StatusCode::OK);
-        assert_eq!(list["total"], 1);
-        assert_eq!(list["items"][0]["id"], id.as_str());
-
-        let (status, scenario) = c
-            .get(&format!(
-                "/v1/scenarios/{}",
-                job["scenario"]["hash"].as_str().unwrap()
-            ))
+        let traj: Trajectory = c
+            .get_as(&format!("/v1/jobs/{id}/points/3/trajectory"))
+            .await
+            .ok();
+        assert_eq!(traj, trajectory(points[3]));
+        let missing = c
+            .get_as::<Trajectory>(&format!("/v1/jobs/{id}/points/9/trajectory"))
             .await;
+        assert_eq!(missing.status, StatusCode::NOT_FOUND);
+
+        let list: JobPage = c.get_as("/v1/jobs?status=done").await.ok();
+        assert_eq!(list.total, 1);
+        assert_eq!(list.items[0].id, id);
+        assert_eq!(list.items[0].links.self_, format!("/v1/jobs/{id}"));
+
+        let (status, scenario) = c.get(&format!("/v1/scenarios/{}", job.scenario.hash)).await;
         assert_eq!(status, StatusCode::OK);
         assert_eq!(scenario["name"], "lander-3dof");
     })
@@ -213,62 +275,58 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
 #[tokio::test]
 async fn stale_repeated_and_invalid_results_change_nothing() {
     bounded(60, async {
-        let dir = temp_dir("stale");
-        let c = Client::new(&start(config(&dir)).await);
-        let id = c.submit(json!({"iterations": 3})).await;
+        let app = spawn_app("stale").await;
+        let c = &app.api;
+        let id = c.submit(settings(3)).await;
         let task = c.claim("w1", 1).await.remove(0);
 
-        let (status, body) = c
+        let reply = c
             .result_with_token(&task, "not-the-token", &accepted([1.0, 2.0, 3.0]))
             .await;
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        assert_eq!(reply.status, StatusCode::CONFLICT, "{reply:?}");
+        let body = reply.error();
         assert_eq!(
-            (body["applied"].as_bool(), body["reason"].as_str()),
-            (Some(false), Some("stale_attempt"))
+            (body.applied, body.reason),
+            (Some(false), Some(ConflictReason::StaleAttempt))
         );
 
         // Validation: the certificate must end where the result says.
         let mut wrong = accepted([1.0, 2.0, 3.0]);
         wrong.trajectory.as_mut().unwrap().ignition_point = [1.0, 2.0, 4.0];
-        let (status, body) = c.result(&task, &wrong).await;
-        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        let reply = c.result(&task, &wrong).await;
+        assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
         assert_eq!(
-            body["fields"][0]["field"],
+            reply.error().fields.unwrap()[0].field,
             "result.trajectory.ignition_point"
         );
         let mut even = accepted([1.0, 2.0, 3.0]);
         even.trajectory.as_mut().unwrap().nodes = 4;
-        let (status, _) = c.result(&task, &even).await;
-        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(
+            c.result(&task, &even).await.status,
+            StatusCode::UNPROCESSABLE_ENTITY
+        );
         let mut missing = accepted([1.0, 2.0, 3.0]);
         missing.trajectory = None;
-        let (status, _) = c.result(&task, &missing).await;
-        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
-        assert_eq!(c.job(&id).await["progress"]["done"], 0);
-
-        let (status, ack) = c.result(&task, &accepted([1.0, 2.0, 3.0])).await;
         assert_eq!(
-            (status, ack["applied"].as_bool()),
-            (StatusCode::OK, Some(true)),
-            "{ack}"
+            c.result(&task, &missing).await.status,
+            StatusCode::UNPROCESSABLE_ENTITY
         );
-        let (status, ack) = c.result(&task, &accepted([9.0, 9.0, 9.0])).await;
-        assert_eq!(status, StatusCode::OK, "{ack}");
+        assert_eq!(c.job(&id).await.progress.done, 0);
+
+        let ack = c.result(&task, &accepted([1.0, 2.0, 3.0])).await.ok();
+        assert!(ack.applied, "{ack:?}");
+        let reply = c.result(&task, &accepted([9.0, 9.0, 9.0])).await;
+        assert_eq!(reply.status, StatusCode::OK, "{reply:?}");
+        let ack = reply.ok();
         assert_eq!(
-            (ack["applied"].as_bool(), ack["reason"].as_str()),
-            (Some(false), Some("already_recorded"))
+            (ack.applied, ack.reason),
+            (false, Some(ConflictReason::AlreadyRecorded))
         );
         let job = c.job(&id).await;
-        assert_eq!(
-            (
-                job["progress"]["done"].as_i64(),
-                job["progress"]["accepted"].as_i64()
-            ),
-            (Some(1), Some(1))
-        );
-        let (_, page) = c.get(&format!("/v1/jobs/{id}/points")).await;
-        assert_eq!(page["total"], 1);
-        assert_eq!(page["items"][0]["point"], json!([1.0, 2.0, 3.0]));
+        assert_eq!((job.progress.done, job.progress.accepted), (1, 1));
+        let page: PointPage = c.get_as(&format!("/v1/jobs/{id}/points")).await.ok();
+        assert_eq!(page.total, 1);
+        assert_eq!(page.items[0].point, [1.0, 2.0, 3.0]);
         let (status, _) = c
             .post(
                 "/v1/tasks/999999/result",
@@ -284,53 +342,57 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
 #[tokio::test]
 async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishes() {
     bounded(60, async {
-        let dir = temp_dir("lease");
-        let mut cfg = config(&dir);
-        cfg.lease_seconds = 1;
-        cfg.sweep_interval_ms = 100;
-        let c = Client::new(&start(cfg).await);
+        let app = TestApp::spawn("lease", Launch::InProcess, |cfg| {
+            cfg.lease_seconds = 1;
+            cfg.sweep_interval_ms = 100;
+        })
+        .await;
+        let c = &app.api;
         let id = c
-            .submit(json!({"iterations": 3, "max_attempts": 2, "sampler": "random"}))
+            .submit(JobSettingsRequest {
+                max_attempts: Some(2),
+                sampler: Some(SamplerKind::Random),
+                ..settings(3)
+            })
             .await;
         let initial = c.claim("w1", 1).await.remove(0);
-        assert_eq!(c.heartbeat(&initial).await.0, StatusCode::OK);
-        c.result(&initial, &accepted([0.0, 0.0, 0.0])).await;
+        assert_eq!(c.heartbeat(&initial).await.status, StatusCode::OK);
+        c.result(&initial, &accepted([0.0, 0.0, 0.0])).await.ok();
 
         let a = c.claim("w1", 1).await.remove(0);
-        assert_eq!(a["attempt"], 1);
+        assert_eq!(a.attempt, 1);
         // Heartbeats keep a lease past its length.
         for _ in 0..4 {
             tokio::time::sleep(Duration::from_millis(400)).await;
-            let (status, hb) = c.heartbeat(&a).await;
-            assert_eq!(status, StatusCode::OK, "{hb}");
-            assert_eq!(hb["cancelled"], false);
+            let hb = c.heartbeat(&a).await.ok();
+            assert!(!hb.cancelled);
         }
         // Then silence: the lease expires and the task comes back, attempt 2.
         tokio::time::sleep(Duration::from_millis(1500)).await;
-        let (status, body) = c.heartbeat(&a).await;
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        let reply = c.heartbeat(&a).await;
+        assert_eq!(reply.status, StatusCode::CONFLICT, "{reply:?}");
         let again = c.claim_wait("w2", 1, 2000).await;
         let a2 = again
             .iter()
-            .find(|t| t["task_id"] == a["task_id"])
+            .find(|t| t.task_id == a.task_id)
             .expect("the expired task is offered again");
-        assert_eq!(a2["attempt"], 2);
-        assert_ne!(a2["attempt_token"], a["attempt_token"]);
-        let (status, body) = c.result(&a, &accepted([1.0, 0.0, 0.0])).await;
+        assert_eq!(a2.attempt, 2);
+        assert_ne!(a2.attempt_token, a.attempt_token);
+        let reply = c.result(&a, &accepted([1.0, 0.0, 0.0])).await;
         assert_eq!(
-            status,
+            reply.status,
             StatusCode::CONFLICT,
-            "the first attempt's result is stale: {body}"
+            "the first attempt's result is stale: {reply:?}"
         );
 
         // The second attempt expires too: past max_attempts the task is dead.
         tokio::time::sleep(Duration::from_millis(1500)).await;
         let job = c
-            .wait_job(&id, Duration::from_secs(10), |j| j["progress"]["dead"] == 1)
+            .wait_job(&id, Duration::from_secs(10), |j| j.progress.dead == 1)
             .await;
-        assert_eq!(job["status"], "running");
-        let (status, body) = c.result(a2, &accepted([1.0, 0.0, 0.0])).await;
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        assert_eq!(job.status, JobStatus::Running);
+        let reply = c.result(a2, &accepted([1.0, 0.0, 0.0])).await;
+        assert_eq!(reply.status, StatusCode::CONFLICT, "{reply:?}");
 
         // Whatever else is outstanding finishes the job.
         loop {
@@ -339,24 +401,19 @@ async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishe
                 break;
             }
             for t in &tasks {
-                if t["task_id"] != a["task_id"] {
-                    c.result(t, &rejected(Outcome::LandingMiss)).await;
+                if t.task_id != a.task_id {
+                    c.result(t, &rejected(Outcome::LandingMiss)).await.ok();
                 }
             }
         }
         let job = c
-            .wait_job(&id, Duration::from_secs(10), |j| j["status"] == "done")
+            .wait_job(&id, Duration::from_secs(10), |j| {
+                j.status == JobStatus::Done
+            })
             .await;
-        let p = &job["progress"];
-        assert_eq!(
-            (
-                p["done"].as_i64(),
-                p["dead"].as_i64(),
-                p["accepted"].as_i64()
-            ),
-            (Some(3), Some(1), Some(1))
-        );
-        assert_eq!(p["rejected"]["landing_miss"], 1);
+        let p = &job.progress;
+        assert_eq!((p.done, p.dead, p.accepted), (3, 1, 1));
+        assert_eq!(p.rejected.landing_miss, 1);
         let (_, _, metrics) = c.get_text("/metrics", None).await;
         let rescued: u64 = metrics
             .lines()
@@ -372,21 +429,23 @@ async fn expired_leases_requeue_with_next_attempt_then_die_and_job_still_finishe
 #[tokio::test]
 async fn failed_initial_solve_fails_the_job_with_its_message() {
     bounded(30, async {
-        let dir = temp_dir("initial-fail");
-        let c = Client::new(&start(config(&dir)).await);
-        let id = c.submit(json!({"iterations": 10})).await;
+        let app = spawn_app("initial-fail").await;
+        let c = &app.api;
+        let id = c.submit(settings(10)).await;
         let t = c.claim("w1", 1).await.remove(0);
-        let (status, ack) = c.result(&t, &rejected(Outcome::NumericalFailure)).await;
-        assert_eq!(status, StatusCode::OK);
-        assert_eq!(ack["job_status"], "failed");
+        let ack = c
+            .result(&t, &rejected(Outcome::NumericalFailure))
+            .await
+            .ok();
+        assert_eq!(ack.job_status, JobStatus::Failed);
         let job = c.job(&id).await;
-        assert_eq!(job["status"], "failed");
+        assert_eq!(job.status, JobStatus::Failed);
         assert!(
-            job["message"]
-                .as_str()
+            job.message
+                .as_deref()
                 .unwrap()
                 .contains("numerical_failure"),
-            "{job}"
+            "{job:?}"
         );
         assert!(c.claim("w1", 4).await.is_empty());
     })
@@ -396,40 +455,32 @@ async fn failed_initial_solve_fails_the_job_with_its_message() {
 #[tokio::test]
 async fn cancel_stops_tasks_and_delete_removes_the_job() {
     bounded(30, async {
-        let dir = temp_dir("cancel");
-        let c = Client::new(&start(config(&dir)).await);
-        let id = c.submit(json!({"iterations": 50})).await;
+        let app = spawn_app("cancel").await;
+        let c = &app.api;
+        let id = c.submit(settings(50)).await;
         let t = c.claim("w1", 1).await.remove(0);
-        c.result(&t, &accepted([0.0, 0.0, 0.0])).await;
+        c.result(&t, &accepted([0.0, 0.0, 0.0])).await.ok();
         let running = c.claim("w1", 1).await.remove(0);
 
-        let (status, body) = c
-            .post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None)
-            .await;
-        assert_eq!(
-            (status, body["status"].as_str()),
-            (StatusCode::OK, Some("cancelled")),
-            "{body}"
-        );
-        let (status, hb) = c.heartbeat(&running).await;
-        assert_eq!(
-            (status, hb["cancelled"].as_bool()),
-            (StatusCode::OK, Some(true)),
-            "{hb}"
-        );
-        let (status, body) = c.result(&running, &accepted([1.0, 1.0, 1.0])).await;
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        let cancelled = c.cancel(&id).await.ok();
+        assert_eq!(cancelled.status, JobStatus::Cancelled);
+        assert_eq!(cancelled.id, id);
+        let hb = c.heartbeat(&running).await.ok();
+        assert!(hb.cancelled, "{hb:?}");
+        let reply = c.result(&running, &accepted([1.0, 1.0, 1.0])).await;
+        assert_eq!(reply.status, StatusCode::CONFLICT, "{reply:?}");
         assert!(
             c.claim("w1", 8).await.is_empty(),
             "a cancelled job hands out nothing"
         );
         let job = c.job(&id).await;
-        assert_eq!(job["status"], "cancelled");
-        assert_eq!(job["progress"]["accepted"], 1, "points stay");
-        let (status, _) = c
-            .post(&format!("/v1/jobs/{id}/cancel"), &json!({}), None)
-            .await;
-        assert_eq!(status, StatusCode::OK, "cancel is idempotent");
+        assert_eq!(job.status, JobStatus::Cancelled);
+        assert_eq!(job.progress.accepted, 1, "points stay");
+        assert_eq!(
+            c.cancel(&id).await.status,
+            StatusCode::OK,
+            "cancel is idempotent"
+        );
 
         assert_eq!(
             c.delete(&format!("/v1/jobs/{id}")).await,
@@ -447,8 +498,7 @@ async fn cancel_stops_tasks_and_delete_removes_the_job() {
             c.delete(&format!("/v1/jobs/{id}")).await,
             StatusCode::NOT_FOUND
         );
-        let (status, _) = c.heartbeat(&running).await;
-        assert_eq!(status, StatusCode::NOT_FOUND);
+        assert_eq!(c.heartbeat(&running).await.status, StatusCode::NOT_FOUND);
     })
     .await;
 }
@@ -456,10 +506,11 @@ async fn cancel_stops_tasks_and_delete_removes_the_job() {
 #[tokio::test]
 async fn bad_input_gets_the_right_status_and_names_the_fields() {
     bounded(30, async {
-        let dir = temp_dir("bad");
-        let mut cfg = config(&dir);
-        cfg.body_limit_bytes = 64 * 1024;
-        let c = Client::new(&start(cfg).await);
+        let app = TestApp::spawn("bad", Launch::InProcess, |cfg| {
+            cfg.body_limit_bytes = 64 * 1024;
+        })
+        .await;
+        let c = &app.api;
 
         let (status, body) = c
             .post_raw("/v1/jobs", "{\"scenario\": {".into(), None)
@@ -539,6 +590,27 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
                 "{expected} missing from {fields:?}"
             );
         }
+        // The same with settings that parse, but out of range.
+        let (status, body) = c
+            .post(
+                "/v1/jobs",
+                &json!({"scenario": scenario, "settings": {"iterations": 0}}),
+                None,
+            )
+            .await;
+        assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        let fields: Vec<&str> = body["fields"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["field"].as_str().unwrap())
+            .collect();
+        for expected in ["scenario.m_dry_kg", "scenario.isp_s", "settings.iterations"] {
+            assert!(
+                fields.contains(&expected),
+                "{expected} missing from {fields:?}"
+            );
+        }
 
         let (status, body) = c
             .post("/v1/jobs", &json!({"scenario": {"bundled": "mars"}}), None)
@@ -559,6 +631,10 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
         );
         assert_eq!(
             c.get("/v1/jobs?page=2").await.0,
+            StatusCode::UNPROCESSABLE_ENTITY
+        );
+        assert_eq!(
+            c.get("/v1/jobs?status=paused").await.0,
             StatusCode::UNPROCESSABLE_ENTITY
         );
 
@@ -600,11 +676,11 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
 #[tokio::test]
 async fn ops_endpoints_and_openapi_cover_every_route() {
     bounded(30, async {
-        let dir = temp_dir("ops");
-        let c = Client::new(&start(config(&dir)).await);
+        let app = spawn_app("ops").await;
+        let c = &app.api;
         assert_eq!(c.get("/healthz").await.0, StatusCode::OK);
         assert_eq!(c.get("/readyz").await.0, StatusCode::OK);
-        c.submit(json!({"iterations": 2})).await;
+        c.submit(settings(2)).await;
         let (status, ct, metrics) = c.get_text("/metrics", None).await;
         assert_eq!(status, StatusCode::OK);
         assert!(ct.starts_with("text/plain"));
@@ -653,6 +729,29 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .sum::<usize>(),
             18
         );
+        // The fields the old hand-written document missed, and the
+        // required ones.
+        let schemas = &doc["components"]["schemas"];
+        for (schema, field) in [
+            ("Job", "links"),
+            ("Hull", "job_id"),
+            ("Hull", "estimate_note"),
+            ("VolumeHistory", "job_id"),
+        ] {
+            assert!(
+                schemas[schema]["properties"][field].is_object(),
+                "{schema}.{field} undeclared"
+            );
+            assert!(
+                schemas[schema]["required"]
+                    .as_array()
+                    .is_some_and(|r| r.contains(&json!(field))),
+                "{schema}.{field} not required"
+            );
+        }
+        let own = &paths["/v1/openapi.json"]["get"]["responses"]["200"]["content"]
+            ["application/json"]["schema"];
+        assert_eq!(own["type"], "object", "{own}");
     })
     .await;
 }
@@ -660,30 +759,17 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
 #[tokio::test]
 async fn release_returns_a_lease_without_using_an_attempt() {
     bounded(30, async {
-        let dir = temp_dir("release");
-        let c = Client::new(&start(config(&dir)).await);
-        c.submit(json!({"iterations": 2})).await;
+        let app = spawn_app("release").await;
+        let c = &app.api;
+        c.submit(settings(2)).await;
         let t = c.claim("w1", 1).await.remove(0);
-        let id = t["task_id"].as_i64().unwrap();
-        let (status, body) = c
-            .post(
-                &format!("/v1/tasks/{id}/release"),
-                &json!({"attempt_token": t["attempt_token"]}),
-                Some(TOKEN),
-            )
-            .await;
-        assert_eq!(status, StatusCode::OK, "{body}");
+        assert!(c.release(&t).await.ok().released);
         let again = c.claim("w2", 1).await.remove(0);
-        assert_eq!(again["task_id"], id);
-        assert_eq!(again["attempt"], 1, "a released lease costs no attempt");
-        let (status, _) = c
-            .post(
-                &format!("/v1/tasks/{id}/release"),
-                &json!({"attempt_token": t["attempt_token"]}),
-                Some(TOKEN),
-            )
-            .await;
-        assert_eq!(status, StatusCode::CONFLICT);
+        assert_eq!(again.task_id, t.task_id);
+        assert_eq!(again.attempt, 1, "a released lease costs no attempt");
+        let reply = c.release(&t).await;
+        assert_eq!(reply.status, StatusCode::CONFLICT);
+        assert_eq!(reply.error().reason, Some(ConflictReason::StaleAttempt));
     })
     .await;
 }
@@ -694,19 +780,20 @@ async fn release_returns_a_lease_without_using_an_attempt() {
 #[tokio::test]
 async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
     bounded(120, async {
-        let dir = temp_dir("sigkill");
-        let mut cfg = config(&dir);
-        cfg.lease_seconds = 2;
-        cfg.sweep_interval_ms = 200;
+        let mut app = TestApp::spawn("sigkill", Launch::Process, |cfg| {
+            cfg.lease_seconds = 2;
+            cfg.sweep_interval_ms = 200;
+        })
+        .await;
         let target = 40;
-        let server = ServerProcess::start(&cfg, &dir);
-        let c = Client::new(&server.url);
-        let id = c.submit(json!({"iterations": target, "sampler": "random", "seed": 11})).await;
+        let c = app.api.clone();
+        let id = c.submit(random(target, 11)).await;
         let t = c.claim("w1", 1).await.remove(0);
-        c.result(&t, &accepted([0.0, 0.0, 0.0])).await;
+        c.result(&t, &accepted([0.0, 0.0, 0.0])).await.ok();
 
-        // Four client "workers" post accepted points until the server dies.
-        let acknowledged = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(i64, i64)>::new()));
+        // Four client "workers" post accepted points until the server dies;
+        // they stop at the first failed request.
+        let acknowledged = std::sync::Arc::new(std::sync::Mutex::new(Vec::<(i64, u64)>::new()));
         let mut workers = Vec::new();
         for w in 0..4u32 {
             let c = c.clone();
@@ -718,28 +805,43 @@ async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
                         .http
                         .post(format!("{}/v1/tasks/claim", c.url))
                         .bearer_auth(TOKEN)
-                        .json(&json!({"worker_id": format!("w{w}"), "capacity": 1, "threads": 1}))
+                        .json(&ignition_shared::protocol::ClaimRequest {
+                            worker_id: format!("w{w}"),
+                            capacity: 1,
+                            threads: Some(1),
+                            wait_ms: 0,
+                        })
                         .send()
                         .await;
                     let Ok(claim) = claim else { return };
-                    let Ok(body) = claim.json::<Value>().await else { return };
-                    for task in body["tasks"].as_array().cloned().unwrap_or_default() {
+                    let Ok(body) = claim.json::<ClaimResponse>().await else {
+                        return;
+                    };
+                    for task in body.tasks {
                         k += 1.0;
                         let p = [w as f64 + 1.0, k, (k * 0.37 + w as f64).sin()];
                         let sent = c
                             .http
-                            .post(format!("{}/v1/tasks/{}/result", c.url, task["task_id"]))
+                            .post(format!("{}/v1/tasks/{}/result", c.url, task.task_id))
                             .bearer_auth(TOKEN)
-                            .json(&json!({"attempt_token": task["attempt_token"], "result": accepted_for(&task, p)}))
+                            .json(&ignition_shared::protocol::ResultRequest {
+                                attempt_token: task.attempt_token.clone(),
+                                result: accepted_for(&task, p),
+                            })
                             .send()
                             .await;
                         let Ok(response) = sent else { return };
-                        let Ok(ack) = response.json::<Value>().await else { return };
-                        if ack["applied"] == true {
+                        let Ok(ack) = response
+                            .json::<ignition_shared::protocol::ResultResponse>()
+                            .await
+                        else {
+                            return;
+                        };
+                        if ack.applied {
                             acknowledged
                                 .lock()
                                 .unwrap()
-                                .push((task["task_id"].as_i64().unwrap(), ack["point_id"].as_i64().unwrap()));
+                                .push((task.task_id, ack.point_id.unwrap()));
                         }
                     }
                 }
@@ -747,59 +849,62 @@ async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
         }
         let start = std::time::Instant::now();
         while acknowledged.lock().unwrap().len() < 12 {
-            assert!(start.elapsed() < Duration::from_secs(30), "results are not coming in");
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "results are not coming in"
+            );
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
-        server.kill();
+        app.kill_server();
         for w in workers {
             w.await.unwrap();
         }
         let acknowledged = acknowledged.lock().unwrap().clone();
 
-        let server = ServerProcess::start(&cfg, &dir);
-        let c = Client::new(&server.url);
+        app.restart_server().await;
+        let c = &app.api;
         let job = c.job(&id).await;
-        assert_eq!(job["status"], "running");
-        let (_, page) = c.get(&format!("/v1/jobs/{id}/points?limit=1000")).await;
-        let stored: Vec<(i64, i64)> = page["items"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| (p["task_id"].as_i64().unwrap(), p["pid"].as_i64().unwrap()))
-            .collect();
+        assert_eq!(job.status, JobStatus::Running);
+        let stored = c.point_ids(&id).await;
         // Every acknowledged point is there, under the pid it was given.
         for ack in &acknowledged {
             assert!(stored.contains(ack), "acknowledged point {ack:?} lost");
         }
         // At most the results in flight at the kill were committed unacknowledged.
         assert!(stored.len() <= acknowledged.len() + 4 + 1);
-        assert_eq!(job["progress"]["accepted"].as_i64().unwrap(), stored.len() as i64);
+        assert_eq!(job.progress.accepted, stored.len() as u64);
 
         // Finish the job: leases of the dead server expire and come back.
         loop {
             let job = c.job(&id).await;
-            if job["status"] == "done" {
+            if job.status == JobStatus::Done {
                 break;
             }
             for task in c.claim_wait("w9", 4, 1000).await {
-                let (status, ack) = c.result(&task, &rejected(Outcome::DefectTooLarge)).await;
-                assert_eq!(status, StatusCode::OK, "{ack}");
+                c.result(&task, &rejected(Outcome::DefectTooLarge))
+                    .await
+                    .ok();
             }
         }
         let job = c.job(&id).await;
-        assert_eq!(job["progress"]["done"], target);
-        let (_, page) = c.get(&format!("/v1/jobs/{id}/points?limit=1000")).await;
-        let items = page["items"].as_array().unwrap();
-        let pids: Vec<i64> = items.iter().map(|p| p["pid"].as_i64().unwrap()).collect();
-        assert_eq!(pids, (0..items.len() as i64).collect::<Vec<_>>(), "pids are 0..n without gaps");
-        let mut tasks: Vec<i64> = items.iter().map(|p| p["task_id"].as_i64().unwrap()).collect();
+        assert_eq!(job.progress.done, target);
+        let items = c.point_ids(&id).await;
+        let pids: Vec<u64> = items.iter().map(|p| p.1).collect();
+        assert_eq!(
+            pids,
+            (0..items.len() as u64).collect::<Vec<_>>(),
+            "pids are 0..n without gaps"
+        );
+        let mut tasks: Vec<i64> = items.iter().map(|p| p.0).collect();
         tasks.sort();
         tasks.dedup();
         assert_eq!(tasks.len(), items.len(), "no task yielded two points");
-        assert_eq!(job["progress"]["accepted"].as_i64().unwrap(), items.len() as i64);
-        let (_, history) = c.get(&format!("/v1/jobs/{id}/volume-history")).await;
-        assert_eq!(history["items"].as_array().unwrap().len(), items.len());
-        server.kill();
+        assert_eq!(job.progress.accepted, items.len() as u64);
+        let history: VolumeHistory = c
+            .get_as(&format!("/v1/jobs/{id}/volume-history"))
+            .await
+            .ok();
+        assert_eq!(history.items.len(), items.len());
     })
     .await;
 }

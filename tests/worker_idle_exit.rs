@@ -4,29 +4,29 @@
 
 mod service_support;
 
+use ignition_shared::protocol::{JobSettingsRequest, JobStatus, SamplerKind};
 use ignition_worker::{SolverExecutor, WorkerConfig};
-use serde_json::json;
 use service_support::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_worker_with_an_idle_limit_finishes_the_job_then_exits() {
-    let dir = temp_dir("idle-exit");
-    let url = start(config(&dir)).await;
-    let client = Client::new(&url);
-    let job = client
-        .submit(json!({ "iterations": 6, "sampler": "facet", "seed": 1 }))
+    let app = spawn_app("idle-exit").await;
+    let job = app
+        .api
+        .submit(JobSettingsRequest {
+            iterations: Some(6),
+            sampler: Some(SamplerKind::Facet),
+            seed: Some(1),
+            ..Default::default()
+        })
         .await;
     let worker = WorkerConfig {
-        server: url.clone(),
-        token: TOKEN.into(),
-        threads: 1,
-        worker_id: "idle-exit".into(),
         claim_wait_ms: 500,
         heartbeat_interval_ms: 500,
         idle_exit_seconds: 2,
-        ..WorkerConfig::default()
+        ..app.worker_config("idle-exit")
     };
     let started = Instant::now();
     let run = ignition_worker::run(
@@ -39,15 +39,15 @@ async fn a_worker_with_an_idle_limit_finishes_the_job_then_exits() {
         .expect("the worker stops by itself once idle")
         .unwrap();
     let ran = started.elapsed();
-    let job = client.job(&job).await;
+    let job = app.api.job(&job).await;
     assert_eq!(
-        job["status"], "done",
-        "the worker left work behind: {job:#}"
+        job.status,
+        JobStatus::Done,
+        "the worker left work behind: {job:#?}"
     );
-    assert_eq!(job["progress"]["done"], 6, "{job:#}");
+    assert_eq!(job.progress.done, 6, "{job:#?}");
     assert!(
         ran >= Duration::from_secs(2),
         "exited before the idle limit: {ran:?}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

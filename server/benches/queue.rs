@@ -1,17 +1,31 @@
-//! Queue throughput alone: many concurrent clients claim one task and post a
+//! Queue throughput: many concurrent clients claim one task and post a
 //! small (rejected) result for it, over loopback HTTP, against a server on a
 //! temp SQLite file. Prints tasks/s (median, min, max over repeats).
+//!
+//! Then the same with readers: a second job holds `IGNITION_BENCH_POINTS`
+//! certified points (default 10,000; ignition points uniform in a ball, so
+//! its hull has a few hundred vertices, as a real job's does), and
+//! `IGNITION_BENCH_READERS` clients (default 20) poll its `/hull` and
+//! `/points` in turn, each every `IGNITION_BENCH_POLL_MS` (default 250 ms,
+//! four times a dashboard's rate). Repeats without and with readers
+//! alternate, so the ratio is measured side by side; the readers' latencies
+//! are reported as percentiles.
 //!
 //! `cargo bench -p ignition-server --bench queue`; sizes from the
 //! environment: IGNITION_BENCH_TASKS (per repeat, default 4000),
 //! IGNITION_BENCH_CLIENTS (default 32), IGNITION_BENCH_REPEATS (default 5).
 
 use ignition_server::ServerConfig;
+use ignition_shared::protocol::{
+    ClaimRequest, ClaimResponse, CreateJob, Hull, Job, JobCreated, JobSettingsRequest, JobStatus,
+    PointPage, ResultRequest, ResultResponse, SamplerKind,
+};
 use ignition_shared::trajectory::{Trajectory, FORMAT};
 use ignition_shared::wire::{Outcome, SolveStats, TaskResult};
-use serde_json::{json, Value};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const TOKEN: &str = "bench-token";
@@ -23,9 +37,9 @@ fn env_or(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-fn first_point() -> TaskResult {
+/// An accepted result at `p` with a small valid certificate.
+fn accepted_at(p: [f64; 3]) -> TaskResult {
     let nodes = 3;
-    let p = [0.0, 0.0, 0.0];
     TaskResult {
         outcome: Outcome::Accepted,
         ignition_point: Some(p),
@@ -42,12 +56,12 @@ fn first_point() -> TaskResult {
             ignition_point: p,
             extra: Default::default(),
         }),
-        support_value: None,
+        // Support tasks report their value; other tasks ignore it.
+        support_value: Some(0.0),
         stats: SolveStats::default(),
         message: None,
     }
 }
-
 fn small_result() -> TaskResult {
     TaskResult {
         outcome: Outcome::NotConverged,
@@ -63,7 +77,11 @@ fn small_result() -> TaskResult {
     }
 }
 
-async fn post(client: &reqwest::Client, url: String, body: &Value) -> Value {
+async fn post<B: Serialize, R: DeserializeOwned>(
+    client: &reqwest::Client,
+    url: String,
+    body: &B,
+) -> R {
     let r = client
         .post(url)
         .bearer_auth(TOKEN)
@@ -71,6 +89,12 @@ async fn post(client: &reqwest::Client, url: String, body: &Value) -> Value {
         .send()
         .await
         .expect("request");
+    assert!(r.status().is_success(), "{}", r.status());
+    r.json().await.expect("json answer")
+}
+
+async fn get<R: DeserializeOwned>(client: &reqwest::Client, url: String) -> R {
+    let r = client.get(url).send().await.expect("request");
     assert!(r.status().is_success(), "{}", r.status());
     r.json().await.expect("json answer")
 }
@@ -84,50 +108,92 @@ fn cpu_seconds() -> f64 {
     t(usage.ru_utime) + t(usage.ru_stime)
 }
 
-/// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
-async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
-    let http = reqwest::Client::builder()
+fn http_client() -> reqwest::Client {
+    reqwest::Client::builder()
         .tcp_nodelay(true)
         .build()
-        .unwrap();
-    let created = post(
-        &http,
-        format!("{url}/v1/jobs"),
-        &json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": tasks + 1, "sampler": "random"}}),
-    )
-    .await;
-    let job = created["id"].as_str().unwrap().to_string();
-    let claim = json!({"worker_id": "seed", "capacity": 1});
-    let initial = post(&http, format!("{url}/v1/tasks/claim"), &claim).await;
-    let t = &initial["tasks"][0];
-    post(
-        &http,
-        format!("{url}/v1/tasks/{}/result", t["task_id"]),
-        &json!({"attempt_token": t["attempt_token"], "result": first_point()}),
-    )
-    .await;
+        .unwrap()
+}
 
+fn claim_request(worker: &str, wait_ms: u64) -> ClaimRequest {
+    ClaimRequest {
+        worker_id: worker.to_string(),
+        capacity: 1,
+        threads: Some(1),
+        wait_ms,
+    }
+}
+
+/// A new job of `iterations` tasks whose initial solve has been answered
+/// with a point; its id.
+async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> String {
+    let settings = JobSettingsRequest {
+        iterations: Some(iterations),
+        sampler: Some(SamplerKind::Random),
+        ..JobSettingsRequest::default()
+    };
+    let created: JobCreated = post(
+        http,
+        format!("{url}/v1/jobs"),
+        &CreateJob::bundled("lander-3dof", settings),
+    )
+    .await;
+    let initial: ClaimResponse = post(
+        http,
+        format!("{url}/v1/tasks/claim"),
+        &claim_request("seed", 0),
+    )
+    .await;
+    let t = &initial.tasks[0];
+    assert_eq!(t.job_id, created.id);
+    let _: ResultResponse = post(
+        http,
+        format!("{url}/v1/tasks/{}/result", t.task_id),
+        &ResultRequest {
+            attempt_token: t.attempt_token.clone(),
+            result: accepted_at([0.0; 3]),
+        },
+    )
+    .await;
+    created.id
+}
+
+/// Claims and answers tasks on `clients` connections until `tasks` have
+/// been answered; `result` gives the answer to the k-th task.
+async fn drain(
+    url: &str,
+    tasks: u64,
+    clients: u64,
+    result: impl Fn(u64) -> TaskResult + Send + Sync + 'static,
+) {
+    let http = http_client();
     let remaining = Arc::new(AtomicU64::new(tasks));
-    let start = Instant::now();
+    let result = Arc::new(result);
     let mut handles = Vec::new();
     for c in 0..clients {
-        let http = http.clone();
-        let url = url.to_string();
-        let remaining = remaining.clone();
+        let (http, url, remaining, result) = (
+            http.clone(),
+            url.to_string(),
+            remaining.clone(),
+            result.clone(),
+        );
         handles.push(tokio::spawn(async move {
-            let claim = json!({"worker_id": format!("bench-{c}"), "capacity": 1, "threads": 1, "wait_ms": 50});
-            let result = small_result();
+            let claim = claim_request(&format!("bench-{c}"), 50);
             while remaining.load(Ordering::Relaxed) > 0 {
-                let claimed = post(&http, format!("{url}/v1/tasks/claim"), &claim).await;
-                for t in claimed["tasks"].as_array().unwrap() {
-                    let ack = post(
+                let claimed: ClaimResponse =
+                    post(&http, format!("{url}/v1/tasks/claim"), &claim).await;
+                for t in claimed.tasks {
+                    let k = remaining.fetch_sub(1, Ordering::Relaxed);
+                    let ack: ResultResponse = post(
                         &http,
-                        format!("{url}/v1/tasks/{}/result", t["task_id"]),
-                        &json!({"attempt_token": t["attempt_token"], "result": result}),
+                        format!("{url}/v1/tasks/{}/result", t.task_id),
+                        &ResultRequest {
+                            attempt_token: t.attempt_token,
+                            result: result(k),
+                        },
                     )
                     .await;
-                    assert_eq!(ack["applied"], true);
-                    remaining.fetch_sub(1, Ordering::Relaxed);
+                    assert!(ack.applied);
                 }
             }
         }));
@@ -135,24 +201,126 @@ async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
     for h in handles {
         h.await.unwrap();
     }
+}
+
+/// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
+async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
+    let http = http_client();
+    let job = started_job(&http, url, tasks + 1).await;
+    let start = Instant::now();
+    drain(url, tasks, clients, |_| small_result()).await;
     let elapsed = start.elapsed().as_secs_f64();
-    let status = http
-        .get(format!("{url}/v1/jobs/{job}"))
-        .send()
-        .await
-        .unwrap()
-        .json::<Value>()
-        .await
-        .unwrap();
-    assert_eq!(status["status"], "done", "{status}");
-    assert_eq!(status["progress"]["done"], tasks + 1);
+    let status: Job = get(&http, format!("{url}/v1/jobs/{job}")).await;
+    assert_eq!(status.status, JobStatus::Done, "{status:?}");
+    assert_eq!(status.progress.done, tasks + 1);
     tasks as f64 / elapsed
+}
+
+/// A point uniform in the ball of radius 1000 m, drawn by xorshift from a
+/// counter, so every run holds the same points.
+fn point_in_ball(k: u64) -> [f64; 3] {
+    let mut state = k.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(1);
+    let mut unit = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    loop {
+        let p = [2.0 * unit() - 1.0, 2.0 * unit() - 1.0, 2.0 * unit() - 1.0];
+        if p.iter().map(|v| v * v).sum::<f64>() <= 1.0 {
+            return p.map(|v| 1000.0 * v);
+        }
+    }
+}
+
+/// The job the readers poll: `points` certified points, kept active (its
+/// target is twice that) so its hull is the live one.
+async fn large_job(url: &str, points: u64, clients: u64) -> String {
+    let http = http_client();
+    let job = started_job(&http, url, 2 * points + 1).await;
+    drain(url, points - 1, clients, |k| accepted_at(point_in_ball(k))).await;
+    let status: Job = get(&http, format!("{url}/v1/jobs/{job}")).await;
+    assert_eq!(status.progress.accepted, points, "{status:?}");
+    assert_eq!(status.status, JobStatus::Running);
+    job
+}
+
+/// Latencies of the readers' requests, s.
+#[derive(Default)]
+struct ReadLatencies {
+    hull: Vec<f64>,
+    points: Vec<f64>,
+}
+
+/// `readers` clients polling the job's hull and points (in turn, one
+/// request per `poll` each) until `stop` is set.
+fn spawn_readers(
+    url: &str,
+    job: &str,
+    readers: u64,
+    poll: Duration,
+    stop: Arc<AtomicBool>,
+    latencies: Arc<Mutex<ReadLatencies>>,
+) -> Vec<tokio::task::JoinHandle<()>> {
+    (0..readers)
+        .map(|r| {
+            let http = http_client();
+            let (hull_url, points_url) = (
+                format!("{url}/v1/jobs/{job}/hull"),
+                format!("{url}/v1/jobs/{job}/points?limit=100&offset={}", 100 * r),
+            );
+            let (stop, latencies) = (stop.clone(), latencies.clone());
+            tokio::spawn(async move {
+                let mut tick = tokio::time::interval(poll);
+                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+                let mut k = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    tick.tick().await;
+                    let start = Instant::now();
+                    if k.is_multiple_of(2) {
+                        let hull: Hull = get(&http, hull_url.clone()).await;
+                        assert!(hull.vertices.len() > 4);
+                        let s = start.elapsed().as_secs_f64();
+                        latencies.lock().unwrap().hull.push(s);
+                    } else {
+                        let page: PointPage = get(&http, points_url.clone()).await;
+                        assert_eq!(page.items.len(), 100);
+                        let s = start.elapsed().as_secs_f64();
+                        latencies.lock().unwrap().points.push(s);
+                    }
+                    k += 1;
+                }
+            })
+        })
+        .collect()
+}
+
+/// Median, min and max.
+fn spread(values: &mut [f64]) -> (f64, f64, f64) {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    let median = if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    };
+    (median, values[0], values[n - 1])
+}
+
+/// The q-quantile (nearest rank) of sorted values.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[rank - 1]
 }
 
 fn main() {
     let tasks = env_or("IGNITION_BENCH_TASKS", 4000);
     let clients = env_or("IGNITION_BENCH_CLIENTS", 32);
     let repeats = env_or("IGNITION_BENCH_REPEATS", 5);
+    let points = env_or("IGNITION_BENCH_POINTS", 10_000);
+    let readers = env_or("IGNITION_BENCH_READERS", 20);
+    let poll = Duration::from_millis(env_or("IGNITION_BENCH_POLL_MS", 250));
     let dir = std::env::temp_dir().join(format!("ignition-queue-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -176,6 +344,9 @@ fn main() {
     let addr = rx.recv_timeout(Duration::from_secs(30)).unwrap();
     let url = format!("http://{addr}");
     let rt = tokio::runtime::Runtime::new().unwrap();
+
+    // Warm-up, then the repeats without readers.
+    rt.block_on(repeat(&url, tasks / 4, clients));
     let cpu_start = cpu_seconds();
     let mut rates: Vec<f64> = (0..repeats)
         .map(|r| {
@@ -188,22 +359,67 @@ fn main() {
     // cost, and a throughput measure that does not depend on how many
     // cores other processes leave free.
     let cpu_per_task = (cpu_seconds() - cpu_start) / (tasks * repeats) as f64;
-    rates.sort_by(f64::total_cmp);
-    let median = if rates.len() % 2 == 1 {
-        rates[rates.len() / 2]
-    } else {
-        0.5 * (rates[rates.len() / 2 - 1] + rates[rates.len() / 2])
-    };
+    let (median, min, max) = spread(&mut rates);
     println!(
         "queue throughput (claim + result, {clients} clients, {tasks} tasks x {repeats} repeats, loopback): \
-         median {median:.0} tasks/s, min {:.0}, max {:.0}",
-        rates[0],
-        rates[rates.len() - 1]
+         median {median:.0} tasks/s, min {min:.0}, max {max:.0}"
     );
     println!(
         "cpu time per task (server and clients together): {:.0} us, i.e. {:.0} tasks per cpu-second",
         cpu_per_task * 1e6,
         1.0 / cpu_per_task
     );
+
+    if readers > 0 && points > 1 {
+        let filled = Instant::now();
+        let job = rt.block_on(large_job(&url, points, clients));
+        println!(
+            "readers' job: {points} points in {:.1} s",
+            filled.elapsed().as_secs_f64()
+        );
+        let latencies = Arc::new(Mutex::new(ReadLatencies::default()));
+        let (mut alone, mut read) = (Vec::new(), Vec::new());
+        for r in 0..repeats {
+            let rate = rt.block_on(repeat(&url, tasks, clients));
+            alone.push(rate);
+            let stop = Arc::new(AtomicBool::new(false));
+            let with = rt.block_on(async {
+                let polling =
+                    spawn_readers(&url, &job, readers, poll, stop.clone(), latencies.clone());
+                let rate = repeat(&url, tasks, clients).await;
+                stop.store(true, Ordering::Relaxed);
+                for p in polling {
+                    p.await.unwrap();
+                }
+                rate
+            });
+            read.push(with);
+            println!(
+                "repeat {r}: {rate:.0} tasks/s alone, {with:.0} with readers ({:.3})",
+                with / rate
+            );
+        }
+        let mut ratios: Vec<f64> = alone.iter().zip(&read).map(|(a, b)| b / a).collect();
+        let (ratio, lo, hi) = spread(&mut ratios);
+        let (with, wmin, wmax) = spread(&mut read);
+        println!(
+            "queue throughput with {readers} readers polling /hull and /points of a {points}-point job every {} ms: \
+             median {with:.0} tasks/s (min {wmin:.0}, max {wmax:.0}); against no readers, side by side: \
+             median ratio {ratio:.3} (min {lo:.3}, max {hi:.3})",
+            poll.as_millis()
+        );
+        let mut guard = latencies.lock().unwrap();
+        let ReadLatencies { hull, points } = &mut *guard;
+        for (name, values) in [("/hull", hull), ("/points", points)] {
+            values.sort_by(f64::total_cmp);
+            println!(
+                "{name} latency over {} requests: p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+                values.len(),
+                1e3 * quantile(values, 0.5),
+                1e3 * quantile(values, 0.99),
+                1e3 * values[values.len() - 1]
+            );
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

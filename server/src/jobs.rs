@@ -3,110 +3,70 @@
 //! volume history, trajectories).
 
 use crate::http::error::{ApiError, ApiResult, FieldError};
-use crate::http::ApiContext;
+use crate::http::{parse_json, ApiContext};
 use crate::queue::write_tx;
-use crate::runtime::{parse_sampler, JobRuntime, SAMPLER_NAMES};
-use crate::store::{now_ms, rfc3339, Writer};
+use crate::snapshot::{HullShape, JobSnapshot};
+use crate::store::{now_ms, rfc3339};
+use const_format::concatcp;
+use ignition_shared::protocol::ConflictReason;
+use ignition_shared::protocol::{
+    CreateJob, Hull, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest,
+    JobStatus, Point, RejectedCounts, SamplerKind, ScenarioInput, ScenarioRef, TaskState,
+    VolumeHistory, VolumeRecord,
+};
+use ignition_shared::reach::report::{self, ReportPoint};
+use ignition_shared::reach::state::CertifiedHull;
 use ignition_shared::scenario::{Scenario, ScenarioError};
 use ignition_shared::wire::{Objective, Outcome, TaskSpec};
-use serde::{Deserialize, Serialize};
-use serde_json::{json, Map, Value};
-use sqlx::{Row, SqlitePool};
-use std::collections::HashSet;
-
-/// Body of `POST /v1/jobs`.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CreateJob {
-    /// A scenario object, or `{"bundled": NAME}`.
-    pub scenario: Value,
-    #[serde(default)]
-    pub settings: Value,
-}
-
-/// Validated job settings.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct JobSettings {
-    /// Tasks the job runs, the initial min-fuel solve included.
-    pub iterations: u64,
-    pub sampler: String,
-    pub seed: u64,
-    pub max_attempts: u32,
-}
+use serde::Deserialize;
+use serde_json::Value;
+use sqlx::SqlitePool;
+use std::sync::Arc;
 
 pub const DEFAULT_ITERATIONS: u64 = 100;
-pub const DEFAULT_SAMPLER: &str = "facet";
+pub const DEFAULT_SAMPLER: SamplerKind = SamplerKind::Facet;
 const MAX_ATTEMPTS_LIMIT: u64 = 100;
+const MAX_SEED: u64 = i64::MAX as u64;
 
-fn parse_settings(
-    value: &Value,
+/// The settings of a request with the defaults filled in, each range
+/// checked.
+fn check_settings(
+    request: &JobSettingsRequest,
     max_iterations: u64,
     default_attempts: u32,
 ) -> Result<JobSettings, Vec<FieldError>> {
+    let mut errors = Vec::new();
+    let mut in_range = |key: &str, n: u64, lo: u64, hi: u64| {
+        let ok = (lo..=hi).contains(&n);
+        if !ok {
+            errors.push(FieldError::new(
+                format!("settings.{key}"),
+                n,
+                range_reason(lo, hi),
+            ));
+        }
+        ok
+    };
     let mut settings = JobSettings {
         iterations: DEFAULT_ITERATIONS.min(max_iterations),
-        sampler: DEFAULT_SAMPLER.into(),
+        sampler: request.sampler.unwrap_or(DEFAULT_SAMPLER),
         seed: 0,
         max_attempts: default_attempts,
     };
-    let empty = Map::new();
-    let map = match value {
-        Value::Null => &empty,
-        Value::Object(map) => map,
-        other => {
-            return Err(vec![FieldError::new(
-                "settings",
-                other,
-                "must be an object",
-            )]);
-        }
-    };
-    let mut errors = Vec::new();
-    let integer =
-        |key: &str, v: &Value, lo: u64, hi: u64, errors: &mut Vec<FieldError>| -> Option<u64> {
-            match v.as_u64() {
-                Some(n) if (lo..=hi).contains(&n) => Some(n),
-                _ => {
-                    errors.push(FieldError::new(
-                        format!("settings.{key}"),
-                        v,
-                        format!("must be an integer from {lo} to {hi}"),
-                    ));
-                    None
-                }
-            }
-        };
-    for (key, v) in map {
-        match key.as_str() {
-            "iterations" => {
-                if let Some(n) = integer(key, v, 1, max_iterations, &mut errors) {
-                    settings.iterations = n;
-                }
-            }
-            "seed" => {
-                if let Some(n) = integer(key, v, 0, i64::MAX as u64, &mut errors) {
-                    settings.seed = n;
-                }
-            }
-            "max_attempts" => {
-                if let Some(n) = integer(key, v, 1, MAX_ATTEMPTS_LIMIT, &mut errors) {
-                    settings.max_attempts = n as u32;
-                }
-            }
-            "sampler" => match v.as_str().filter(|s| parse_sampler(s).is_some()) {
-                Some(s) => settings.sampler = s.into(),
-                None => errors.push(FieldError::new(
-                    "settings.sampler",
-                    v,
-                    format!("must be one of {}", SAMPLER_NAMES.join(", ")),
-                )),
-            },
-            _ => errors.push(FieldError::new(
-                format!("settings.{key}"),
-                v,
-                "unknown setting (known: iterations, sampler, seed, max_attempts)",
-            )),
-        }
+    if let Some(n) = request
+        .iterations
+        .filter(|n| in_range("iterations", *n, 1, max_iterations))
+    {
+        settings.iterations = n;
+    }
+    if let Some(n) = request.seed.filter(|n| in_range("seed", *n, 0, MAX_SEED)) {
+        settings.seed = n;
+    }
+    if let Some(n) = request
+        .max_attempts
+        .filter(|n| in_range("max_attempts", u64::from(*n), 1, MAX_ATTEMPTS_LIMIT))
+    {
+        settings.max_attempts = n;
     }
     if errors.is_empty() {
         Ok(settings)
@@ -115,42 +75,75 @@ fn parse_settings(
     }
 }
 
-/// The scenario of a submission and the name it is listed under.
-fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> {
-    let Value::Object(map) = value else {
-        return Err(vec![FieldError::new(
-            "scenario",
-            value,
-            "must be a scenario object or {\"bundled\": NAME}",
-        )]);
+fn range_reason(lo: u64, hi: u64) -> String {
+    format!("must be an integer from {lo} to {hi}")
+}
+
+/// Every bad setting of `settings` (a submission that did not parse as a
+/// [`JobSettingsRequest`]): each key is read on its own, so one bad key
+/// does not hide the others.
+fn settings_errors(settings: &Value, max_iterations: u64) -> Vec<FieldError> {
+    let map = match settings {
+        Value::Null => return Vec::new(),
+        Value::Object(map) => map,
+        other => return vec![FieldError::new("settings", other, "must be an object")],
     };
-    if let Some(name) = map.get("bundled") {
-        if map.len() != 1 {
-            return Err(vec![FieldError::new(
+    let mut errors = Vec::new();
+    for (key, value) in map {
+        let alone = Value::Object([(key.clone(), value.clone())].into_iter().collect());
+        match serde_json::from_value::<JobSettingsRequest>(alone) {
+            Ok(one) => {
+                if let Err(e) = check_settings(&one, max_iterations, 1) {
+                    errors.extend(e);
+                }
+            }
+            Err(_) => {
+                let reason = match key.as_str() {
+                    "iterations" => range_reason(1, max_iterations),
+                    "seed" => range_reason(0, MAX_SEED),
+                    "max_attempts" => range_reason(1, MAX_ATTEMPTS_LIMIT),
+                    "sampler" => format!(
+                        "must be one of {}",
+                        SamplerKind::ALL.map(SamplerKind::name).join(", ")
+                    ),
+                    _ => "unknown setting (known: iterations, sampler, seed, max_attempts)".into(),
+                };
+                errors.push(FieldError::new(format!("settings.{key}"), value, reason));
+            }
+        }
+    }
+    errors
+}
+
+/// The scenario of a submission and the name it is listed under.
+fn parse_scenario(input: &ScenarioInput) -> Result<(Scenario, String), Vec<FieldError>> {
+    let document = match input {
+        ScenarioInput::Bundled(b) => {
+            return match Scenario::bundled(&b.bundled) {
+                Some(s) => Ok((s, b.bundled.clone())),
+                None => Err(vec![FieldError::new(
+                    "scenario.bundled",
+                    &b.bundled,
+                    "no bundled scenario has this name",
+                )]),
+            }
+        }
+        ScenarioInput::Inline(document) => &document.0,
+    };
+    if let Some(name) = document.get("bundled") {
+        return Err(vec![if document.len() != 1 {
+            FieldError::new(
                 "scenario",
                 "",
                 "`bundled` names a scenario and takes no other keys",
-            )]);
-        }
-        let Some(name) = name.as_str() else {
-            return Err(vec![FieldError::new(
-                "scenario.bundled",
-                name,
-                "must be a string",
-            )]);
-        };
-        return match Scenario::bundled(name) {
-            Some(s) => Ok((s, name.to_string())),
-            None => Err(vec![FieldError::new(
-                "scenario.bundled",
-                name,
-                "no bundled scenario has this name",
-            )]),
-        };
+            )
+        } else {
+            FieldError::new("scenario.bundled", name, "must be a string")
+        }]);
     }
     // A table directory names files on the server's disk: a client must not
     // make the server (or its workers) read arbitrary paths.
-    if let Some(dir) = value.get("tables").and_then(|t| t.get("dir")) {
+    if let Some(dir) = document.get("tables").and_then(|t| t.get("dir")) {
         if !dir.is_null() {
             return Err(vec![FieldError::new(
                 "scenario.tables.dir",
@@ -159,7 +152,7 @@ fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> 
             )]);
         }
     }
-    match Scenario::from_json_value(value) {
+    match Scenario::from_json_value(&Value::Object(document.clone())) {
         Ok(s) => {
             let name = s.name().to_string();
             Ok((s, name))
@@ -176,22 +169,86 @@ fn parse_scenario(value: &Value) -> Result<(Scenario, String), Vec<FieldError>> 
     }
 }
 
-/// Validates and stores a job with its initial task; returns its id.
-pub async fn create(ctx: &ApiContext, body: CreateJob) -> ApiResult<String> {
-    let scenario = parse_scenario(&body.scenario);
-    let settings = parse_settings(
-        &body.settings,
-        ctx.config.max_iterations,
-        ctx.config.max_attempts,
-    );
-    let ((scenario, name), settings) = match (scenario, settings) {
-        (Ok(s), Ok(t)) => (s, t),
+/// Every bad field of a submission that did not parse as a [`CreateJob`],
+/// read loosely: serde names only the first.
+fn submission_errors(body: &[u8], max_iterations: u64) -> Vec<FieldError> {
+    #[derive(Deserialize)]
+    struct Loose {
+        scenario: Option<Value>,
+        #[serde(default)]
+        settings: Value,
+        #[serde(flatten)]
+        unknown: serde_json::Map<String, Value>,
+    }
+    let Ok(loose) = serde_json::from_slice::<Loose>(body) else {
+        return Vec::new();
+    };
+    let mut errors: Vec<FieldError> = loose
+        .unknown
+        .iter()
+        .map(|(key, value)| {
+            FieldError::new(key, value, "unknown field (known: scenario, settings)")
+        })
+        .collect();
+    match loose.scenario {
+        None => errors.push(FieldError::new("scenario", "", "missing")),
+        Some(value) => match serde_json::from_value::<ScenarioInput>(value.clone()) {
+            Ok(input) => errors.extend(parse_scenario(&input).err().unwrap_or_default()),
+            Err(_) => errors.push(FieldError::new(
+                "scenario",
+                value,
+                "must be a scenario object or {\"bundled\": NAME}",
+            )),
+        },
+    }
+    errors.extend(settings_errors(&loose.settings, max_iterations));
+    errors
+}
+
+/// A submission, checked: its scenario (with the name it is listed under)
+/// and its settings, or every bad field at once.
+pub fn read_submission(
+    body: &[u8],
+    max_iterations: u64,
+    default_attempts: u32,
+) -> ApiResult<(Scenario, String, JobSettings)> {
+    let submission: CreateJob = match parse_json(body) {
+        Ok(s) => s,
+        Err(ApiError::Invalid(first)) => {
+            let all = submission_errors(body, max_iterations);
+            return Err(ApiError::Invalid(if all.is_empty() { first } else { all }));
+        }
+        Err(e) => return Err(e),
+    };
+    let scenario = parse_scenario(&submission.scenario);
+    let settings = check_settings(&submission.settings, max_iterations, default_attempts);
+    match (scenario, settings) {
+        (Ok((scenario, name)), Ok(settings)) => Ok((scenario, name, settings)),
         (s, t) => {
             let mut errors = s.err().unwrap_or_default();
             errors.extend(t.err().unwrap_or_default());
-            return Err(ApiError::Invalid(errors));
+            Err(ApiError::Invalid(errors))
         }
-    };
+    }
+}
+
+const INSERT_JOB_SQL: &str = concatcp!(
+    "INSERT INTO jobs (id, seq, scenario_hash, iterations, sampler, seed, max_attempts, status,
+                       tasks_created, created_at, updated_at)
+     VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, ",
+    JobStatus::Queued.sql(),
+    ", 1, ?7, ?7)"
+);
+const INSERT_INITIAL_TASK_SQL: &str = concatcp!(
+    "INSERT INTO tasks (job_id, seq, spec, state, created_at, planned_after) VALUES (?, 0, ?, ",
+    TaskState::Queued.sql(),
+    ", ?, 0)"
+);
+
+/// Validates and stores a job with its initial task; returns its id.
+pub async fn create(ctx: &ApiContext, body: &[u8]) -> ApiResult<String> {
+    let (scenario, name, settings) =
+        read_submission(body, ctx.config.max_iterations, ctx.config.max_attempts)?;
     let hash = scenario.content_hash();
     let document = scenario.to_json_value().to_string();
     let id = uuid::Uuid::new_v4().to_string();
@@ -207,21 +264,17 @@ pub async fn create(ctx: &ApiContext, body: CreateJob) -> ApiResult<String> {
             .bind(now)
             .execute(&mut *tx)
             .await?;
-        sqlx::query(
-            "INSERT INTO jobs (id, seq, scenario_hash, iterations, sampler, seed, max_attempts, status,
-                               tasks_created, created_at, updated_at)
-             VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, 'queued', 1, ?7, ?7)",
-        )
-        .bind(&id)
-        .bind(&hash)
-        .bind(settings.iterations as i64)
-        .bind(&settings.sampler)
-        .bind(settings.seed as i64)
-        .bind(settings.max_attempts as i64)
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query("INSERT INTO tasks (job_id, seq, spec, state, created_at, planned_after) VALUES (?, 0, ?, 'queued', ?, 0)")
+        sqlx::query(INSERT_JOB_SQL)
+            .bind(&id)
+            .bind(&hash)
+            .bind(settings.iterations as i64)
+            .bind(settings.sampler)
+            .bind(settings.seed as i64)
+            .bind(settings.max_attempts as i64)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query(INSERT_INITIAL_TASK_SQL)
             .bind(&id)
             .bind(&initial)
             .bind(now)
@@ -233,107 +286,152 @@ pub async fn create(ctx: &ApiContext, body: CreateJob) -> ApiResult<String> {
     Ok(id)
 }
 
+/// A row of `jobs` with its scenario's name.
+#[derive(sqlx::FromRow)]
+struct JobRow {
+    id: String,
+    status: JobStatus,
+    message: Option<String>,
+    scenario_hash: String,
+    scenario_name: String,
+    iterations: i64,
+    sampler: SamplerKind,
+    seed: i64,
+    max_attempts: i64,
+    tasks_created: i64,
+    tasks_finished: i64,
+    accepted: i64,
+    dead: i64,
+    volume: f64,
+    gap: Option<f64>,
+    created_at: i64,
+    started_at: Option<i64>,
+    finished_at: Option<i64>,
+    updated_at: i64,
+}
+
+#[derive(sqlx::FromRow)]
+struct OutcomeCount {
+    outcome: Option<Outcome>,
+    n: i64,
+}
+
+#[derive(sqlx::FromRow)]
+struct StateCount {
+    state: TaskState,
+    n: i64,
+}
+
+const OUTCOME_COUNTS_SQL: &str = concatcp!(
+    "SELECT outcome, COUNT(*) AS n FROM tasks WHERE job_id = ? AND state = ",
+    TaskState::Done.sql(),
+    " GROUP BY outcome"
+);
+const OUTSTANDING_COUNTS_SQL: &str = concatcp!(
+    "SELECT state, COUNT(*) AS n FROM tasks WHERE job_id = ? AND state IN (",
+    TaskState::Queued.sql(),
+    ", ",
+    TaskState::Leased.sql(),
+    ") GROUP BY state"
+);
+
+fn count(n: i64) -> u64 {
+    n.max(0) as u64
+}
+
 /// Status and progress of one job, as `GET /v1/jobs/{id}` shows it.
-pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Value> {
-    let row = sqlx::query(
-        "SELECT j.id, j.status, j.message, j.scenario_hash, s.name, j.iterations, j.sampler, j.seed,
-                j.max_attempts, j.tasks_created, j.tasks_finished, j.accepted, j.dead, j.volume, j.gap,
-                j.created_at, j.started_at, j.finished_at, j.updated_at
+pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
+    let row: JobRow = sqlx::query_as(
+        "SELECT j.id, j.status, j.message, j.scenario_hash, s.name AS scenario_name, j.iterations,
+                j.sampler, j.seed, j.max_attempts, j.tasks_created, j.tasks_finished, j.accepted,
+                j.dead, j.volume, j.gap, j.created_at, j.started_at, j.finished_at, j.updated_at
          FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
     )
     .bind(id)
     .fetch_optional(pool)
     .await?
     .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
-    let mut rejected = Map::new();
-    for outcome in Outcome::ALL.iter().filter(|o| **o != Outcome::Accepted) {
-        rejected.insert(outcome.as_str().into(), 0.into());
-    }
-    let outcomes = sqlx::query(
-        "SELECT outcome, COUNT(*) FROM tasks WHERE job_id = ? AND state = 'done' GROUP BY outcome",
-    )
-    .bind(id)
-    .fetch_all(pool)
-    .await?;
-    let mut rejected_total = 0i64;
-    for o in outcomes {
-        let outcome: Option<String> = o.get(0);
-        let n: i64 = o.get(1);
-        match outcome {
-            Some(name) if name != Outcome::Accepted.as_str() => {
-                rejected_total += n;
-                rejected.insert(name, n.into());
-            }
-            _ => {}
-        }
-    }
-    let states = sqlx::query("SELECT state, COUNT(*) FROM tasks WHERE job_id = ? AND state IN ('queued', 'leased') GROUP BY state")
+    let outcomes: Vec<OutcomeCount> = sqlx::query_as(OUTCOME_COUNTS_SQL)
         .bind(id)
         .fetch_all(pool)
         .await?;
-    let (mut queued, mut in_flight) = (0i64, 0i64);
-    for s in states {
-        let state: String = s.get(0);
-        let n: i64 = s.get(1);
-        if state == "queued" {
-            queued = n;
-        } else {
-            in_flight = n;
+    let mut rejected = RejectedCounts::default();
+    for OutcomeCount { outcome, n } in outcomes {
+        let slot = match outcome {
+            Some(Outcome::NotConverged) => &mut rejected.not_converged,
+            Some(Outcome::DefectTooLarge) => &mut rejected.defect_too_large,
+            Some(Outcome::LandingMiss) => &mut rejected.landing_miss,
+            Some(Outcome::NumericalFailure) => &mut rejected.numerical_failure,
+            Some(Outcome::Accepted) | None => continue,
+        };
+        *slot += count(n);
+    }
+    let rejected_total = rejected.not_converged
+        + rejected.defect_too_large
+        + rejected.landing_miss
+        + rejected.numerical_failure;
+    let states: Vec<StateCount> = sqlx::query_as(OUTSTANDING_COUNTS_SQL)
+        .bind(id)
+        .fetch_all(pool)
+        .await?;
+    let (mut queued, mut in_flight) = (0, 0);
+    for StateCount { state, n } in states {
+        match state {
+            TaskState::Queued => queued = count(n),
+            TaskState::Leased => in_flight = count(n),
+            _ => {}
         }
     }
-    let status: String = row.get(1);
-    let target: i64 = row.get(5);
-    let done: i64 = row.get(10);
-    let started_at: Option<i64> = row.get(16);
-    let finished_at: Option<i64> = row.get(17);
+    let target = row.iterations;
+    let done = row.tasks_finished;
     let now = now_ms();
-    let eta_seconds = match (status.as_str(), started_at) {
-        ("running", Some(start)) if done > 0 && now > start => {
+    let eta_seconds = match (row.status, row.started_at) {
+        (JobStatus::Running, Some(start)) if done > 0 && now > start => {
             let per_task_s = (now - start) as f64 / 1000.0 / done as f64;
             Some(per_task_s * (target - done) as f64)
         }
         _ => None,
     };
-    let time = |ms: Option<i64>| ms.map(rfc3339);
-    let id: String = row.get(0);
-    Ok(json!({
-        "id": id,
-        "status": status,
-        "message": row.get::<Option<String>, _>(2),
-        "scenario": { "hash": row.get::<String, _>(3), "name": row.get::<String, _>(4) },
-        "settings": {
-            "iterations": target,
-            "sampler": row.get::<String, _>(6),
-            "seed": row.get::<i64, _>(7),
-            "max_attempts": row.get::<i64, _>(8),
+    Ok(Job {
+        links: JobLinks::of(&row.id),
+        id: row.id,
+        status: row.status,
+        message: row.message,
+        scenario: ScenarioRef {
+            hash: row.scenario_hash,
+            name: row.scenario_name,
         },
-        "progress": {
-            "target": target,
-            "done": done,
-            "created": row.get::<i64, _>(9),
-            "accepted": row.get::<i64, _>(11),
-            "rejected": rejected,
-            "rejected_total": rejected_total,
-            "dead": row.get::<i64, _>(12),
-            "queued": queued,
-            "in_flight": in_flight,
-            "fraction": if target > 0 { done as f64 / target as f64 } else { 0.0 },
+        settings: JobSettings {
+            iterations: count(target),
+            sampler: row.sampler,
+            seed: count(row.seed),
+            max_attempts: row.max_attempts.clamp(0, i64::from(u32::MAX)) as u32,
         },
-        "volume": row.get::<f64, _>(13),
-        "gap": row.get::<Option<f64>, _>(14),
-        "created_at": rfc3339(row.get(15)),
-        "started_at": time(started_at),
-        "finished_at": time(finished_at),
-        "updated_at": rfc3339(row.get(18)),
-        "eta_seconds": eta_seconds,
-        "eta": eta_seconds.map(|s| rfc3339(now + (s * 1000.0) as i64)),
-        "links": {
-            "self": format!("/v1/jobs/{id}"),
-            "hull": format!("/v1/jobs/{id}/hull"),
-            "points": format!("/v1/jobs/{id}/points"),
-            "volume_history": format!("/v1/jobs/{id}/volume-history"),
+        progress: JobProgress {
+            target: count(target),
+            done: count(done),
+            created: count(row.tasks_created),
+            accepted: count(row.accepted),
+            rejected,
+            rejected_total,
+            dead: count(row.dead),
+            queued,
+            in_flight,
+            fraction: if target > 0 {
+                done as f64 / target as f64
+            } else {
+                0.0
+            },
         },
-    }))
+        volume: row.volume,
+        gap: row.gap,
+        created_at: rfc3339(row.created_at),
+        started_at: row.started_at.map(rfc3339),
+        finished_at: row.finished_at.map(rfc3339),
+        updated_at: rfc3339(row.updated_at),
+        eta_seconds,
+        eta: eta_seconds.map(|s| rfc3339(now + (s * 1000.0) as i64)),
+    })
 }
 
 /// One page of jobs, newest first.
@@ -341,14 +439,14 @@ pub async fn list(
     pool: &SqlitePool,
     offset: u64,
     limit: u64,
-    status: Option<&str>,
-) -> ApiResult<Value> {
+    status: Option<JobStatus>,
+) -> ApiResult<JobPage> {
     let ids: Vec<String> = sqlx::query_scalar(
         "SELECT id FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY seq DESC LIMIT ?2 OFFSET ?3",
     )
     .bind(status)
-    .bind(limit as i64)
-    .bind(offset as i64)
+    .bind(limit.min(i64::MAX as u64) as i64)
+    .bind(offset.min(i64::MAX as u64) as i64)
     .fetch_all(pool)
     .await?;
     let total: i64 =
@@ -365,43 +463,61 @@ pub async fn list(
             Err(e) => return Err(e),
         }
     }
-    Ok(json!({ "items": items, "total": total, "offset": offset, "limit": limit }))
+    Ok(JobPage {
+        items,
+        total: count(total),
+        offset,
+        limit,
+    })
 }
 
-pub async fn cancel(ctx: &ApiContext, id: &str) -> ApiResult<String> {
+const CANCEL_JOB_SQL: &str = concatcp!(
+    "UPDATE jobs SET status = ",
+    JobStatus::Cancelled.sql(),
+    ", finished_at = ?1, updated_at = ?1 WHERE id = ?2"
+);
+const CANCEL_QUEUED_TASKS_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Cancelled.sql(),
+    ", finished_at = ? WHERE job_id = ? AND state = ",
+    TaskState::Queued.sql()
+);
+
+async fn status_of(conn: impl sqlx::SqliteExecutor<'_>, id: &str) -> ApiResult<JobStatus> {
+    sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
+        .bind(id)
+        .fetch_optional(conn)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))
+}
+
+pub async fn cancel(ctx: &ApiContext, id: &str) -> ApiResult<JobStatus> {
     let now = now_ms();
     let status = write_tx!(ctx, |tx, runtimes| {
-        let status: String = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?
-            .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
-        match status.as_str() {
-            "queued" | "running" => {
-                sqlx::query(
-                    "UPDATE jobs SET status = 'cancelled', finished_at = ?1, updated_at = ?1 WHERE id = ?2",
-                )
+        let status = status_of(&mut *tx, id).await?;
+        if status.is_active() {
+            sqlx::query(CANCEL_JOB_SQL)
                 .bind(now)
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-                sqlx::query("UPDATE tasks SET state = 'cancelled', finished_at = ? WHERE job_id = ? AND state = 'queued'")
-                    .bind(now)
-                    .bind(id)
-                    .execute(&mut *tx)
-                    .await?;
-                runtimes.remove(id);
-                "cancelled".to_string()
-            }
-            "cancelled" => status,
-            _ => {
-                return Err(ApiError::Conflict {
-                    reason: "job_finished",
-                    message: format!("the job is already {status}"),
-                })
-            }
+            sqlx::query(CANCEL_QUEUED_TASKS_SQL)
+                .bind(now)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            runtimes.remove(id);
+            JobStatus::Cancelled
+        } else if status == JobStatus::Cancelled {
+            status
+        } else {
+            return Err(ApiError::conflict(
+                ConflictReason::JobFinished,
+                format!("the job is already {status}"),
+            ));
         }
     })?;
+    ctx.store.snapshots.finish(id);
     Ok(status)
 }
 
@@ -415,76 +531,92 @@ pub async fn delete(ctx: &ApiContext, id: &str) -> ApiResult<()> {
             return Err(ApiError::NotFound(format!("job {id}")));
         }
         runtimes.remove(id);
-    })
+    })?;
+    ctx.store.snapshots.remove(id);
+    Ok(())
 }
 
-/// Runs `f` on the job's runtime: the live one of an active job, or one
-/// rebuilt from its points for a finished job (not kept).
-async fn with_runtime<T>(
-    ctx: &ApiContext,
-    id: &str,
-    f: impl FnOnce(&mut JobRuntime) -> T,
-) -> ApiResult<T> {
-    let status: String = sqlx::query_scalar("SELECT status FROM jobs WHERE id = ?")
-        .bind(id)
-        .fetch_optional(&ctx.store.reader)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
-    let mut guard = ctx.store.writer().await;
-    let Writer { conn, runtimes, .. } = &mut *guard;
-    if let Some(rt) = runtimes.get_mut(id) {
-        return Ok(f(rt));
+/// A job's stored state as a reader builds its snapshot.
+#[derive(sqlx::FromRow)]
+struct SnapshotJobRow {
+    status: JobStatus,
+    tasks_finished: i64,
+    gap: Option<f64>,
+}
+
+#[derive(sqlx::FromRow)]
+struct StoredPoint {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+/// The job's latest snapshot: the one the writer published, or else one
+/// built here from the stored points, on the reader pool and off the async
+/// threads (kept only for a job that has ended: an active job's writer
+/// publishes its own). The job's row is read first every time: a deleted
+/// job's snapshot may linger in the cache for a moment, but is never served.
+async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
+    ensure_job(&ctx.store.reader, id).await?;
+    if let Some(s) = ctx.store.snapshots.get(id) {
+        return Ok(s);
     }
-    let mut rt = JobRuntime::load(conn, id).await?;
-    let value = f(&mut rt);
-    if status == "queued" || status == "running" {
-        runtimes.insert(id.to_string(), rt);
+    // One read transaction: the points and the counters agree.
+    let mut tx = ctx.store.reader.begin().await?;
+    let job: SnapshotJobRow =
+        sqlx::query_as("SELECT status, tasks_finished, gap FROM jobs WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
+    let points: Vec<StoredPoint> =
+        sqlx::query_as("SELECT x, y, z FROM points WHERE job_id = ? ORDER BY pid")
+            .bind(id)
+            .fetch_all(&mut *tx)
+            .await?;
+    tx.rollback().await?;
+    let results = count(job.tasks_finished);
+    let gap = job.gap;
+    let built = tokio::task::spawn_blocking(move || {
+        let points: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let certified = CertifiedHull::of_points(&points);
+        JobSnapshot {
+            results,
+            points: points.len() as u64,
+            volume: certified.volume(),
+            gap,
+            shape: Arc::new(HullShape::of(&certified)),
+        }
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull rebuild of job {id}: {e}")))?;
+    let built = Arc::new(built);
+    if !job.status.is_active() {
+        ctx.store.snapshots.cache_finished(id, built.clone());
     }
-    Ok(value)
+    Ok(built)
 }
 
 /// The current hull: vertices (with the pids certifying them), facets,
 /// volume and the sampler's gap estimate.
-pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Value> {
-    with_runtime(ctx, id, |rt| {
-        let gap = rt.gap();
-        let vertices: Vec<Value> = rt
-            .vertex_pids()
-            .into_iter()
-            .map(|pid| json!({ "pid": pid, "point": rt.points()[pid as usize] }))
-            .collect();
-        json!({
-            "job_id": id,
-            "points": rt.points().len(),
-            "volume": rt.volume(),
-            "gap": gap,
-            "vertices": vertices,
-            "facets": rt.facet_pids(),
-            "summary": rt.hull().summary(),
-            "estimate_note": "the hull of certified points: an estimate of the reachable set, neither an inner nor an outer bound",
-        })
-    })
-    .await
+pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Hull> {
+    Ok(snapshot(ctx, id).await?.hull(id))
 }
 
 pub async fn hull_obj(ctx: &ApiContext, id: &str) -> ApiResult<String> {
-    with_runtime(ctx, id, |rt| rt.hull().to_obj()).await
+    Ok(snapshot(ctx, id).await?.shape.obj.clone())
 }
 
-pub async fn vertex_pids(ctx: &ApiContext, id: &str) -> ApiResult<HashSet<u64>> {
-    with_runtime(ctx, id, |rt| rt.vertex_pids().into_iter().collect()).await
-}
-
-/// One row of the points table as the API lists it.
-#[derive(Debug, Serialize)]
-pub struct PointRow {
-    pub pid: i64,
-    pub task_id: i64,
-    pub point: [f64; 3],
-    pub on_hull: bool,
-    /// pid of the point whose trajectory warm-started the solve.
-    pub warm_point: Option<i64>,
-    pub created_at: String,
+/// A row of `points` with the warm start of its task.
+#[derive(sqlx::FromRow)]
+struct PointRow {
+    pid: i64,
+    task_id: i64,
+    x: f64,
+    y: f64,
+    z: f64,
+    warm_point: Option<i64>,
+    created_at: i64,
 }
 
 pub async fn points(
@@ -492,17 +624,17 @@ pub async fn points(
     id: &str,
     offset: u64,
     limit: u64,
-) -> ApiResult<(Vec<PointRow>, i64)> {
-    let on_hull = vertex_pids(ctx, id).await?;
+) -> ApiResult<(Vec<Point>, u64)> {
+    let shape = snapshot(ctx, id).await?.shape.clone();
     let pool = &ctx.store.reader;
-    let rows = sqlx::query(
+    let rows: Vec<PointRow> = sqlx::query_as(
         "SELECT p.pid, p.task_id, p.x, p.y, p.z, t.warm_point, p.created_at
          FROM points p JOIN tasks t ON t.id = p.task_id
          WHERE p.job_id = ? ORDER BY p.pid LIMIT ? OFFSET ?",
     )
     .bind(id)
-    .bind(limit as i64)
-    .bind(offset as i64)
+    .bind(limit.min(i64::MAX as u64) as i64)
+    .bind(offset.min(i64::MAX as u64) as i64)
     .fetch_all(pool)
     .await?;
     let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM points WHERE job_id = ?")
@@ -511,52 +643,54 @@ pub async fn points(
         .await?;
     let items = rows
         .into_iter()
-        .map(|r| {
-            let pid: i64 = r.get(0);
-            PointRow {
-                pid,
-                task_id: r.get(1),
-                point: [r.get(2), r.get(3), r.get(4)],
-                on_hull: on_hull.contains(&(pid as u64)),
-                warm_point: r.get(5),
-                created_at: rfc3339(r.get(6)),
-            }
+        .map(|r| Point {
+            pid: count(r.pid),
+            task_id: r.task_id,
+            point: [r.x, r.y, r.z],
+            on_hull: shape.is_vertex(count(r.pid)),
+            warm_point: r.warm_point.map(count),
+            created_at: rfc3339(r.created_at),
         })
         .collect();
-    Ok((items, total))
+    Ok((items, count(total)))
 }
 
-pub fn points_csv(rows: &[PointRow]) -> String {
-    let mut out = String::from("pid,task_id,x,y,z,on_hull,warm_point,created_at\n");
-    for r in rows {
-        let warm = r.warm_point.map(|w| w.to_string()).unwrap_or_default();
-        out.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
-            r.pid, r.task_id, r.point[0], r.point[1], r.point[2], r.on_hull, warm, r.created_at
-        ));
-    }
-    out
+/// The points as `points.csv` (the columns of `ignition reach`).
+pub fn points_csv(rows: &[Point]) -> String {
+    let points: Vec<ReportPoint> = rows.iter().map(ReportPoint::from).collect();
+    report::points_csv(&points)
 }
 
-pub async fn volume_history(pool: &SqlitePool, id: &str) -> ApiResult<Value> {
+#[derive(sqlx::FromRow)]
+struct VolumeRow {
+    pid: i64,
+    tasks_finished: i64,
+    volume: f64,
+    gap: Option<f64>,
+    at: i64,
+}
+
+pub async fn volume_history(pool: &SqlitePool, id: &str) -> ApiResult<VolumeHistory> {
     ensure_job(pool, id).await?;
-    let rows = sqlx::query("SELECT pid, tasks_finished, volume, gap, at FROM volume_history WHERE job_id = ? ORDER BY pid")
-        .bind(id)
-        .fetch_all(pool)
-        .await?;
-    let items: Vec<Value> = rows
-        .into_iter()
-        .map(|r| {
-            json!({
-                "pid": r.get::<i64, _>(0),
-                "tasks_finished": r.get::<i64, _>(1),
-                "volume": r.get::<f64, _>(2),
-                "gap": r.get::<Option<f64>, _>(3),
-                "at": rfc3339(r.get(4)),
+    let rows: Vec<VolumeRow> = sqlx::query_as(
+        "SELECT pid, tasks_finished, volume, gap, at FROM volume_history WHERE job_id = ? ORDER BY pid",
+    )
+    .bind(id)
+    .fetch_all(pool)
+    .await?;
+    Ok(VolumeHistory {
+        job_id: id.to_string(),
+        items: rows
+            .into_iter()
+            .map(|r| VolumeRecord {
+                pid: count(r.pid),
+                tasks_finished: count(r.tasks_finished),
+                volume: r.volume,
+                gap: r.gap,
+                at: rfc3339(r.at),
             })
-        })
-        .collect();
-    Ok(json!({ "job_id": id, "items": items }))
+            .collect(),
+    })
 }
 
 /// The stored certificate of point `pid`, as the worker posted it.
@@ -571,23 +705,18 @@ pub async fn trajectory(pool: &SqlitePool, id: &str, pid: i64) -> ApiResult<Stri
 }
 
 async fn ensure_job(pool: &SqlitePool, id: &str) -> ApiResult<()> {
-    let found: Option<i64> = sqlx::query_scalar("SELECT 1 FROM jobs WHERE id = ?")
-        .bind(id)
-        .fetch_optional(pool)
-        .await?;
-    found
-        .map(|_| ())
-        .ok_or_else(|| ApiError::NotFound(format!("job {id}")))
+    status_of(pool, id).await.map(|_| ())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     #[test]
     fn settings_errors_list_every_bad_field() {
         let v = json!({"iterations": 0, "sampler": "grid", "seed": -1, "max_attempts": 3, "colour": "red"});
-        let errors = parse_settings(&v, 1000, 3).unwrap_err();
+        let errors = settings_errors(&v, 1000);
         let mut fields: Vec<&str> = errors.iter().map(|e| e.field.as_str()).collect();
         fields.sort();
         assert_eq!(
@@ -603,23 +732,50 @@ mod tests {
 
     #[test]
     fn settings_default_and_parse() {
-        let s = parse_settings(&Value::Null, 1000, 4).unwrap();
+        let s = check_settings(&JobSettingsRequest::default(), 1000, 4).unwrap();
         assert_eq!(
             s,
             JobSettings {
                 iterations: DEFAULT_ITERATIONS,
-                sampler: DEFAULT_SAMPLER.into(),
+                sampler: DEFAULT_SAMPLER,
                 seed: 0,
                 max_attempts: 4
             }
         );
-        let s = parse_settings(
-            &json!({"iterations": 7, "sampler": "random", "seed": 9}),
-            1000,
-            4,
-        )
-        .unwrap();
-        assert_eq!((s.iterations, s.sampler.as_str(), s.seed), (7, "random", 9));
-        assert!(parse_settings(&json!({"iterations": 1001}), 1000, 4).is_err());
+        let request = JobSettingsRequest {
+            iterations: Some(7),
+            sampler: Some(SamplerKind::Random),
+            seed: Some(9),
+            max_attempts: None,
+        };
+        let s = check_settings(&request, 1000, 4).unwrap();
+        assert_eq!(
+            (s.iterations, s.sampler, s.seed),
+            (7, SamplerKind::Random, 9)
+        );
+        let request = JobSettingsRequest {
+            iterations: Some(1001),
+            ..JobSettingsRequest::default()
+        };
+        assert!(check_settings(&request, 1000, 4).is_err());
+    }
+
+    #[test]
+    fn a_submission_names_every_bad_field() {
+        let body = json!({"scenario": {"bundled": "mars"}, "settings": {"iterations": 0, "sampler": "grid"}, "colour": 1});
+        let Err(ApiError::Invalid(errors)) = read_submission(body.to_string().as_bytes(), 1000, 3)
+        else {
+            panic!("accepted");
+        };
+        let fields: Vec<&str> = errors.iter().map(|e| e.field.as_str()).collect();
+        assert_eq!(
+            fields,
+            [
+                "colour",
+                "scenario.bundled",
+                "settings.iterations",
+                "settings.sampler"
+            ]
+        );
     }
 }

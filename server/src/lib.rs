@@ -9,6 +9,7 @@ pub mod metrics;
 pub mod openapi;
 pub mod queue;
 pub mod runtime;
+pub mod snapshot;
 pub mod store;
 
 pub use config::{ConfigError, ServerConfig};

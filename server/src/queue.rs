@@ -9,53 +9,16 @@ use crate::http::error::{ApiError, ApiResult, FieldError};
 use crate::http::ApiContext;
 use crate::runtime::JobRuntime;
 use crate::store::{now_ms, rfc3339, Batch, Writer};
+use const_format::concatcp;
+use ignition_shared::protocol::{
+    ClaimedTask, ConflictReason, HeartbeatResponse, JobStatus, ResultResponse, TaskState,
+    ACTIVE_JOB_STATUSES,
+};
 use ignition_shared::trajectory::Trajectory;
 use ignition_shared::wire::{ExpansionTask, Outcome, TaskResult, TaskSpec};
-use serde::Serialize;
-use sqlx::{Row, SqliteConnection};
+use sqlx::{FromRow, SqliteConnection};
 use std::collections::{HashMap, HashSet};
 use std::time::Duration;
-
-/// A leased task as a worker receives it.
-#[derive(Debug, Serialize)]
-pub struct ClaimedTask {
-    pub task_id: i64,
-    pub job_id: String,
-    /// 1 for the first claim of the task, 2 after one expired lease, ...
-    pub attempt: u32,
-    pub attempt_token: String,
-    pub lease_deadline: String,
-    pub lease_seconds: u64,
-    pub scenario_hash: String,
-    pub task: ExpansionTask,
-}
-
-/// The answer to a posted result.
-#[derive(Debug, Serialize)]
-pub struct ResultAck {
-    pub applied: bool,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<&'static str>,
-    /// pid of the stored point, for an applied accepted result.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub point_id: Option<i64>,
-    pub job_status: String,
-}
-
-/// The answer to a heartbeat.
-#[derive(Debug, Serialize)]
-pub struct HeartbeatAck {
-    pub cancelled: bool,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub lease_deadline: Option<String>,
-}
-
-fn conflict(reason: &'static str, message: impl Into<String>) -> ApiError {
-    ApiError::Conflict {
-        reason,
-        message: message.into(),
-    }
-}
 
 /// Runs `op` in one `BEGIN IMMEDIATE` transaction on the writer; on any
 /// failure the transaction rolls back and the runtimes are dropped.
@@ -83,13 +46,21 @@ macro_rules! write_tx {
 }
 pub(crate) use write_tx;
 
+/// The job's runtime, loaded from the database when missing. A loaded
+/// runtime holds only committed results (no caller has written one yet in
+/// its transaction), so its snapshot is published for readers at once.
 async fn runtime<'a>(
+    ctx: &ApiContext,
     tx: &mut SqliteConnection,
     runtimes: &'a mut HashMap<String, JobRuntime>,
     job_id: &str,
 ) -> ApiResult<&'a mut JobRuntime> {
     if !runtimes.contains_key(job_id) {
-        let loaded = JobRuntime::load(tx, job_id).await?;
+        let mut loaded = JobRuntime::load(tx, job_id).await?;
+        let results = loaded.reach.results() as u64;
+        ctx.store
+            .snapshots
+            .publish(job_id, loaded.snapshot(results, None));
         runtimes.insert(job_id.to_string(), loaded);
     }
     Ok(runtimes.get_mut(job_id).expect("inserted above"))
@@ -97,22 +68,35 @@ async fn runtime<'a>(
 
 /// Marks the job done once every task it will run has finished.
 async fn finish_if_complete(tx: &mut SqliteConnection, job_id: &str, now: i64) -> ApiResult<()> {
-    sqlx::query(
-        "UPDATE jobs SET status = 'done', finished_at = ?1, updated_at = ?1
-         WHERE id = ?2 AND status IN ('queued', 'running') AND tasks_finished >= iterations",
-    )
-    .bind(now)
-    .bind(job_id)
-    .execute(&mut *tx)
-    .await?;
+    sqlx::query(FINISH_IF_COMPLETE_SQL)
+        .bind(now)
+        .bind(job_id)
+        .execute(&mut *tx)
+        .await?;
     Ok(())
 }
 
-const FAIL_JOB_SQL: &str =
-    "UPDATE jobs SET status = 'failed', message = ?, finished_at = ?, updated_at = ?
-     WHERE id = ? AND status IN ('queued', 'running')";
-const CANCEL_QUEUED_SQL: &str =
-    "UPDATE tasks SET state = 'cancelled' WHERE job_id = ? AND state = 'queued'";
+const FINISH_IF_COMPLETE_SQL: &str = concatcp!(
+    "UPDATE jobs SET status = ",
+    JobStatus::Done.sql(),
+    ", finished_at = ?1, updated_at = ?1
+     WHERE id = ?2 AND status IN ",
+    ACTIVE_JOB_STATUSES,
+    " AND tasks_finished >= iterations"
+);
+const FAIL_JOB_SQL: &str = concatcp!(
+    "UPDATE jobs SET status = ",
+    JobStatus::Failed.sql(),
+    ", message = ?, finished_at = ?, updated_at = ?
+     WHERE id = ? AND status IN ",
+    ACTIVE_JOB_STATUSES
+);
+const CANCEL_QUEUED_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Cancelled.sql(),
+    " WHERE job_id = ? AND state = ",
+    TaskState::Queued.sql()
+);
 
 pub(crate) async fn fail_job(
     tx: &mut SqliteConnection,
@@ -145,42 +129,74 @@ fn push_fail_job(batch: &mut Batch, job_id: &str, message: &str, now: i64) {
     batch.sql(CANCEL_QUEUED_SQL).bind(job_id.to_string());
 }
 
+/// A lease past its deadline, with what decides its fate.
+#[derive(FromRow)]
+struct ExpiredLease {
+    task_id: i64,
+    job_id: String,
+    attempts: i64,
+    max_attempts: i64,
+    job_status: JobStatus,
+    seq: i64,
+}
+
+// The state stays a literal: the partial index on leased tasks serves only
+// statements that spell it.
+const EXPIRED_LEASES_SQL: &str = concatcp!(
+    "SELECT t.id AS task_id, t.job_id, t.attempts, j.max_attempts, j.status AS job_status, t.seq
+     FROM tasks t JOIN jobs j ON j.id = t.job_id
+     WHERE t.state = ",
+    TaskState::Leased.sql(),
+    " AND t.lease_deadline < ?"
+);
+const CANCEL_TASK_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Cancelled.sql(),
+    ", finished_at = ? WHERE id = ?"
+);
+const DEAD_TASK_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Dead.sql(),
+    ", message = ?, finished_at = ? WHERE id = ?"
+);
+const REQUEUE_TASK_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Queued.sql(),
+    ", worker_id = NULL WHERE id = ?"
+);
+
 /// Returns leases past their deadline to the queue (attempt + 1 at the next
 /// claim), or declares their tasks dead after the job's max attempts.
 /// Returns how many leases it took back.
 async fn requeue_expired(ctx: &ApiContext, tx: &mut SqliteConnection, now: i64) -> ApiResult<u64> {
-    let rows = sqlx::query(
-        "SELECT t.id, t.job_id, t.attempts, j.max_attempts, j.status, t.seq
-         FROM tasks t JOIN jobs j ON j.id = t.job_id
-         WHERE t.state = 'leased' AND t.lease_deadline < ?",
-    )
-    .bind(now)
-    .fetch_all(&mut *tx)
-    .await?;
+    let rows: Vec<ExpiredLease> = sqlx::query_as(EXPIRED_LEASES_SQL)
+        .bind(now)
+        .fetch_all(&mut *tx)
+        .await?;
     let rescued = rows.len() as u64;
-    for row in rows {
-        let task_id: i64 = row.get(0);
-        let job_id: String = row.get(1);
-        let attempts: i64 = row.get(2);
-        let max_attempts: i64 = row.get(3);
-        let status: String = row.get(4);
-        let seq: i64 = row.get(5);
-        if status != "queued" && status != "running" {
-            sqlx::query("UPDATE tasks SET state = 'cancelled', finished_at = ? WHERE id = ?")
+    for ExpiredLease {
+        task_id,
+        job_id,
+        attempts,
+        max_attempts,
+        job_status,
+        seq,
+    } in rows
+    {
+        if !job_status.is_active() {
+            sqlx::query(CANCEL_TASK_SQL)
                 .bind(now)
                 .bind(task_id)
                 .execute(&mut *tx)
                 .await?;
         } else if attempts >= max_attempts {
             let message = format!("lease expired on each of {attempts} attempts");
-            sqlx::query(
-                "UPDATE tasks SET state = 'dead', message = ?, finished_at = ? WHERE id = ?",
-            )
-            .bind(&message)
-            .bind(now)
-            .bind(task_id)
-            .execute(&mut *tx)
-            .await?;
+            sqlx::query(DEAD_TASK_SQL)
+                .bind(&message)
+                .bind(now)
+                .bind(task_id)
+                .execute(&mut *tx)
+                .await?;
             sqlx::query(
                 "UPDATE jobs SET dead = dead + 1, tasks_finished = tasks_finished + 1, updated_at = ?
                  WHERE id = ?",
@@ -196,7 +212,7 @@ async fn requeue_expired(ctx: &ApiContext, tx: &mut SqliteConnection, now: i64) 
             }
             ctx.metrics.dead_tasks.inc();
         } else {
-            sqlx::query("UPDATE tasks SET state = 'queued', worker_id = NULL WHERE id = ?")
+            sqlx::query(REQUEUE_TASK_SQL)
                 .bind(task_id)
                 .execute(&mut *tx)
                 .await?;
@@ -213,6 +229,22 @@ fn desired_outstanding(ctx: &ApiContext) -> i64 {
     (ctx.config.outstanding_factor as i64 * threads as i64).max(1)
 }
 
+/// An active job with a point to expand from and tasks still to make.
+#[derive(FromRow)]
+struct ExpandableJob {
+    id: String,
+    iterations: i64,
+    tasks_created: i64,
+    tasks_finished: i64,
+}
+
+const EXPANDABLE_JOBS_SQL: &str = concatcp!(
+    "SELECT id, iterations, tasks_created, tasks_finished FROM jobs
+     WHERE status IN ",
+    ACTIVE_JOB_STATUSES,
+    " AND accepted > 0 AND tasks_created < iterations"
+);
+
 /// Makes expansion tasks for every active job that has a point to expand
 /// from, up to the desired number outstanding and never past its target.
 async fn top_up(
@@ -221,14 +253,17 @@ async fn top_up(
     runtimes: &mut HashMap<String, JobRuntime>,
     now: i64,
 ) -> ApiResult<u64> {
-    let jobs: Vec<(String, i64, i64, i64)> = sqlx::query_as(
-        "SELECT id, iterations, tasks_created, tasks_finished FROM jobs
-         WHERE status IN ('queued', 'running') AND accepted > 0 AND tasks_created < iterations",
-    )
-    .fetch_all(&mut *tx)
-    .await?;
+    let jobs: Vec<ExpandableJob> = sqlx::query_as(EXPANDABLE_JOBS_SQL)
+        .fetch_all(&mut *tx)
+        .await?;
     let mut created = 0;
-    for (job_id, iterations, tasks_created, tasks_finished) in jobs {
+    for ExpandableJob {
+        id: job_id,
+        iterations,
+        tasks_created,
+        tasks_finished,
+    } in jobs
+    {
         created += top_up_job(
             ctx,
             tx,
@@ -258,7 +293,7 @@ async fn top_up_job(
     tasks_finished: i64,
     now: i64,
 ) -> ApiResult<u64> {
-    let rt = runtime(tx, runtimes, job_id).await?;
+    let rt = runtime(ctx, tx, runtimes, job_id).await?;
     let made = plan_tasks(ctx, rt, iterations, tasks_created, tasks_finished);
     if made.is_empty() {
         return Ok(0);
@@ -301,6 +336,8 @@ async fn insert_tasks(
     Ok(())
 }
 
+const TASK_VALUES_SQL: &str = concatcp!("(?, ?, ?, ?, ", TaskState::Queued.sql(), ", ?, ?)");
+
 /// The INSERT of `made` (seq from `first_seq` on, planned when the job had
 /// finished `planned_after` tasks) as one statement of `batch`; nothing when
 /// `made` is empty.
@@ -323,7 +360,7 @@ fn push_tasks(
         );
         for i in 0..chunk.len() {
             sql.push_str(if i == 0 { "" } else { ", " });
-            sql.push_str("(?, ?, ?, ?, 'queued', ?, ?)");
+            sql.push_str(TASK_VALUES_SQL);
         }
         batch.sql(&sql);
         for (i, (spec, warm_point)) in chunk.iter().enumerate() {
@@ -340,22 +377,22 @@ fn push_tasks(
 }
 
 /// Drops the in-memory state of jobs that are no longer active (finished,
-/// failed, cancelled or deleted): a finished job's hull is rebuilt from its
-/// points when it is read, and is not kept.
+/// failed, cancelled or deleted); their last snapshots move to the bounded
+/// cache of finished jobs.
 async fn evict_inactive(
+    ctx: &ApiContext,
     tx: &mut SqliteConnection,
     runtimes: &mut HashMap<String, JobRuntime>,
 ) -> ApiResult<()> {
-    if runtimes.is_empty() {
-        return Ok(());
-    }
-    let active: HashSet<String> =
-        sqlx::query_scalar("SELECT id FROM jobs WHERE status IN ('queued', 'running')")
-            .fetch_all(&mut *tx)
-            .await?
-            .into_iter()
-            .collect();
+    const ACTIVE_JOBS_SQL: &str =
+        concatcp!("SELECT id FROM jobs WHERE status IN ", ACTIVE_JOB_STATUSES);
+    let active: HashSet<String> = sqlx::query_scalar(ACTIVE_JOBS_SQL)
+        .fetch_all(&mut *tx)
+        .await?
+        .into_iter()
+        .collect();
     runtimes.retain(|id, _| active.contains(id));
+    ctx.store.snapshots.finish_all_but(&active);
     Ok(())
 }
 
@@ -366,7 +403,7 @@ pub async fn sweep(ctx: &ApiContext) -> ApiResult<u64> {
     let (rescued, created) = write_tx!(ctx, |tx, runtimes| {
         let rescued = requeue_expired(ctx, tx, now).await?;
         let created = top_up(ctx, tx, runtimes, now).await?;
-        evict_inactive(tx, runtimes).await?;
+        evict_inactive(ctx, tx, runtimes).await?;
         (rescued, created)
     })?;
     if rescued + created > 0 {
@@ -411,16 +448,33 @@ pub async fn claim(
     }
 }
 
-/// Queued tasks of active jobs, oldest first.
-macro_rules! queued_sql {
-    () => {
-        "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash, j.status, p.trajectory
-         FROM tasks t JOIN jobs j ON j.id = t.job_id
-         LEFT JOIN points p ON p.job_id = t.job_id AND p.pid = t.warm_point
-         WHERE t.state = 'queued' AND j.status IN ('queued', 'running')
-         ORDER BY t.id LIMIT ?"
-    };
+/// A queued task of an active job, with the certificate it warm-starts
+/// from.
+#[derive(FromRow)]
+struct QueuedTask {
+    id: i64,
+    job_id: String,
+    spec: String,
+    warm_point: Option<i64>,
+    attempts: i64,
+    scenario_hash: String,
+    job_status: JobStatus,
+    warm_trajectory: Option<String>,
 }
+
+/// Queued tasks of active jobs, oldest first.
+const QUEUED_SQL: &str = concatcp!(
+    "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash, j.status AS job_status,
+            p.trajectory AS warm_trajectory
+     FROM tasks t JOIN jobs j ON j.id = t.job_id
+     LEFT JOIN points p ON p.job_id = t.job_id AND p.pid = t.warm_point
+     WHERE t.state = ",
+    TaskState::Queued.sql(),
+    " AND j.status IN ",
+    ACTIVE_JOB_STATUSES,
+    " ORDER BY t.id LIMIT ?"
+);
+const BEGIN_QUEUED_SQL: &str = concatcp!("BEGIN IMMEDIATE;\n", QUEUED_SQL);
 
 /// The queued tasks a claim of `limit` gets; `begin` sends the
 /// transaction's `BEGIN IMMEDIATE` along with the query.
@@ -428,13 +482,9 @@ async fn queued(
     conn: &mut SqliteConnection,
     limit: u32,
     begin: bool,
-) -> ApiResult<Vec<sqlx::sqlite::SqliteRow>> {
-    let sql = if begin {
-        concat!("BEGIN IMMEDIATE;\n", queued_sql!())
-    } else {
-        queued_sql!()
-    };
-    Ok(sqlx::query(sql)
+) -> ApiResult<Vec<QueuedTask>> {
+    let sql = if begin { BEGIN_QUEUED_SQL } else { QUEUED_SQL };
+    Ok(sqlx::query_as(sql)
         .bind(limit as i64)
         .fetch_all(&mut *conn)
         .await?)
@@ -457,6 +507,20 @@ async fn claim_once(
     ctx.metrics.claimed_tasks.add(claimed.len() as u64);
     Ok(claimed)
 }
+
+const LEASE_TASK_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Leased.sql(),
+    ", attempts = attempts + 1, attempt_token = ?, worker_id = ?, leased_at = ?, lease_deadline = ?
+     WHERE id = ?"
+);
+const START_JOB_SQL: &str = concatcp!(
+    "UPDATE jobs SET status = ",
+    JobStatus::Running.sql(),
+    ", started_at = COALESCE(started_at, ?), updated_at = ?
+     WHERE id = ? AND status = ",
+    JobStatus::Queued.sql()
+);
 
 /// A claim as one transaction in two round trips to the SQLite thread
 /// (three when it looks for expired leases, more when it tops queues up).
@@ -486,40 +550,35 @@ async fn claim_in(
     let mut batch = Batch::default();
     let mut started: Vec<String> = Vec::new();
     let mut claimed = Vec::with_capacity(rows.len());
-    for row in rows {
-        let task_id: i64 = row.get(0);
-        let job_id: String = row.get(1);
-        let spec: String = row.get(2);
-        let warm_point: Option<i64> = row.get(3);
-        let attempts: i64 = row.get(4);
-        let scenario_hash: String = row.get(5);
-        let job_status: String = row.get(6);
+    for QueuedTask {
+        id: task_id,
+        job_id,
+        spec,
+        warm_point,
+        attempts,
+        scenario_hash,
+        job_status,
+        warm_trajectory,
+    } in rows
+    {
         let token = uuid::Uuid::new_v4().to_string();
         let lease_deadline = now + lease_ms;
         batch
-            .sql(
-                "UPDATE tasks SET state = 'leased', attempts = attempts + 1, attempt_token = ?,
-                        worker_id = ?, leased_at = ?, lease_deadline = ?
-                 WHERE id = ?",
-            )
+            .sql(LEASE_TASK_SQL)
             .bind(token.clone())
             .bind(worker_id.to_string())
             .bind(now)
             .bind(lease_deadline)
             .bind(task_id);
-        if job_status == "queued" && !started.contains(&job_id) {
+        if job_status == JobStatus::Queued && !started.contains(&job_id) {
             batch
-                .sql(
-                    "UPDATE jobs SET status = 'running', started_at = COALESCE(started_at, ?), updated_at = ?
-                     WHERE id = ? AND status = 'queued'",
-                )
+                .sql(START_JOB_SQL)
                 .bind(now)
                 .bind(now)
                 .bind(job_id.clone());
             started.push(job_id.clone());
         }
-        let warm_text: Option<String> = row.get(7);
-        let warm_start = match (warm_point, warm_text) {
+        let warm_start = match (warm_point, warm_trajectory) {
             (Some(_), Some(text)) => Some(serde_json::from_str::<Trajectory>(&text)?),
             (Some(pid), None) => {
                 return Err(ApiError::Internal(anyhow::anyhow!(
@@ -548,94 +607,82 @@ async fn claim_in(
 }
 
 /// The lease row a heartbeat, result or release refers to.
+#[derive(FromRow)]
 struct Lease {
     job_id: String,
-    state: String,
+    state: TaskState,
+    #[sqlx(rename = "attempt_token")]
     token: Option<String>,
+    #[sqlx(rename = "lease_deadline")]
     deadline: Option<i64>,
     leased_at: Option<i64>,
     worker_id: Option<String>,
     seq: i64,
     spec: String,
-    job_status: String,
+    job_status: JobStatus,
     iterations: i64,
     tasks_created: i64,
     tasks_finished: i64,
 }
 
-macro_rules! lease_sql {
-    () => {
-        "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
-                t.seq, t.spec, j.status, j.iterations, j.tasks_created, j.tasks_finished
-         FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?"
-    };
-}
+const LEASE_SQL: &str =
+    "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
+        t.seq, t.spec, j.status AS job_status, j.iterations, j.tasks_created, j.tasks_finished
+ FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?";
+const BEGIN_LEASE_SQL: &str = concatcp!("BEGIN IMMEDIATE;\n", LEASE_SQL);
 
 /// The lease of `task_id`; `begin` sends the transaction's
 /// `BEGIN IMMEDIATE` along with the query.
 async fn lease(tx: &mut SqliteConnection, task_id: i64, begin: bool) -> ApiResult<Lease> {
-    let sql = if begin {
-        concat!("BEGIN IMMEDIATE;\n", lease_sql!())
-    } else {
-        lease_sql!()
-    };
-    let row = sqlx::query(sql)
+    let sql = if begin { BEGIN_LEASE_SQL } else { LEASE_SQL };
+    sqlx::query_as(sql)
         .bind(task_id)
         .fetch_all(&mut *tx)
         .await?
         .pop()
-        .ok_or_else(|| ApiError::NotFound(format!("task {task_id}")))?;
-    Ok(Lease {
-        job_id: row.get(0),
-        state: row.get(1),
-        token: row.get(2),
-        deadline: row.get(3),
-        leased_at: row.get(4),
-        worker_id: row.get(5),
-        seq: row.get(6),
-        spec: row.get(7),
-        job_status: row.get(8),
-        iterations: row.get(9),
-        tasks_created: row.get(10),
-        tasks_finished: row.get(11),
-    })
+        .ok_or_else(|| ApiError::NotFound(format!("task {task_id}")))
 }
 
 impl Lease {
-    fn job_active(&self) -> bool {
-        self.job_status == "queued" || self.job_status == "running"
-    }
-
     /// Why `token` does not hold this lease now, if it does not.
     fn refusal(&self, token: &str, now: i64) -> Option<ApiError> {
         if self.token.as_deref() != Some(token) {
-            return Some(conflict(
-                "stale_attempt",
+            return Some(ApiError::conflict(
+                ConflictReason::StaleAttempt,
                 "the attempt token is not the task's current one",
             ));
         }
-        if !self.job_active() {
-            return Some(conflict(
-                "job_finished",
+        if !self.job_status.is_active() {
+            return Some(ApiError::conflict(
+                ConflictReason::JobFinished,
                 format!("the job is {}", self.job_status),
             ));
         }
-        match self.state.as_str() {
-            "leased" if self.deadline.is_some_and(|d| d < now) => Some(conflict(
-                "lease_expired",
-                "the lease expired before this request",
-            )),
-            "leased" => None,
-            "queued" => Some(conflict(
-                "lease_expired",
+        match self.state {
+            TaskState::Leased if self.deadline.is_some_and(|d| d < now) => {
+                Some(ApiError::conflict(
+                    ConflictReason::LeaseExpired,
+                    "the lease expired before this request",
+                ))
+            }
+            TaskState::Leased => None,
+            TaskState::Queued => Some(ApiError::conflict(
+                ConflictReason::LeaseExpired,
                 "the lease expired and the task was requeued",
             )),
-            other => Some(conflict("task_finished", format!("the task is {other}"))),
+            other => Some(ApiError::conflict(
+                ConflictReason::TaskFinished,
+                format!("the task is {other}"),
+            )),
         }
     }
 }
 
-pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult<HeartbeatAck> {
+pub async fn heartbeat(
+    ctx: &ApiContext,
+    task_id: i64,
+    token: &str,
+) -> ApiResult<HeartbeatResponse> {
     let now = now_ms();
     let lease_ms = ctx.config.lease_seconds as i64 * 1000;
     write_tx!(ctx, |tx, _runtimes| {
@@ -644,9 +691,9 @@ pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult
             ctx.store.worker_seen(worker, None);
         }
         if lease.token.as_deref() == Some(token)
-            && (!lease.job_active() || lease.state == "cancelled")
+            && (!lease.job_status.is_active() || lease.state == TaskState::Cancelled)
         {
-            HeartbeatAck {
+            HeartbeatResponse {
                 cancelled: true,
                 lease_deadline: None,
             }
@@ -659,13 +706,19 @@ pub async fn heartbeat(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult
                 .bind(task_id)
                 .execute(&mut *tx)
                 .await?;
-            HeartbeatAck {
+            HeartbeatResponse {
                 cancelled: false,
                 lease_deadline: Some(rfc3339(deadline)),
             }
         }
     })
 }
+
+const RELEASE_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Queued.sql(),
+    ", attempts = attempts - 1, attempt_token = NULL, worker_id = NULL WHERE id = ?"
+);
 
 /// Gives a lease back without using up an attempt (a worker shutting down).
 pub async fn release(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult<()> {
@@ -675,13 +728,10 @@ pub async fn release(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult<(
         if let Some(refusal) = lease.refusal(token, now) {
             return Err(refusal);
         }
-        sqlx::query(
-            "UPDATE tasks SET state = 'queued', attempts = attempts - 1, attempt_token = NULL, worker_id = NULL
-             WHERE id = ?",
-        )
-        .bind(task_id)
-        .execute(&mut *tx)
-        .await?;
+        sqlx::query(RELEASE_SQL)
+            .bind(task_id)
+            .execute(&mut *tx)
+            .await?;
     })?;
     ctx.store.work_available.notify_waiters();
     Ok(())
@@ -796,7 +846,7 @@ pub async fn submit_result(
     task_id: i64,
     token: &str,
     result: TaskResult,
-) -> ApiResult<ResultAck> {
+) -> ApiResult<ResultResponse> {
     let now = now_ms();
     let mut writer = ctx.store.writer().await;
     let ack = result_in(ctx, &mut writer, task_id, token, &result, now).await;
@@ -828,26 +878,26 @@ async fn result_in(
     token: &str,
     result: &TaskResult,
     now: i64,
-) -> ApiResult<Result<ResultAck, ApiError>> {
+) -> ApiResult<Result<ResultResponse, ApiError>> {
     writer.unfinished = true;
     let lease = lease(&mut writer.conn, task_id, true).await?;
     if let Some(worker) = &lease.worker_id {
         ctx.store.worker_seen(worker, None);
     }
-    if lease.token.as_deref() == Some(token) && lease.state == "done" {
+    if lease.token.as_deref() == Some(token) && lease.state == TaskState::Done {
         Batch::default().commit(writer).await?;
-        return Ok(Ok(ResultAck {
+        return Ok(Ok(ResultResponse {
             applied: false,
-            reason: Some("already_recorded"),
+            reason: Some(ConflictReason::AlreadyRecorded),
             point_id: None,
-            job_status: lease.job_status.clone(),
+            job_status: lease.job_status,
         }));
     }
     if let Some(refusal) = lease.refusal(token, now) {
         if matches!(
             refusal,
             ApiError::Conflict {
-                reason: "lease_expired",
+                reason: ConflictReason::LeaseExpired,
                 ..
             }
         ) {
@@ -868,6 +918,34 @@ async fn result_in(
     .await?))
 }
 
+const RECORD_RESULT_SQL: &str = concatcp!(
+    "UPDATE tasks SET state = ",
+    TaskState::Done.sql(),
+    ", outcome = ?, message = ?, support_value = ?, scp_iterations = ?, wall_s = ?, finished_at = ?,
+            finish_seq = ?
+     WHERE id = ?"
+);
+const COUNT_RESULT_SQL: &str = concatcp!(
+    "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?, volume = ?, gap = ?,
+            updated_at = ?, tasks_created = tasks_created + ?,
+            status = CASE WHEN ? = 1 AND status IN ",
+    ACTIVE_JOB_STATUSES,
+    " THEN ",
+    JobStatus::Done.sql(),
+    " ELSE status END,
+            finished_at = CASE WHEN ? = 1 AND status IN ",
+    ACTIVE_JOB_STATUSES,
+    " THEN ? ELSE finished_at END
+     WHERE id = ?
+     RETURNING status"
+);
+
+/// What the job's counter update returns.
+#[derive(FromRow)]
+struct CountedResult {
+    status: JobStatus,
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn apply_result(
     ctx: &ApiContext,
@@ -877,7 +955,7 @@ async fn apply_result(
     spec: &TaskSpec,
     result: &TaskResult,
     now: i64,
-) -> ApiResult<ResultAck> {
+) -> ApiResult<ResultResponse> {
     let job_id = lease.job_id.as_str();
     let message: Option<String> = result
         .message
@@ -886,12 +964,8 @@ async fn apply_result(
     let finished = lease.tasks_finished + 1;
     let mut batch = Batch::default();
     batch
-        .sql(
-            "UPDATE tasks SET state = 'done', outcome = ?, message = ?, support_value = ?, scp_iterations = ?,
-                    wall_s = ?, finished_at = ?, finish_seq = ?
-             WHERE id = ?",
-        )
-        .bind(result.outcome.as_str())
+        .sql(RECORD_RESULT_SQL)
+        .bind(result.outcome)
         .bind(message.clone())
         .bind(result.support_value)
         .bind(result.stats.scp_iterations as i64)
@@ -902,7 +976,7 @@ async fn apply_result(
     // Loaded (when missing) before this result's writes are sent, so a
     // fresh load does not already hold this result.
     let Writer { conn, runtimes, .. } = &mut *writer;
-    let rt = runtime(conn, runtimes, job_id).await?;
+    let rt = runtime(ctx, conn, runtimes, job_id).await?;
     let applied = rt.apply(
         spec,
         result.outcome,
@@ -927,14 +1001,7 @@ async fn apply_result(
     // One statement for the job's counters, hull numbers, new tasks and,
     // when this was its last task, its completion.
     batch
-        .sql(
-            "UPDATE jobs SET tasks_finished = tasks_finished + 1, accepted = accepted + ?, volume = ?, gap = ?,
-                    updated_at = ?, tasks_created = tasks_created + ?,
-                    status = CASE WHEN ? = 1 AND status IN ('queued', 'running') THEN 'done' ELSE status END,
-                    finished_at = CASE WHEN ? = 1 AND status IN ('queued', 'running') THEN ? ELSE finished_at END
-             WHERE id = ?
-             RETURNING status",
-        )
+        .sql(COUNT_RESULT_SQL)
         .bind(accepted as i64)
         .bind(volume)
         .bind(gap)
@@ -990,15 +1057,26 @@ async fn apply_result(
         );
     }
     let rows = batch.commit(writer).await?;
-    let mut job_status: String = rows
-        .first()
-        .map(|row| row.get(0))
-        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("job {job_id} vanished")))?;
-    if initial_failed {
-        job_status = "failed".into();
+    // Committed: readers may see it now.
+    if let Some(rt) = writer.runtimes.get_mut(job_id) {
+        let snapshots = &ctx.store.snapshots;
+        let shape = if applied.hull_grew {
+            None
+        } else {
+            snapshots.shape(job_id)
+        };
+        snapshots.publish(job_id, rt.snapshot(finished as u64, shape));
     }
-    if job_status != "queued" && job_status != "running" {
+    let mut job_status = match rows.first() {
+        Some(row) => CountedResult::from_row(row)?.status,
+        None => return Err(ApiError::Internal(anyhow::anyhow!("job {job_id} vanished"))),
+    };
+    if initial_failed {
+        job_status = JobStatus::Failed;
+    }
+    if !job_status.is_active() {
         writer.runtimes.remove(job_id);
+        ctx.store.snapshots.finish(job_id);
     }
     if let Some(leased_at) = lease.leased_at {
         ctx.metrics
@@ -1006,10 +1084,10 @@ async fn apply_result(
             .observe((now - leased_at).max(0) as f64 / 1000.0);
     }
     ctx.metrics.results_applied.inc();
-    Ok(ResultAck {
+    Ok(ResultResponse {
         applied: true,
         reason: None,
-        point_id,
+        point_id: point_id.map(|pid: i64| pid as u64),
         job_status,
     })
 }

@@ -10,21 +10,17 @@
 //! the directions it already handed out.
 
 use crate::http::error::ApiError;
+use crate::snapshot::{HullShape, JobSnapshot};
+use ignition_shared::protocol::TaskState;
 use ignition_shared::reach::sampler::SamplerKind;
 use ignition_shared::reach::state::{Applied, Reachability, ResultFacts};
 use ignition_shared::wire::{Outcome, TaskSpec};
 use sqlx::SqliteConnection;
+use std::sync::Arc;
 
 pub struct JobRuntime {
     pub reach: Reachability,
 }
-
-/// Sampler names as the API spells them.
-pub fn parse_sampler(name: &str) -> Option<SamplerKind> {
-    name.parse().ok()
-}
-
-pub const SAMPLER_NAMES: [&str; 2] = ["random", "facet"];
 
 /// Seed of a sampler made fresh after `tasks_created` tasks (the replay of
 /// rows without an event order).
@@ -34,7 +30,7 @@ fn reseed(seed: u64, tasks_created: u64) -> u64 {
 
 #[derive(sqlx::FromRow)]
 struct JobRow {
-    sampler: String,
+    sampler: SamplerKind,
     seed: i64,
     tasks_created: i64,
 }
@@ -46,10 +42,10 @@ struct TaskEvent {
     spec: String,
     planned_after: Option<i64>,
     finish_seq: Option<i64>,
-    state: String,
+    state: TaskState,
     finished_at: Option<i64>,
     pid: Option<i64>,
-    outcome: Option<String>,
+    outcome: Option<Outcome>,
     support_value: Option<f64>,
     x: Option<f64>,
     y: Option<f64>,
@@ -58,10 +54,7 @@ struct TaskEvent {
 
 impl TaskEvent {
     fn outcome(&self) -> Outcome {
-        self.outcome
-            .as_deref()
-            .and_then(|o| Outcome::ALL.into_iter().find(|k| k.as_str() == o))
-            .unwrap_or(Outcome::NumericalFailure)
+        self.outcome.unwrap_or(Outcome::NumericalFailure)
     }
 
     fn point(&self) -> Option<[f64; 3]> {
@@ -78,12 +71,7 @@ impl JobRuntime {
                 .fetch_optional(&mut *conn)
                 .await?
                 .ok_or_else(|| ApiError::NotFound(format!("job {job_id}")))?;
-        let kind = parse_sampler(&job.sampler).ok_or_else(|| {
-            ApiError::Internal(anyhow::anyhow!(
-                "job {job_id} has unknown sampler {}",
-                job.sampler
-            ))
-        })?;
+        let kind = job.sampler;
         let events: Vec<TaskEvent> = sqlx::query_as(
             "SELECT t.seq, t.spec, t.planned_after, t.finish_seq, t.state, t.finished_at,
                     p.pid, t.outcome, t.support_value, p.x, p.y, p.z
@@ -94,9 +82,9 @@ impl JobRuntime {
         .bind(job_id)
         .fetch_all(&mut *conn)
         .await?;
-        let ordered = events
-            .iter()
-            .all(|e| e.planned_after.is_some() && (e.state != "done" || e.finish_seq.is_some()));
+        let ordered = events.iter().all(|e| {
+            e.planned_after.is_some() && (e.state != TaskState::Done || e.finish_seq.is_some())
+        });
         let reach = if ordered {
             replay(kind, job.seed as u64, &events, job_id)
         } else {
@@ -141,35 +129,16 @@ impl JobRuntime {
         applied
     }
 
-    pub fn hull(&self) -> &ignition_shared::reach::hull::Hull {
-        self.reach.hull()
-    }
-
-    /// Ignition point of each pid.
-    pub fn points(&self) -> &[[f64; 3]] {
-        self.reach.points()
-    }
-
-    pub fn volume(&self) -> f64 {
-        self.reach.volume()
-    }
-
-    /// Pids of the hull's vertices.
-    pub fn vertex_pids(&self) -> Vec<u64> {
-        self.reach
-            .vertex_pids()
-            .into_iter()
-            .map(|p| p as u64)
-            .collect()
-    }
-
-    /// Corners of each facet as pids, outward by the right-hand rule.
-    pub fn facet_pids(&self) -> Vec<[u64; 3]> {
-        self.reach
-            .facet_pids()
-            .into_iter()
-            .map(|f| f.map(|p| p as u64))
-            .collect()
+    /// What readers see after `results` results: the hull's `shape` when
+    /// it has not grown since it was built, else a new one.
+    pub fn snapshot(&mut self, results: u64, shape: Option<Arc<HullShape>>) -> JobSnapshot {
+        JobSnapshot {
+            results,
+            points: self.reach.points().len() as u64,
+            volume: self.reach.volume(),
+            gap: self.gap(),
+            shape: shape.unwrap_or_else(|| Arc::new(HullShape::of(self.reach.certified()))),
+        }
     }
 
     /// The sampler's convergence measure; None while it is unbounded (hull
@@ -227,7 +196,7 @@ fn replay(kind: SamplerKind, seed: u64, events: &[TaskEvent], job_id: &str) -> R
 /// Rows without an event order: results in finishing order, fresh seed.
 fn replay_unordered(kind: SamplerKind, seed: u64, mut events: Vec<TaskEvent>) -> Reachability {
     let mut reach = Reachability::new(kind, seed);
-    events.retain(|e| e.state == "done");
+    events.retain(|e| e.state == TaskState::Done);
     // Accepted results in point-id order, which is the order they were
     // applied in; the others by when they finished.
     events.sort_by_key(|e| (e.finished_at, e.pid.unwrap_or(i64::MAX), e.seq));

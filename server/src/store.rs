@@ -10,6 +10,7 @@
 
 use crate::config::ServerConfig;
 use crate::runtime::JobRuntime;
+use crate::snapshot::Snapshots;
 use sqlx::sqlite::{
     SqliteArguments, SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions,
     SqliteRow, SqliteSynchronous,
@@ -61,6 +62,8 @@ impl Writer {
 pub struct Store {
     pub reader: SqlitePool,
     writer: Mutex<Writer>,
+    /// What readers see of each job's hull, published by the writer.
+    pub snapshots: Snapshots,
     /// Woken when tasks become claimable (long-polling claims wait on it).
     pub work_available: Notify,
     /// Threads of each worker and when it was last heard from.
@@ -120,6 +123,7 @@ impl Store {
                 runtimes: HashMap::new(),
                 unfinished: false,
             }),
+            snapshots: Snapshots::default(),
             work_available: Notify::new(),
             workers: SyncMutex::new(HashMap::new()),
             worker_timeout: Duration::from_secs(config.worker_timeout_seconds),
@@ -276,28 +280,11 @@ pub fn now_ms() -> i64 {
         .unwrap_or(0)
 }
 
-/// RFC 3339 UTC text of a unix-millisecond time.
+/// RFC 3339 UTC text of a unix-millisecond time (times before 1970 are
+/// clamped to it: every stored time is a `now_ms`).
 pub fn rfc3339(ms: i64) -> String {
-    let secs = ms.div_euclid(1000);
-    let millis = ms.rem_euclid(1000);
-    let days = secs.div_euclid(86_400);
-    let rem = secs.rem_euclid(86_400);
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{millis:03}Z",
-        rem / 3600,
-        rem / 60 % 60,
-        rem % 60
-    )
+    let at = std::time::UNIX_EPOCH + Duration::from_millis(ms.max(0) as u64);
+    humantime::format_rfc3339_millis(at).to_string()
 }
 
 #[cfg(test)]

@@ -3,10 +3,9 @@
 //! model the scenario built.
 
 use crate::booster::Booster;
-use crate::lander::{Lander, LanderParams};
-use crate::optim::ScpSettings;
-use crate::scenario::{Acceptance, OptimizerSettings, Scenario, ScenarioError};
-use crate::scenario::{FieldError, LanderScenario};
+use crate::lander::Lander;
+use crate::optim::{OptimizerSettings, ScpSettings};
+use crate::scenario::{Acceptance, LanderScenario, Scenario, ScenarioError};
 
 /// The vehicle model of a scenario.
 #[derive(Debug, Clone)]
@@ -74,31 +73,5 @@ impl Mission {
 
 /// Builds the lander model from its scenario section.
 pub fn lander_model(s: &LanderScenario) -> Result<Lander, ScenarioError> {
-    let params = LanderParams {
-        gravity_m_s2: s.gravity_m_s2,
-        m_wet_kg: s.m_wet_kg,
-        m_dry_kg: s.m_dry_kg,
-        isp_s: s.isp_s,
-        thrust_min_n: s.thrust_min_n,
-        thrust_max_n: s.thrust_max_n,
-        divert_accel_max_m_s2: s.divert_accel_max_m_s2,
-        glideslope_deg: s.glideslope_deg,
-        pointing_max_deg: s.pointing_max_deg,
-        initial: s.initial.clone(),
-        target: s.target.clone(),
-        tau_a_s: s.phases.tau_a_guess_s,
-        tau_p_s: s.phases.tau_p_guess_s,
-        fixed_dilations: s.phases.fixed,
-        tau_min_s: s.phases.tau_min_s,
-        tau_max_s: s.phases.tau_max_s,
-        scales: s.scaling.clone(),
-        thrust_min_ctcs_scale: s.thrust_min_ctcs_scale,
-    };
-    Lander::new(params).map_err(|e| {
-        ScenarioError::Invalid(vec![FieldError {
-            field: e.field.to_string(),
-            value: e.value.clone(),
-            reason: e.reason.to_string(),
-        }])
-    })
+    Lander::new(s.params()).map_err(|e| ScenarioError::Invalid(e.errors))
 }

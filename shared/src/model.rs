@@ -1,13 +1,90 @@
 //! What the transcription and the SCP need from a vehicle model. The booster
 //! and the 3-DoF lander implement it; nothing in `optim` knows which it has.
+//! Also the phase dilations ([`Phases`]) both models and their scenarios
+//! read.
 
 use crate::scalar::Real;
+use crate::validation::{Checker, FieldError};
 
 /// The two phases of every trajectory: unpowered (tau < 1/2) and powered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Phase {
     Aero,
     Powered,
+}
+
+/// The two phase dilations tau_a, tau_p (spec section 4): each phase lasts
+/// half of its dilation. Both models and their scenarios read this one set.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Phases {
+    /// Initial guess of the aerodynamic-phase dilation tau_a, s.
+    pub tau_a_guess_s: f64,
+    /// Initial guess of the powered-phase dilation tau_p, s.
+    pub tau_p_guess_s: f64,
+    /// Lower bound of both dilations, s.
+    pub tau_min_s: f64,
+    /// Upper bound of both dilations, s.
+    pub tau_max_s: f64,
+    /// Pin both dilations at their guesses instead of optimizing them.
+    pub fixed: bool,
+}
+
+impl Default for Phases {
+    fn default() -> Self {
+        Self {
+            tau_a_guess_s: 40.0,
+            tau_p_guess_s: 40.0,
+            tau_min_s: 2.0,
+            tau_max_s: 400.0,
+            fixed: false,
+        }
+    }
+}
+
+impl Phases {
+    /// Bounds of (tau_a, tau_p), s, as the model reports them: a fixed
+    /// dilation has equal bounds at its guess.
+    pub fn dilation_bounds_s(&self) -> [(f64, f64); 2] {
+        if self.fixed {
+            [
+                (self.tau_a_guess_s, self.tau_a_guess_s),
+                (self.tau_p_guess_s, self.tau_p_guess_s),
+            ]
+        } else {
+            [(self.tau_min_s, self.tau_max_s); 2]
+        }
+    }
+
+    /// Checks every field; all problems at once, named by field.
+    pub fn validate(&self) -> Result<(), Vec<FieldError>> {
+        let mut c = Checker::default();
+        let lo_ok = c.positive("tau_min_s", self.tau_min_s);
+        let hi_ok = c.finite("tau_max_s", self.tau_max_s);
+        // Equal bounds would pin the dilations: that is `fixed`.
+        if lo_ok && hi_ok && !c.exceeds("tau_max_s", self.tau_max_s, "tau_min_s", self.tau_min_s) {
+            return c.finish();
+        }
+        // A guess on a bound is a valid start (the SCP clamps its reference
+        // into the bounds). A fixed dilation is checked too: pinned outside
+        // its own bounds, the file contradicts itself.
+        for (k, v) in [
+            ("tau_a_guess_s", self.tau_a_guess_s),
+            ("tau_p_guess_s", self.tau_p_guess_s),
+        ] {
+            if c.finite(k, v) && lo_ok && hi_ok && !(v >= self.tau_min_s && v <= self.tau_max_s) {
+                c.fail(
+                    k,
+                    v,
+                    &format!(
+                        "must lie in [tau_min_s, tau_max_s] = [{}, {}] s",
+                        self.tau_min_s, self.tau_max_s
+                    ),
+                );
+            }
+        }
+        c.finish()
+    }
 }
 
 /// Sizes of a model.

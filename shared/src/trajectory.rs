@@ -9,7 +9,7 @@ pub const FORMAT: &str = "ignition-trajectory/1";
 /// the model: `states` rows have the model's state length, `thrust` and
 /// `fins` split the booster's control (other models put all controls in
 /// `thrust` and leave `fins` rows empty).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Trajectory {
     pub format: String,
     pub nodes: usize,

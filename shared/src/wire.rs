@@ -5,21 +5,13 @@
 
 use crate::trajectory::Trajectory;
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
-/// What an optimization minimizes.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", tag = "kind")]
-pub enum Objective {
-    /// m(0) - m(1).
-    MinFuel,
-    /// (tau_a + tau_p) / 2.
-    MinTime,
-    /// fuel_weight * fuel (kg) + time_weight * flight time (s).
-    Weighted { fuel_weight: f64, time_weight: f64 },
-}
+// The optimizer owns it; tasks carry it.
+pub use crate::optim::Objective;
 
 /// The optimization problem one task solves.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum TaskSpec {
     /// P1 from the zero-control guess: the first point of the set.
@@ -34,7 +26,7 @@ pub enum TaskSpec {
 }
 
 /// One unit of reachability work.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ExpansionTask {
     pub spec: TaskSpec,
     /// Certificate of the hull point the task starts from (none for Initial).
@@ -44,7 +36,7 @@ pub struct ExpansionTask {
 }
 
 /// How a task ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Feasible, verified by re-integration: the point joins the hull.
@@ -79,7 +71,7 @@ impl Outcome {
 }
 
 /// Numbers about one solve.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 pub struct SolveStats {
     pub scp_iterations: usize,
     pub wall_s: f64,
@@ -94,7 +86,7 @@ pub struct SolveStats {
 }
 
 /// What a worker posts back.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct TaskResult {
     pub outcome: Outcome,
     /// r(1/2) of the solution (present for every outcome that produced one).

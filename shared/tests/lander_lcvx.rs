@@ -166,7 +166,7 @@ fn support_function_bounds_the_min_fuel_ignition_point() {
         );
         let dp: f64 = (0..3).map(|i| d[i] * mf.ignition_position_m[i]).sum();
         assert!(
-            dp <= s.support_m + 1e-6 * p.scales.position_m,
+            dp <= s.support_m + 1e-6 * p.scaling.position_m,
             "{dp} > h = {}",
             s.support_m
         );
@@ -221,7 +221,7 @@ fn reusable_support_problem_agrees_with_one_shot_and_is_fast() {
     let t0 = Instant::now();
     for (d, v) in dirs.iter().zip(&values).take(20) {
         let one = max_support(&p, *d, 40).unwrap();
-        assert!((one.support_m - v).abs() <= 1e-6 * p.scales.position_m);
+        assert!((one.support_m - v).abs() <= 1e-6 * p.scaling.position_m);
     }
     let one_shot = t0.elapsed().as_secs_f64() / 20.0;
     eprintln!(

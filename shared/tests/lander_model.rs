@@ -172,11 +172,11 @@ fn model_bookkeeping_matches_params() {
         [(1, 0.0), (2, 0.0), (3, 0.0), (4, 0.0), (5, 0.0), (6, 0.0)]
     );
     assert_eq!(l.dilation_bounds(), [(40.0, 40.0), (40.0, 40.0)]);
-    p.fixed_dilations = false;
+    p.phases.fixed = false;
     let free = Lander::new(p.clone()).unwrap();
     assert_eq!(free.dilation_bounds(), [(10.0, 120.0), (10.0, 120.0)]);
     p.m_dry_kg = -1.0;
-    assert_eq!(Lander::new(p).unwrap_err().field, "m_dry_kg");
+    assert_eq!(Lander::new(p).unwrap_err().errors[0].field, "m_dry_kg");
 }
 
 #[test]

@@ -390,12 +390,13 @@ const BOOSTER_FAULTS: &[(&str, &str, &str, &str, &str)] = &[
         "phases.tau_a_guess_s",
         "1.0",
     ),
+    // A guess on a bound is valid; beyond it is not.
     (
         "phases",
         "tau_p_guess_s",
-        "400.0",
+        "400.5",
         "phases.tau_p_guess_s",
-        "400.0",
+        "400.5",
     ),
     (
         "phases",
@@ -535,7 +536,7 @@ const LANDER_FAULTS: &[(&str, &str, &str, &str)] = &[
     ("m_dry_kg", "0.0", "m_dry_kg", "0.0"),
     ("m_wet_kg", "1400.0", "m_wet_kg", "1400.0"),
     ("isp_s", "-225.0", "isp_s", "-225.0"),
-    ("thrust_min_n", "0.0", "thrust_min_n", "0.0"),
+    ("thrust_min_n", "-1.0", "thrust_min_n", "-1.0"),
     ("thrust_min_n", "36000.0", "thrust_min_n", "36000.0"),
     ("thrust_max_n", "-1.0", "thrust_max_n", "-1.0"),
     (
@@ -581,9 +582,9 @@ const LANDER_FAULTS: &[(&str, &str, &str, &str)] = &[
     ("phases.tau_min_s", "-1.0", "phases.tau_min_s", "-1.0"),
     (
         "phases.tau_a_guess_s",
-        "120.0",
+        "120.5",
         "phases.tau_a_guess_s",
-        "120.0",
+        "120.5",
     ),
     ("optimizer.nodes", "6", "optimizer.nodes", "6"),
     (
@@ -608,7 +609,9 @@ fn each_lander_rule_names_its_field_value_and_reason() {
             &format!("pointing_max_deg = {v}"),
         )
     };
-    assert!(Scenario::from_toml_str(&pointing("180.0"), None).is_ok());
+    // The pointing cone is convex, and a second-order cone, below 90 deg only.
+    assert!(Scenario::from_toml_str(&pointing("89.0"), None).is_ok());
+    expect_one(&pointing("90.0"), "pointing_max_deg", "90.0");
     assert_eq!(
         Scenario::from_toml_str(&pointing("45.0"), None)
             .map(|s| match s {
@@ -620,6 +623,15 @@ fn each_lander_rule_names_its_field_value_and_reason() {
     );
     expect_one(&pointing("0.0"), "pointing_max_deg", "0.0");
     expect_one(&pointing("180.5"), "pointing_max_deg", "180.5");
+    // Checked by the model's parameters, which the scenario embeds.
+    let ctcs = lander_text().replace("# pointing_max_deg = 45.0", "thrust_min_ctcs_scale = -1.0");
+    expect_one(&ctcs, "thrust_min_ctcs_scale", "-1.0");
+    // A dilation guess on its bound is a valid start; a zero thrust floor
+    // is an engine that may shut down.
+    let on_bound = set(lander_text(), "phases", "tau_a_guess_s", "120.0");
+    assert!(Scenario::from_toml_str(&on_bound, None).is_ok());
+    let no_floor = set(lander_text(), "", "thrust_min_n", "0.0");
+    assert!(Scenario::from_toml_str(&no_floor, None).is_ok());
 }
 
 #[test]

@@ -6,7 +6,7 @@ use ignition_shared::integrate::segment::{propagate, Segment};
 use ignition_shared::lander::{lcvx, Lander};
 use ignition_shared::model::{segment_phase, Model, Phase};
 use ignition_shared::optim::assembly::{ConeRows, ConvexProblem};
-use ignition_shared::optim::scp::first_subproblem;
+use ignition_shared::optim::subproblem::first_subproblem;
 use ignition_shared::optim::{guess, solve, Goal, ScpSettings, ScpStatus};
 use ignition_shared::wire::Objective;
 

@@ -1,20 +1,34 @@
-//! Helpers of the service tests: temp databases, servers (in-process or as
-//! a child process that can be SIGKILLed), a worker-side HTTP client, and
-//! results with the real trajectory shape.
+//! The one harness of the service tests: [`spawn_app`] starts a server on
+//! a temp database (inside this process, or as an `ignition serve` child
+//! process that can be SIGKILLed and restarted on the same port) and hands
+//! back a [`TestApp`] with its URL, its temp dir and a typed client that
+//! speaks the protocol types. Also: worker child processes, and results
+//! with the real trajectory shape.
 #![allow(dead_code)]
 
 use ignition_server::ServerConfig;
+use ignition_shared::protocol::{
+    AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, CreateJob, ErrorBody,
+    HeartbeatResponse, Job, JobCancelled, JobCreated, JobSettingsRequest, ReleaseResponse,
+    ResultRequest, ResultResponse, TaskSpec,
+};
 use ignition_shared::trajectory::{Trajectory, FORMAT};
 use ignition_shared::wire::{Outcome, SolveStats, TaskResult};
+use ignition_worker::WorkerConfig;
 use reqwest::StatusCode;
-use serde_json::{json, Value};
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_json::Value;
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 pub const TOKEN: &str = "test-token";
+
+/// The `ignition` binary of this build.
+pub const BIN: &str = env!("CARGO_BIN_EXE_ignition");
 
 /// A fresh directory under the system temp dir.
 pub fn temp_dir(name: &str) -> PathBuf {
@@ -29,76 +43,157 @@ pub fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-pub fn config(dir: &std::path::Path) -> ServerConfig {
-    ServerConfig {
-        bind: "127.0.0.1:0".into(),
-        database: dir.join("service.sqlite"),
-        worker_token: TOKEN.into(),
-        ..ServerConfig::default()
-    }
+/// Where the server of a [`TestApp`] runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Launch {
+    /// A task of this process's runtime.
+    InProcess,
+    /// An `ignition serve` child process: SIGKILL and restart it.
+    Process,
 }
 
-/// Starts the server inside this process; returns its base URL.
-pub async fn start(config: ServerConfig) -> String {
-    let (addr, _handle) = ignition_server::spawn(config).await.expect("server starts");
-    format!("http://{addr}")
-}
-
-/// Env var that turns this test binary into a server process (see
-/// `child_server_process` in the test files).
-pub const CHILD_CONFIG_ENV: &str = "IGNITION_TEST_CHILD_SERVER_CONFIG";
-
-/// The server running in a child process: the test binary itself, re-run
-/// with the ignored `child_server_process` test selected.
-pub struct ServerProcess {
-    pub child: Child,
+/// A server on a temp database and a client for it.
+pub struct TestApp {
     pub url: String,
+    pub api: ApiClient,
+    pub dir: PathBuf,
+    pub config: ServerConfig,
+    server: Server,
 }
 
-impl ServerProcess {
-    pub fn start(config: &ServerConfig, dir: &std::path::Path) -> ServerProcess {
-        let path = dir.join("server.toml");
-        std::fs::write(&path, toml::to_string(config).unwrap()).unwrap();
-        let mut child = Command::new(std::env::current_exe().unwrap())
-            .args([
-                "--exact",
-                "child_server_process",
-                "--ignored",
-                "--nocapture",
-                "--test-threads=1",
-            ])
-            .env(CHILD_CONFIG_ENV, &path)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("server process starts");
-        match read_listening_line(&mut child, Duration::from_secs(30)) {
-            Some(url) => ServerProcess { child, url },
-            None => {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("the server process did not print its address");
-            }
+enum Server {
+    InProcess(tokio::task::JoinHandle<anyhow::Result<()>>),
+    Process(ChildProcess),
+    Stopped,
+}
+
+/// A server inside this process with the default test settings.
+pub async fn spawn_app(name: &str) -> TestApp {
+    TestApp::spawn(name, Launch::InProcess, |_| {}).await
+}
+
+impl TestApp {
+    /// Starts a server as `launch` says, with the test settings changed by
+    /// `configure`.
+    pub async fn spawn(
+        name: &str,
+        launch: Launch,
+        configure: impl FnOnce(&mut ServerConfig),
+    ) -> TestApp {
+        let dir = temp_dir(name);
+        let mut config = ServerConfig {
+            bind: "127.0.0.1:0".into(),
+            database: dir.join("service.sqlite"),
+            worker_token: TOKEN.into(),
+            ..ServerConfig::default()
+        };
+        if launch == Launch::Process {
+            // A restart must come back on the same address.
+            config.bind = format!("127.0.0.1:{}", free_port());
+        }
+        configure(&mut config);
+        let (url, server) = start(&config, &dir, launch).await;
+        TestApp {
+            api: ApiClient::new(&url),
+            url,
+            dir,
+            config,
+            server,
         }
     }
 
-    /// SIGKILL: no shutdown code runs.
-    pub fn kill(mut self) {
-        self.child.kill().unwrap();
-        self.child.wait().unwrap();
+    /// Stops the server at once: SIGKILL for a process (no shutdown code
+    /// runs), abort for an in-process one.
+    pub fn kill_server(&mut self) {
+        match std::mem::replace(&mut self.server, Server::Stopped) {
+            Server::InProcess(handle) => handle.abort(),
+            Server::Process(child) => child.sigkill(),
+            Server::Stopped => {}
+        }
+    }
+
+    /// Starts the server again on the same database and address.
+    pub async fn restart_server(&mut self) {
+        let launch = match self.server {
+            Server::InProcess(_) => Launch::InProcess,
+            Server::Process(_) => Launch::Process,
+            Server::Stopped => Launch::Process,
+        };
+        self.kill_server();
+        let (url, server) = start(&self.config, &self.dir, launch).await;
+        assert!(
+            launch == Launch::InProcess || url == self.url,
+            "restarted on {url}, not {}",
+            self.url
+        );
+        self.url = url;
+        self.api = ApiClient::new(&self.url);
+        self.server = server;
+    }
+
+    /// Settings of a worker of this server: one thread, quick retries.
+    pub fn worker_config(&self, worker_id: &str) -> WorkerConfig {
+        WorkerConfig {
+            server: self.url.clone(),
+            token: TOKEN.into(),
+            threads: 1,
+            worker_id: worker_id.into(),
+            claim_wait_ms: 1000,
+            ..WorkerConfig::default()
+        }
     }
 }
 
-impl Drop for ServerProcess {
+impl Drop for TestApp {
     fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.kill_server();
+        let _ = std::fs::remove_dir_all(&self.dir);
     }
+}
+
+async fn start(config: &ServerConfig, dir: &Path, launch: Launch) -> (String, Server) {
+    match launch {
+        Launch::InProcess => {
+            let (addr, handle) = ignition_server::spawn(config.clone())
+                .await
+                .expect("server starts");
+            (format!("http://{addr}"), Server::InProcess(handle))
+        }
+        Launch::Process => {
+            let path = dir.join("server.toml");
+            std::fs::write(&path, toml::to_string(config).unwrap()).unwrap();
+            let mut child = Command::new(BIN)
+                .args(["serve", "--config"])
+                .arg(&path)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("ignition serve starts");
+            let url = read_listening_line(&mut child, Duration::from_secs(60));
+            let child = ChildProcess(child);
+            match url {
+                Some(url) => (url, Server::Process(child)),
+                None => {
+                    child.sigkill();
+                    panic!("ignition serve did not print its address");
+                }
+            }
+        }
+    }
+}
+
+/// A port that was free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// Reads the child's stdout up to `listening on http://ADDR`; the rest of
 /// its output is drained on a thread so the pipe never fills.
-pub fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<String> {
+fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<String> {
     let stdout = child.stdout.take().expect("piped stdout");
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -106,7 +201,6 @@ pub fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<Strin
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
             if !sent {
-                // The test harness may print its own text before it on the line.
                 if let Some((_, rest)) = line.split_once("listening on ") {
                     let _ = tx.send(rest.trim().to_string());
                     sent = true;
@@ -117,32 +211,153 @@ pub fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<Strin
     rx.recv_timeout(timeout).ok()
 }
 
-/// Runs the server when this binary was started as a child server.
-pub fn child_server_main() {
-    let Ok(path) = std::env::var(CHILD_CONFIG_ENV) else {
-        return;
-    };
-    let config = ServerConfig::load(Some(std::path::Path::new(&path)), &[]).unwrap();
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    rt.block_on(async {
-        ignition_server::serve(config, async {
-            let _ = tokio::signal::ctrl_c().await;
-        })
-        .await
-        .unwrap();
-    });
+/// A child process (server or worker), killed when dropped.
+pub struct ChildProcess(pub Child);
+
+impl ChildProcess {
+    /// `ignition work` with one solver thread.
+    pub fn cli_worker(url: &str, worker_id: &str) -> ChildProcess {
+        ChildProcess(
+            Command::new(BIN)
+                .args([
+                    "work",
+                    "--server",
+                    url,
+                    "--token",
+                    TOKEN,
+                    "--threads",
+                    "1",
+                    "--worker-id",
+                    worker_id,
+                ])
+                .stdout(Stdio::null())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("ignition work starts"),
+        )
+    }
+
+    /// This test binary re-run as a worker: the test file's ignored
+    /// `child_worker_process` entry calls [`child_worker_main`].
+    pub fn test_worker(url: &str, worker_id: &str) -> ChildProcess {
+        ChildProcess(
+            Command::new(std::env::current_exe().unwrap())
+                .args([
+                    "--exact",
+                    "child_worker_process",
+                    "--ignored",
+                    "--test-threads=1",
+                ])
+                .env(CHILD_WORKER_ENV, format!("{url} {worker_id}"))
+                .stdout(Stdio::null())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("worker process starts"),
+        )
+    }
+
+    /// SIGKILL: no shutdown code runs.
+    pub fn sigkill(mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+
+    /// SIGTERM, then the exit status (bounded wait). Blocks the calling
+    /// thread; the tests run on a multi-thread runtime so that a server
+    /// inside the test process keeps answering meanwhile.
+    pub fn sigterm(mut self, timeout: Duration) -> ExitStatus {
+        // SAFETY: kill(2) on our own child's pid touches no memory.
+        unsafe {
+            libc::kill(self.0.id() as i32, libc::SIGTERM);
+        }
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.0.try_wait().unwrap() {
+                return status;
+            }
+            assert!(
+                start.elapsed() < timeout,
+                "process did not stop after SIGTERM"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
 }
 
-/// HTTP client of the tests, acting as user and as worker.
+impl Drop for ChildProcess {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Env var that turns this test binary into a worker process.
+const CHILD_WORKER_ENV: &str = "IGNITION_TEST_CHILD_WORKER";
+
+/// Runs the real solver as a worker when this binary was started by
+/// [`ChildProcess::test_worker`].
+pub fn child_worker_main() {
+    let Ok(spec) = std::env::var(CHILD_WORKER_ENV) else {
+        return;
+    };
+    let (url, id) = spec.split_once(' ').unwrap();
+    let config = WorkerConfig {
+        server: url.into(),
+        token: TOKEN.into(),
+        threads: 1,
+        worker_id: id.into(),
+        backoff_initial_ms: 100,
+        backoff_max_ms: 1000,
+        heartbeat_interval_ms: 500,
+        claim_wait_ms: 1000,
+        ..WorkerConfig::default()
+    };
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(ignition_worker::run(
+        config,
+        std::sync::Arc::new(ignition_worker::SolverExecutor::new()),
+        ignition_worker::shutdown_signal(),
+    ))
+    .unwrap();
+}
+
+/// An answer of the API: its status and the protocol type of its body,
+/// or the error body.
+#[derive(Debug)]
+pub struct Reply<T> {
+    pub status: StatusCode,
+    pub body: Result<T, ErrorBody>,
+}
+
+impl<T: std::fmt::Debug> Reply<T> {
+    /// The body of a success, failing the test otherwise.
+    pub fn ok(self) -> T {
+        match self.body {
+            Ok(body) => body,
+            Err(e) => panic!("{}: {e:?}", self.status),
+        }
+    }
+
+    /// The body of a failure, failing the test otherwise.
+    pub fn error(self) -> ErrorBody {
+        match self.body {
+            Ok(body) => panic!("{} is no failure: {body:?}", self.status),
+            Err(e) => e,
+        }
+    }
+}
+
+/// HTTP client of the tests, acting as user and as worker, in the
+/// protocol types; the raw methods send and read any JSON.
 #[derive(Clone)]
-pub struct Client {
+pub struct ApiClient {
     pub http: reqwest::Client,
     pub url: String,
 }
 
-impl Client {
-    pub fn new(url: &str) -> Client {
-        Client {
+impl ApiClient {
+    pub fn new(url: &str) -> ApiClient {
+        ApiClient {
             http: reqwest::Client::builder()
                 .timeout(Duration::from_secs(30))
                 .build()
@@ -151,6 +366,45 @@ impl Client {
         }
     }
 
+    async fn decode<T: DeserializeOwned>(response: reqwest::Response) -> Reply<T> {
+        let status = response.status();
+        let text = response.text().await.unwrap();
+        let body = if status.is_success() {
+            Ok(serde_json::from_str(&text)
+                .unwrap_or_else(|e| panic!("{status} body is not the protocol type: {e}: {text}")))
+        } else {
+            Err(serde_json::from_str(&text)
+                .unwrap_or_else(|e| panic!("{status} body is no error body: {e}: {text}")))
+        };
+        Reply { status, body }
+    }
+
+    /// GET of a JSON route, in its protocol type.
+    pub async fn get_as<T: DeserializeOwned>(&self, path: &str) -> Reply<T> {
+        let r = self
+            .http
+            .get(format!("{}{path}", self.url))
+            .send()
+            .await
+            .unwrap();
+        Self::decode(r).await
+    }
+
+    /// POST of a protocol body.
+    pub async fn post_as<T: DeserializeOwned>(
+        &self,
+        path: &str,
+        body: &impl Serialize,
+        token: Option<&str>,
+    ) -> Reply<T> {
+        let mut req = self.http.post(format!("{}{path}", self.url)).json(body);
+        if let Some(t) = token {
+            req = req.bearer_auth(t);
+        }
+        Self::decode(req.send().await.unwrap()).await
+    }
+
+    /// GET, the body as JSON (a string if it is none).
     pub async fn get(&self, path: &str) -> (StatusCode, Value) {
         let r = self
             .http
@@ -166,6 +420,7 @@ impl Client {
         )
     }
 
+    /// GET, the body as text with its content type.
     pub async fn get_text(&self, path: &str, accept: Option<&str>) -> (StatusCode, String, String) {
         let mut req = self.http.get(format!("{}{path}", self.url));
         if let Some(a) = accept {
@@ -181,10 +436,12 @@ impl Client {
         (status, ct, r.text().await.unwrap())
     }
 
+    /// POST of any JSON, the answer as JSON.
     pub async fn post(&self, path: &str, body: &Value, token: Option<&str>) -> (StatusCode, Value) {
         self.post_raw(path, body.to_string(), token).await
     }
 
+    /// POST of any text as a JSON body.
     pub async fn post_raw(
         &self,
         path: &str,
@@ -217,77 +474,30 @@ impl Client {
             .status()
     }
 
-    pub async fn submit(&self, settings: Value) -> String {
-        let (status, body) = self
-            .post(
+    /// Submits a job on the bundled lander; returns its id.
+    pub async fn submit(&self, settings: JobSettingsRequest) -> String {
+        let created: JobCreated = self
+            .post_as(
                 "/v1/jobs",
-                &json!({ "scenario": { "bundled": "lander-3dof" }, "settings": settings }),
+                &CreateJob::bundled("lander-3dof", settings),
                 None,
             )
-            .await;
-        assert_eq!(status, StatusCode::CREATED, "{body}");
-        body["id"].as_str().unwrap().to_string()
+            .await
+            .ok();
+        created.id
     }
 
-    pub async fn claim(&self, worker: &str, capacity: u32) -> Vec<Value> {
-        self.claim_wait(worker, capacity, 0).await
+    pub async fn job(&self, id: &str) -> Job {
+        self.get_as(&format!("/v1/jobs/{id}")).await.ok()
     }
 
-    pub async fn claim_wait(&self, worker: &str, capacity: u32, wait_ms: u64) -> Vec<Value> {
-        let (status, body) = self
-            .post(
-                "/v1/tasks/claim",
-                &json!({ "worker_id": worker, "capacity": capacity, "wait_ms": wait_ms }),
-                Some(TOKEN),
-            )
-            .await;
-        assert_eq!(status, StatusCode::OK, "{body}");
-        body["tasks"].as_array().unwrap().clone()
-    }
-
-    pub async fn result(&self, task: &Value, result: &TaskResult) -> (StatusCode, Value) {
-        self.result_with_token(task, task["attempt_token"].as_str().unwrap(), result)
+    pub async fn cancel(&self, id: &str) -> Reply<JobCancelled> {
+        self.post_as(&format!("/v1/jobs/{id}/cancel"), &(), None)
             .await
     }
 
-    pub async fn result_with_token(
-        &self,
-        task: &Value,
-        token: &str,
-        result: &TaskResult,
-    ) -> (StatusCode, Value) {
-        let id = task["task_id"].as_i64().unwrap();
-        self.post(
-            &format!("/v1/tasks/{id}/result"),
-            &json!({ "attempt_token": token, "result": result }),
-            Some(TOKEN),
-        )
-        .await
-    }
-
-    pub async fn heartbeat(&self, task: &Value) -> (StatusCode, Value) {
-        let id = task["task_id"].as_i64().unwrap();
-        self.post(
-            &format!("/v1/tasks/{id}/heartbeat"),
-            &json!({ "attempt_token": task["attempt_token"] }),
-            Some(TOKEN),
-        )
-        .await
-    }
-
-    pub async fn job(&self, id: &str) -> Value {
-        let (status, body) = self.get(&format!("/v1/jobs/{id}")).await;
-        assert_eq!(status, StatusCode::OK, "{body}");
-        body
-    }
-
     /// Polls the job until `done(job)` holds, failing after `timeout`.
-    pub async fn wait_job(
-        &self,
-        id: &str,
-        timeout: Duration,
-        done: impl Fn(&Value) -> bool,
-    ) -> Value {
+    pub async fn wait_job(&self, id: &str, timeout: Duration, done: impl Fn(&Job) -> bool) -> Job {
         let start = Instant::now();
         loop {
             let job = self.job(id).await;
@@ -296,10 +506,132 @@ impl Client {
             }
             assert!(
                 start.elapsed() < timeout,
-                "job did not get there in {timeout:?}: {job:#}"
+                "job did not get there in {timeout:?}: {job:#?}"
             );
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
+    }
+
+    pub async fn claim(&self, worker: &str, capacity: u32) -> Vec<ClaimedTask> {
+        self.claim_wait(worker, capacity, 0).await
+    }
+
+    pub async fn claim_wait(&self, worker: &str, capacity: u32, wait_ms: u64) -> Vec<ClaimedTask> {
+        let request = ClaimRequest {
+            worker_id: worker.into(),
+            capacity,
+            threads: None,
+            wait_ms,
+        };
+        let claimed: ClaimResponse = self
+            .post_as("/v1/tasks/claim", &request, Some(TOKEN))
+            .await
+            .ok();
+        claimed.tasks
+    }
+
+    pub async fn result(&self, task: &ClaimedTask, result: &TaskResult) -> Reply<ResultResponse> {
+        self.result_with_token(task, &task.attempt_token, result)
+            .await
+    }
+
+    pub async fn result_with_token(
+        &self,
+        task: &ClaimedTask,
+        token: &str,
+        result: &TaskResult,
+    ) -> Reply<ResultResponse> {
+        let body = ResultRequest {
+            attempt_token: token.into(),
+            result: result.clone(),
+        };
+        self.post_as(
+            &format!("/v1/tasks/{}/result", task.task_id),
+            &body,
+            Some(TOKEN),
+        )
+        .await
+    }
+
+    pub async fn heartbeat(&self, task: &ClaimedTask) -> Reply<HeartbeatResponse> {
+        self.post_as(
+            &format!("/v1/tasks/{}/heartbeat", task.task_id),
+            &attempt(task),
+            Some(TOKEN),
+        )
+        .await
+    }
+
+    pub async fn release(&self, task: &ClaimedTask) -> Reply<ReleaseResponse> {
+        self.post_as(
+            &format!("/v1/tasks/{}/release", task.task_id),
+            &attempt(task),
+            Some(TOKEN),
+        )
+        .await
+    }
+
+    /// (task id, pid) of every stored point of the job.
+    pub async fn point_ids(&self, id: &str) -> Vec<(i64, u64)> {
+        let page: ignition_shared::protocol::PointPage = self
+            .get_as(&format!("/v1/jobs/{id}/points?limit=10000"))
+            .await
+            .ok();
+        page.items.iter().map(|p| (p.task_id, p.pid)).collect()
+    }
+
+    /// (tasks finished, volume) after each accepted point.
+    pub async fn volume_history(&self, id: &str) -> Vec<(u64, f64)> {
+        let history: ignition_shared::protocol::VolumeHistory = self
+            .get_as(&format!("/v1/jobs/{id}/volume-history"))
+            .await
+            .ok();
+        history
+            .items
+            .iter()
+            .map(|r| (r.tasks_finished, r.volume))
+            .collect()
+    }
+
+    /// A finished job's invariants: every task counted, pids 0..n, one
+    /// point per task at most, counts in agreement. Returns its points.
+    pub async fn check_finished(&self, id: &str, job: &Job) -> Vec<(i64, u64)> {
+        assert_eq!(
+            job.status,
+            ignition_shared::protocol::JobStatus::Done,
+            "{job:#?}"
+        );
+        assert_eq!(job.progress.done, job.progress.target);
+        let pts = self.point_ids(id).await;
+        let pids: Vec<u64> = pts.iter().map(|p| p.1).collect();
+        assert_eq!(pids, (0..pts.len() as u64).collect::<Vec<_>>());
+        let tasks: std::collections::HashSet<i64> = pts.iter().map(|p| p.0).collect();
+        assert_eq!(tasks.len(), pts.len(), "a task yielded two points");
+        assert_eq!(job.progress.accepted, pts.len() as u64);
+        // The initial min-fuel point at least; how many expansions converge
+        // is the solver's business, not the service's.
+        assert!(!pts.is_empty(), "{job:#?}");
+        assert!(job.volume >= 0.0, "{job:#?}");
+        pts
+    }
+}
+
+fn attempt(task: &ClaimedTask) -> AttemptRequest {
+    AttemptRequest {
+        attempt_token: task.attempt_token.clone(),
+    }
+}
+
+/// The job no longer plans or runs tasks.
+pub fn finished(job: &Job) -> bool {
+    !job.status.is_active()
+}
+
+/// Settings of a submission.
+pub fn settings(iterations: u64) -> JobSettingsRequest {
+    JobSettingsRequest {
+        iterations: Some(iterations),
+        ..JobSettingsRequest::default()
     }
 }
 
@@ -354,13 +686,10 @@ pub fn accepted(p: [f64; 3]) -> TaskResult {
 
 /// An accepted result for a task of any spec: support tasks also report
 /// their value along the direction.
-pub fn accepted_for(task: &Value, p: [f64; 3]) -> TaskResult {
+pub fn accepted_for(task: &ClaimedTask, p: [f64; 3]) -> TaskResult {
     let mut r = accepted(p);
-    if let Some(d) = task["task"]["spec"]["direction"].as_array() {
-        if task["task"]["spec"]["kind"] == "support" {
-            let d: Vec<f64> = d.iter().map(|v| v.as_f64().unwrap()).collect();
-            r.support_value = Some(d[0] * p[0] + d[1] * p[1] + d[2] * p[2]);
-        }
+    if let TaskSpec::Support { direction: d } = task.task.spec {
+        r.support_value = Some(d[0] * p[0] + d[1] * p[1] + d[2] * p[2]);
     }
     r
 }

@@ -12,11 +12,15 @@ pub mod solver;
 pub use config::{ConfigError, WorkerConfig};
 pub use solver::SolverExecutor;
 
+use ignition_shared::protocol::{
+    AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, HeartbeatResponse, ReleaseResponse,
+    ResultRequest, ResultResponse, ScenarioDocument,
+};
 use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::{ExpansionTask, TaskResult};
 use reqwest::StatusCode;
-use serde::{Deserialize, Serialize};
-use serde_json::json;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 use std::collections::HashMap;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,27 +36,7 @@ pub trait Executor: Send + Sync {
 }
 
 /// A task as the server leases it.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct LeasedTask {
-    pub task_id: i64,
-    pub job_id: String,
-    pub attempt: u32,
-    pub attempt_token: String,
-    pub lease_deadline: String,
-    pub lease_seconds: u64,
-    pub scenario_hash: String,
-    pub task: ExpansionTask,
-}
-
-#[derive(Debug, Deserialize)]
-struct ClaimResponse {
-    tasks: Vec<LeasedTask>,
-}
-
-#[derive(Debug, Deserialize)]
-struct HeartbeatResponse {
-    cancelled: bool,
-}
+pub type LeasedTask = ClaimedTask;
 
 /// Resolves on SIGTERM or SIGINT (Ctrl-C).
 pub async fn shutdown_signal() {
@@ -220,12 +204,12 @@ async fn pause(shared: &Shared, d: Duration) {
 async fn slot(shared: Arc<Shared>) {
     let mut failures = 0u32;
     while !stopping(&shared) {
-        let body = json!({
-            "worker_id": shared.worker_id,
-            "capacity": 1,
-            "threads": shared.threads,
-            "wait_ms": shared.config.claim_wait_ms,
-        });
+        let body = ClaimRequest {
+            worker_id: shared.worker_id.clone(),
+            capacity: 1,
+            threads: Some(shared.threads),
+            wait_ms: shared.config.claim_wait_ms,
+        };
         let tasks = match post::<ClaimResponse>(&shared, "/v1/tasks/claim", &body).await {
             Ok(r) => {
                 failures = 0;
@@ -342,7 +326,9 @@ async fn heartbeat_loop(
     mut done: watch::Receiver<bool>,
 ) {
     let path = format!("/v1/tasks/{task_id}/heartbeat");
-    let body = json!({ "attempt_token": token });
+    let body = AttemptRequest {
+        attempt_token: token,
+    };
     loop {
         tokio::select! {
             _ = tokio::time::sleep(period) => {}
@@ -373,15 +359,23 @@ async fn heartbeat_loop(
 /// expired lease) is final: the server has given the task to someone else.
 async fn post_result(shared: &Shared, leased: &LeasedTask, result: TaskResult) {
     let path = format!("/v1/tasks/{}/result", leased.task_id);
-    let body = json!({ "attempt_token": leased.attempt_token, "result": result });
+    let body = ResultRequest {
+        attempt_token: leased.attempt_token.clone(),
+        result,
+    };
     // Past the lease (plus the time a restarted server needs) the result is
     // refused anyway.
     let give_up = std::time::Instant::now() + Duration::from_secs(leased.lease_seconds * 2 + 30);
     let mut failures = 0;
     loop {
-        match post::<serde_json::Value>(shared, &path, &body).await {
+        match post::<ResultResponse>(shared, &path, &body).await {
             Ok(ack) => {
-                tracing::debug!(task = leased.task_id, %ack, "result posted");
+                tracing::debug!(
+                    task = leased.task_id,
+                    applied = ack.applied,
+                    job_status = %ack.job_status,
+                    "result posted"
+                );
                 return;
             }
             Err(Failure::Refused(status, e)) => {
@@ -404,8 +398,10 @@ async fn post_result(shared: &Shared, leased: &LeasedTask, result: TaskResult) {
 
 async fn release(shared: &Shared, leased: &LeasedTask) {
     let path = format!("/v1/tasks/{}/release", leased.task_id);
-    let body = json!({ "attempt_token": leased.attempt_token });
-    match post::<serde_json::Value>(shared, &path, &body).await {
+    let body = AttemptRequest {
+        attempt_token: leased.attempt_token.clone(),
+    };
+    match post::<ReleaseResponse>(shared, &path, &body).await {
         Ok(_) => tracing::info!(task = leased.task_id, "lease released"),
         Err(Failure::Refused(_, e)) | Err(Failure::Transient(e)) => {
             tracing::warn!(task = leased.task_id, error = %e, "release failed; the lease will expire")
@@ -427,7 +423,7 @@ async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
     let url = shared.config.server_url(&format!("/v1/scenarios/{hash}"));
     let mut failures = 0;
     loop {
-        let fetched: Result<serde_json::Value, Failure> = async {
+        let fetched: Result<ScenarioDocument, Failure> = async {
             let response = shared
                 .client
                 .get(&url)
@@ -439,7 +435,7 @@ async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
         }
         .await;
         match fetched {
-            Ok(doc) => match Scenario::from_json_value(&doc) {
+            Ok(doc) => match Scenario::from_json_value(&serde_json::Value::Object(doc.0)) {
                 Ok(s) => {
                     if s.content_hash() != hash {
                         tracing::warn!(hash, got = %s.content_hash(), "scenario hash differs after a round trip");
@@ -474,10 +470,10 @@ async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
     }
 }
 
-async fn post<T: serde::de::DeserializeOwned>(
+async fn post<T: DeserializeOwned>(
     shared: &Shared,
     path: &str,
-    body: &serde_json::Value,
+    body: &impl Serialize,
 ) -> Result<T, Failure> {
     let response = shared
         .client
@@ -490,7 +486,7 @@ async fn post<T: serde::de::DeserializeOwned>(
     decode(response).await
 }
 
-async fn decode<T: serde::de::DeserializeOwned>(response: reqwest::Response) -> Result<T, Failure> {
+async fn decode<T: DeserializeOwned>(response: reqwest::Response) -> Result<T, Failure> {
     let status = response.status();
     if status.is_success() {
         return response

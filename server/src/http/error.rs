@@ -6,25 +6,8 @@
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::Serialize;
-
-/// One rejected input field.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FieldError {
-    pub field: String,
-    pub value: String,
-    pub reason: String,
-}
-
-impl FieldError {
-    pub fn new(field: impl Into<String>, value: impl ToString, reason: impl Into<String>) -> Self {
-        FieldError {
-            field: field.into(),
-            value: value.to_string(),
-            reason: reason.into(),
-        }
-    }
-}
+pub use ignition_shared::protocol::FieldError;
+use ignition_shared::protocol::{ConflictReason, ErrorBody};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ApiError {
@@ -40,7 +23,7 @@ pub enum ApiError {
     NotFound(String),
     #[error("{reason}")]
     Conflict {
-        reason: &'static str,
+        reason: ConflictReason,
         message: String,
     },
     #[error("database unavailable")]
@@ -79,6 +62,13 @@ impl ApiError {
         }
     }
 
+    pub fn conflict(reason: ConflictReason, message: impl Into<String>) -> Self {
+        ApiError::Conflict {
+            reason,
+            message: message.into(),
+        }
+    }
+
     fn code(&self) -> &'static str {
         match self {
             ApiError::Malformed(_) => "malformed",
@@ -86,7 +76,7 @@ impl ApiError {
             ApiError::TooLarge { .. } => "too_large",
             ApiError::Unauthorized => "unauthorized",
             ApiError::NotFound(_) => "not_found",
-            ApiError::Conflict { reason, .. } => reason,
+            ApiError::Conflict { reason, .. } => reason.as_str(),
             ApiError::Unavailable => "unavailable",
             ApiError::Internal(_) => "internal",
         }
@@ -114,16 +104,19 @@ impl IntoResponse for ApiError {
         if let ApiError::Internal(e) = &self {
             tracing::error!(error = format!("{e:#}"), "request failed");
         }
-        let mut body = serde_json::json!({
-            "error": self.code(),
-            "message": self.to_string(),
-        });
-        match &self {
-            ApiError::Invalid(fields) => body["fields"] = serde_json::json!(fields),
-            ApiError::Conflict { message, .. } => {
-                body["applied"] = false.into();
-                body["reason"] = self.code().into();
-                body["message"] = message.clone().into();
+        let mut body = ErrorBody {
+            error: self.code().to_string(),
+            message: self.to_string(),
+            fields: None,
+            applied: None,
+            reason: None,
+        };
+        match self {
+            ApiError::Invalid(fields) => body.fields = Some(fields),
+            ApiError::Conflict { reason, message } => {
+                body.applied = Some(false);
+                body.reason = Some(reason);
+                body.message = message;
             }
             _ => {}
         }

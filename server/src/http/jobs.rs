@@ -2,67 +2,53 @@
 //! result views.
 
 use super::error::{ApiError, ApiResult};
-use super::{accepts, page_limit, ApiContext, ApiJson, ApiQuery};
-use crate::jobs::{self, CreateJob};
+use super::{accepts, page_limit, ApiBody, ApiContext, ApiQuery};
+use crate::jobs;
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
-use serde::Deserialize;
-use serde_json::{json, Value};
+use ignition_shared::protocol::{
+    HullFormat, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage, PointPage,
+    PointsFormat, PointsQuery, SelfLink, VolumeHistory,
+};
 
-pub async fn create(
-    State(ctx): State<ApiContext>,
-    ApiJson(body): ApiJson<CreateJob>,
-) -> ApiResult<Response> {
-    let id = jobs::create(&ctx, body).await?;
+/// Takes the raw body: the submission check reports every bad field, not
+/// only the first one serde meets.
+pub async fn create(State(ctx): State<ApiContext>, ApiBody(body): ApiBody) -> ApiResult<Response> {
+    let id = jobs::create(&ctx, &body).await?;
     let location = format!("/v1/jobs/{id}");
     Ok((
         StatusCode::CREATED,
         [(header::LOCATION, location.clone())],
-        Json(json!({ "id": id, "links": { "self": location } })),
+        Json(JobCreated {
+            id,
+            links: SelfLink { self_: location },
+        }),
     )
         .into_response())
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ListQuery {
-    #[serde(default)]
-    offset: u64,
-    limit: Option<u64>,
-    status: Option<String>,
-}
-
-const STATUSES: [&str; 5] = ["queued", "running", "done", "failed", "cancelled"];
-
 pub async fn list(
     State(ctx): State<ApiContext>,
-    ApiQuery(q): ApiQuery<ListQuery>,
-) -> ApiResult<Json<Value>> {
+    ApiQuery(q): ApiQuery<JobListQuery>,
+) -> ApiResult<Json<JobPage>> {
     let limit = page_limit(&ctx, q.limit)?;
-    if let Some(s) = q.status.as_deref().filter(|s| !STATUSES.contains(s)) {
-        return Err(ApiError::invalid(
-            "status",
-            s,
-            format!("must be one of {}", STATUSES.join(", ")),
-        ));
-    }
     Ok(Json(
-        jobs::list(&ctx.store.reader, q.offset, limit, q.status.as_deref()).await?,
+        jobs::list(&ctx.store.reader, q.offset.unwrap_or(0), limit, q.status).await?,
     ))
 }
 
-pub async fn show(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+pub async fn show(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Job>> {
     Ok(Json(jobs::view(&ctx.store.reader, &id).await?))
 }
 
 pub async fn cancel(
     State(ctx): State<ApiContext>,
     Path(id): Path<String>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<JobCancelled>> {
     let status = jobs::cancel(&ctx, &id).await?;
-    Ok(Json(json!({ "id": id, "status": status })))
+    Ok(Json(JobCancelled { id, status }))
 }
 
 pub async fn remove(
@@ -73,39 +59,26 @@ pub async fn remove(
     Ok(StatusCode::NO_CONTENT)
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FormatQuery {
-    format: Option<String>,
-}
-
 pub async fn hull(
     State(ctx): State<ApiContext>,
     Path(id): Path<String>,
     headers: HeaderMap,
-    ApiQuery(q): ApiQuery<FormatQuery>,
+    ApiQuery(q): ApiQuery<HullQuery>,
 ) -> ApiResult<Response> {
-    let obj = match q.format.as_deref() {
-        Some("obj") => true,
-        Some("json") => false,
-        Some(other) => return Err(ApiError::invalid("format", other, "must be json or obj")),
-        None => accepts(&headers, "text/plain") || accepts(&headers, "model/obj"),
-    };
-    if obj {
-        let text = jobs::hull_obj(&ctx, &id).await?;
-        Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8")], text).into_response())
-    } else {
-        Ok(Json(jobs::hull_json(&ctx, &id).await?).into_response())
+    let format = q.format.unwrap_or(
+        if accepts(&headers, "text/plain") || accepts(&headers, "model/obj") {
+            HullFormat::Obj
+        } else {
+            HullFormat::Json
+        },
+    );
+    match format {
+        HullFormat::Obj => {
+            let text = jobs::hull_obj(&ctx, &id).await?;
+            Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8")], text).into_response())
+        }
+        HullFormat::Json => Ok(Json(jobs::hull_json(&ctx, &id).await?).into_response()),
     }
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PointsQuery {
-    #[serde(default)]
-    offset: u64,
-    limit: Option<u64>,
-    format: Option<String>,
 }
 
 pub async fn points(
@@ -115,15 +88,15 @@ pub async fn points(
     ApiQuery(q): ApiQuery<PointsQuery>,
 ) -> ApiResult<Response> {
     let limit = page_limit(&ctx, q.limit)?;
-    let csv = match q.format.as_deref() {
-        Some("csv") => true,
-        Some("json") => false,
-        Some(other) => return Err(ApiError::invalid("format", other, "must be json or csv")),
-        None => accepts(&headers, "text/csv"),
-    };
-    let (rows, total) = jobs::points(&ctx, &id, q.offset, limit).await?;
-    if csv {
-        Ok((
+    let offset = q.offset.unwrap_or(0);
+    let format = q.format.unwrap_or(if accepts(&headers, "text/csv") {
+        PointsFormat::Csv
+    } else {
+        PointsFormat::Json
+    });
+    let (items, total) = jobs::points(&ctx, &id, offset, limit).await?;
+    match format {
+        PointsFormat::Csv => Ok((
             [
                 (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
                 (
@@ -131,21 +104,23 @@ pub async fn points(
                     total.to_string(),
                 ),
             ],
-            jobs::points_csv(&rows),
+            jobs::points_csv(&items),
         )
-            .into_response())
-    } else {
-        Ok(
-            Json(json!({ "items": rows, "total": total, "offset": q.offset, "limit": limit }))
-                .into_response(),
-        )
+            .into_response()),
+        PointsFormat::Json => Ok(Json(PointPage {
+            items,
+            total,
+            offset,
+            limit,
+        })
+        .into_response()),
     }
 }
 
 pub async fn volume_history(
     State(ctx): State<ApiContext>,
     Path(id): Path<String>,
-) -> ApiResult<Json<Value>> {
+) -> ApiResult<Json<VolumeHistory>> {
     Ok(Json(jobs::volume_history(&ctx.store.reader, &id).await?))
 }
 

@@ -1,5 +1,6 @@
-//! The HTTP API. Every route is declared once in [`ROUTES`], which both
-//! builds the router and generates the OpenAPI document, so the two cannot
+//! The HTTP API. Every route is declared once in [`ROUTES`], with the
+//! protocol types of its bodies; the table builds both the router and the
+//! OpenAPI document (whose schemas the types derive), so the two cannot
 //! drift apart.
 
 pub mod error;
@@ -20,9 +21,18 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post, MethodRouter};
 use axum::Router;
 use error::{ApiError, FieldError};
+use ignition_shared::protocol::{
+    AttemptRequest, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health, HeartbeatResponse,
+    Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage, PointPage, PointsQuery,
+    ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument, Trajectory, VolumeHistory,
+};
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use utoipa::openapi::path::{Parameter, ParameterIn};
+use utoipa::openapi::schema::Schema;
+use utoipa::openapi::{Ref, RefOr};
+use utoipa::{IntoParams, ToSchema};
 
 /// What every handler sees: the store, the settings and the metrics.
 #[derive(Clone)]
@@ -51,6 +61,63 @@ impl ApiContext {
     }
 }
 
+/// Adds the schema of a body type, and every schema it refers to, to the
+/// document's components; returns the reference to it.
+pub type SchemaOf = fn(&mut Vec<(String, RefOr<Schema>)>) -> RefOr<Schema>;
+
+/// [`SchemaOf`] of the protocol type `T`.
+pub fn schema_of<T: ToSchema>(components: &mut Vec<(String, RefOr<Schema>)>) -> RefOr<Schema> {
+    components.push((T::name().into_owned(), T::schema()));
+    T::schemas(components);
+    RefOr::Ref(Ref::from_schema_name(T::name()))
+}
+
+/// Query parameters of a protocol query type.
+pub type ParamsOf = fn() -> Vec<Parameter>;
+
+fn params_of<T: IntoParams>() -> Vec<Parameter> {
+    T::into_params(|| Some(ParameterIn::Query))
+}
+
+/// What a reply carries.
+pub enum Body {
+    /// Nothing (204).
+    Empty,
+    Json(SchemaOf),
+    /// Text of a media type.
+    Text(&'static str),
+    /// JSON by default, text of the media type when the client asks for it.
+    JsonOrText(SchemaOf, &'static str),
+    /// A JSON object of no fixed shape (the OpenAPI document itself).
+    AnyJson,
+}
+
+/// One documented answer of a route.
+pub struct Reply {
+    pub status: u16,
+    pub description: &'static str,
+    pub body: Body,
+}
+
+const fn reply(status: u16, description: &'static str, body: Body) -> Reply {
+    Reply {
+        status,
+        description,
+        body,
+    }
+}
+
+const fn error(status: u16, description: &'static str) -> Reply {
+    reply(status, description, Body::Json(schema_of::<ErrorBody>))
+}
+
+const MALFORMED: Reply = error(400, "malformed JSON");
+const TOO_LARGE: Reply = error(413, "body over the size limit");
+const BAD_QUERY: Reply = error(422, "bad query parameter");
+const UNAUTHORIZED: Reply = error(401, "missing or wrong token");
+const UNKNOWN_TASK: Reply = error(404, "unknown task");
+const UNKNOWN_JOB: Reply = error(404, "unknown job");
+
 /// One route of the API, as the router and the OpenAPI document see it.
 pub struct Route {
     pub method: &'static str,
@@ -59,12 +126,10 @@ pub struct Route {
     pub summary: &'static str,
     /// Needs the worker bearer token.
     pub auth: bool,
-    /// Query parameters: (name, description).
-    pub query: &'static [(&'static str, &'static str)],
-    /// Component schema of the JSON body, if it takes one.
-    pub request: Option<&'static str>,
-    /// (status, description, schema or content type).
-    pub responses: &'static [(u16, &'static str, &'static str)],
+    pub query: Option<ParamsOf>,
+    /// Schema of the JSON body, if it takes one.
+    pub request: Option<SchemaOf>,
+    pub replies: &'static [Reply],
     pub handler: fn() -> MethodRouter<ApiContext>,
 }
 
@@ -74,13 +139,13 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs",
         summary: "Submit a reachability job: a scenario (inline or bundled) and settings",
         auth: false,
-        query: &[],
-        request: Some("CreateJob"),
-        responses: &[
-            (201, "job created", "Created"),
-            (400, "malformed JSON", "Error"),
-            (413, "body over the size limit", "Error"),
-            (422, "invalid scenario or settings, every bad field listed", "Error"),
+        query: None,
+        request: Some(schema_of::<CreateJob>),
+        replies: &[
+            reply(201, "job created", Body::Json(schema_of::<JobCreated>)),
+            MALFORMED,
+            TOO_LARGE,
+            error(422, "invalid scenario or settings, every bad field listed"),
         ],
         handler: || post(jobs::create),
     },
@@ -89,13 +154,12 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs",
         summary: "List jobs, newest first",
         auth: false,
-        query: &[
-            ("offset", "rows to skip (default 0)"),
-            ("limit", "rows to return (default 100, at most max_page_size)"),
-            ("status", "only jobs with this status"),
-        ],
+        query: Some(params_of::<JobListQuery>),
         request: None,
-        responses: &[(200, "a page of jobs", "JobPage"), (422, "bad query", "Error")],
+        replies: &[
+            reply(200, "a page of jobs", Body::Json(schema_of::<JobPage>)),
+            BAD_QUERY,
+        ],
         handler: || get(jobs::list),
     },
     Route {
@@ -103,9 +167,12 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}",
         summary: "Status and progress of a job",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "the job", "Job"), (404, "unknown job", "Error")],
+        replies: &[
+            reply(200, "the job", Body::Json(schema_of::<Job>)),
+            UNKNOWN_JOB,
+        ],
         handler: || get(jobs::show),
     },
     Route {
@@ -113,9 +180,9 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}",
         summary: "Delete a job and everything it produced",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(204, "deleted", ""), (404, "unknown job", "Error")],
+        replies: &[reply(204, "deleted", Body::Empty), UNKNOWN_JOB],
         handler: || delete(jobs::remove),
     },
     Route {
@@ -123,12 +190,12 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}/cancel",
         summary: "Cancel a queued or running job (its points stay)",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[
-            (200, "cancelled", "Status"),
-            (404, "unknown job", "Error"),
-            (409, "the job already finished", "Error"),
+        replies: &[
+            reply(200, "cancelled", Body::Json(schema_of::<JobCancelled>)),
+            UNKNOWN_JOB,
+            error(409, "the job already finished (reason job_finished)"),
         ],
         handler: || post(jobs::cancel),
     },
@@ -137,12 +204,16 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}/hull",
         summary: "Current hull: JSON (default) or Wavefront OBJ (?format=obj or Accept: text/plain)",
         auth: false,
-        query: &[("format", "json (default) or obj")],
+        query: Some(params_of::<HullQuery>),
         request: None,
-        responses: &[
-            (200, "the hull", "Hull"),
-            (404, "unknown job", "Error"),
-            (422, "bad query", "Error"),
+        replies: &[
+            reply(
+                200,
+                "the hull",
+                Body::JsonOrText(schema_of::<Hull>, "text/plain"),
+            ),
+            UNKNOWN_JOB,
+            BAD_QUERY,
         ],
         handler: || get(jobs::hull),
     },
@@ -151,16 +222,16 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}/points",
         summary: "Accepted ignition points: JSON (default) or CSV (?format=csv or Accept: text/csv)",
         auth: false,
-        query: &[
-            ("offset", "rows to skip (default 0)"),
-            ("limit", "rows to return (default 100, at most max_page_size)"),
-            ("format", "json (default) or csv"),
-        ],
+        query: Some(params_of::<PointsQuery>),
         request: None,
-        responses: &[
-            (200, "a page of points", "PointPage"),
-            (404, "unknown job", "Error"),
-            (422, "bad query", "Error"),
+        replies: &[
+            reply(
+                200,
+                "a page of points",
+                Body::JsonOrText(schema_of::<PointPage>, "text/csv"),
+            ),
+            UNKNOWN_JOB,
+            BAD_QUERY,
         ],
         handler: || get(jobs::points),
     },
@@ -169,9 +240,12 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}/points/{pid}/trajectory",
         summary: "Certificate of one point (ignition-trajectory/1)",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "the trajectory", "Trajectory"), (404, "unknown job or point", "Error")],
+        replies: &[
+            reply(200, "the trajectory", Body::Json(schema_of::<Trajectory>)),
+            error(404, "unknown job or point"),
+        ],
         handler: || get(jobs::trajectory),
     },
     Route {
@@ -179,9 +253,12 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/jobs/{id}/volume-history",
         summary: "Hull volume after each accepted point",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "the history", "VolumeHistory"), (404, "unknown job", "Error")],
+        replies: &[
+            reply(200, "the history", Body::Json(schema_of::<VolumeHistory>)),
+            UNKNOWN_JOB,
+        ],
         handler: || get(jobs::volume_history),
     },
     Route {
@@ -189,9 +266,16 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/scenarios/{hash}",
         summary: "A stored scenario by content hash (workers fetch and cache it)",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "the scenario document", "Scenario"), (404, "unknown hash", "Error")],
+        replies: &[
+            reply(
+                200,
+                "the scenario document",
+                Body::Json(schema_of::<ScenarioDocument>),
+            ),
+            error(404, "unknown hash"),
+        ],
         handler: || get(scenarios::show),
     },
     Route {
@@ -199,12 +283,18 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/tasks/claim",
         summary: "Lease up to `capacity` tasks (long-polls up to `wait_ms` when none is queued)",
         auth: true,
-        query: &[],
-        request: Some("ClaimRequest"),
-        responses: &[
-            (200, "the leased tasks (possibly none)", "ClaimResponse"),
-            (401, "missing or wrong token", "Error"),
-            (422, "invalid request", "Error"),
+        query: None,
+        request: Some(schema_of::<ClaimRequest>),
+        replies: &[
+            reply(
+                200,
+                "the leased tasks (possibly none)",
+                Body::Json(schema_of::<ClaimResponse>),
+            ),
+            MALFORMED,
+            UNAUTHORIZED,
+            TOO_LARGE,
+            error(422, "invalid request"),
         ],
         handler: || post(tasks::claim),
     },
@@ -213,13 +303,20 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/tasks/{id}/heartbeat",
         summary: "Extend a lease; answers cancelled = true when the job was cancelled",
         auth: true,
-        query: &[],
-        request: Some("AttemptRequest"),
-        responses: &[
-            (200, "lease extended, or cancelled", "HeartbeatResponse"),
-            (401, "missing or wrong token", "Error"),
-            (404, "unknown task", "Error"),
-            (409, "stale attempt token or expired lease", "Error"),
+        query: None,
+        request: Some(schema_of::<AttemptRequest>),
+        replies: &[
+            reply(
+                200,
+                "lease extended, or cancelled",
+                Body::Json(schema_of::<HeartbeatResponse>),
+            ),
+            MALFORMED,
+            UNAUTHORIZED,
+            UNKNOWN_TASK,
+            error(409, "stale attempt token, expired lease or finished task"),
+            TOO_LARGE,
+            error(422, "invalid request"),
         ],
         handler: || post(tasks::heartbeat),
     },
@@ -228,14 +325,23 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/tasks/{id}/result",
         summary: "Post a result once; a repeat or a stale attempt changes nothing and says so",
         auth: true,
-        query: &[],
-        request: Some("ResultRequest"),
-        responses: &[
-            (200, "applied, or already recorded (applied = false)", "ResultResponse"),
-            (401, "missing or wrong token", "Error"),
-            (404, "unknown task", "Error"),
-            (409, "stale attempt token, expired lease or finished job (applied = false)", "Error"),
-            (422, "result fails validation", "Error"),
+        query: None,
+        request: Some(schema_of::<ResultRequest>),
+        replies: &[
+            reply(
+                200,
+                "applied, or already recorded (applied = false)",
+                Body::Json(schema_of::<ResultResponse>),
+            ),
+            MALFORMED,
+            UNAUTHORIZED,
+            UNKNOWN_TASK,
+            error(
+                409,
+                "stale attempt token, expired lease or finished job (applied = false)",
+            ),
+            TOO_LARGE,
+            error(422, "result fails validation"),
         ],
         handler: || post(tasks::result),
     },
@@ -244,13 +350,16 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/tasks/{id}/release",
         summary: "Give a lease back without using up an attempt",
         auth: true,
-        query: &[],
-        request: Some("AttemptRequest"),
-        responses: &[
-            (200, "released", "Status"),
-            (401, "missing or wrong token", "Error"),
-            (404, "unknown task", "Error"),
-            (409, "stale attempt token or expired lease", "Error"),
+        query: None,
+        request: Some(schema_of::<AttemptRequest>),
+        replies: &[
+            reply(200, "released", Body::Json(schema_of::<ReleaseResponse>)),
+            MALFORMED,
+            UNAUTHORIZED,
+            UNKNOWN_TASK,
+            error(409, "stale attempt token, expired lease or finished task"),
+            TOO_LARGE,
+            error(422, "invalid request"),
         ],
         handler: || post(tasks::release),
     },
@@ -259,9 +368,9 @@ pub const ROUTES: &[Route] = &[
         path: "/healthz",
         summary: "Liveness: the process answers",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "alive", "Status")],
+        replies: &[reply(200, "alive", Body::Json(schema_of::<Health>))],
         handler: || get(ops::healthz),
     },
     Route {
@@ -269,9 +378,12 @@ pub const ROUTES: &[Route] = &[
         path: "/readyz",
         summary: "Readiness: the database answers",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "ready", "Status"), (503, "database unreachable", "Error")],
+        replies: &[
+            reply(200, "ready", Body::Json(schema_of::<Health>)),
+            error(503, "database unreachable"),
+        ],
         handler: || get(ops::readyz),
     },
     Route {
@@ -279,9 +391,13 @@ pub const ROUTES: &[Route] = &[
         path: "/metrics",
         summary: "Prometheus metrics: queue depth, leases out, rescued leases, task latency, results by outcome",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "Prometheus text exposition", "text/plain")],
+        replies: &[reply(
+            200,
+            "Prometheus text exposition",
+            Body::Text("text/plain"),
+        )],
         handler: || get(ops::metrics),
     },
     Route {
@@ -289,9 +405,9 @@ pub const ROUTES: &[Route] = &[
         path: "/v1/openapi.json",
         summary: "This API's OpenAPI 3.1 document",
         auth: false,
-        query: &[],
+        query: None,
         request: None,
-        responses: &[(200, "the document", "application/json")],
+        replies: &[reply(200, "the document", Body::AnyJson)],
         handler: || get(ops::openapi),
     },
 ];
@@ -359,6 +475,28 @@ async fn require_token(State(ctx): State<ApiContext>, request: Request, next: Ne
     }
 }
 
+/// The raw body: a body over the limit is 413.
+pub struct ApiBody(pub Bytes);
+
+impl FromRequest<ApiContext> for ApiBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, ctx: &ApiContext) -> Result<Self, ApiError> {
+        Bytes::from_request(req, ctx)
+            .await
+            .map(ApiBody)
+            .map_err(|e| {
+                if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                    ApiError::TooLarge {
+                        limit: ctx.config.body_limit_bytes,
+                    }
+                } else {
+                    ApiError::Malformed(e.body_text())
+                }
+            })
+    }
+}
+
 /// A JSON body: malformed JSON is 400, JSON of the wrong shape (unknown
 /// fields included) 422, a body over the limit 413.
 pub struct ApiJson<T>(pub T);
@@ -367,15 +505,7 @@ impl<T: DeserializeOwned> FromRequest<ApiContext> for ApiJson<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, ctx: &ApiContext) -> Result<Self, ApiError> {
-        let bytes = Bytes::from_request(req, ctx).await.map_err(|e| {
-            if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-                ApiError::TooLarge {
-                    limit: ctx.config.body_limit_bytes,
-                }
-            } else {
-                ApiError::Malformed(e.body_text())
-            }
-        })?;
+        let ApiBody(bytes) = ApiBody::from_request(req, ctx).await?;
         parse_json(&bytes).map(ApiJson)
     }
 }

@@ -482,8 +482,8 @@ impl Problem {
             return Err(LcvxError::Intervals(k));
         }
         let p = params;
-        let l = p.scales.position_m;
-        let v = p.scales.velocity_m_s;
+        let l = p.scaling.position_m;
+        let v = p.scaling.velocity_m_s;
         let units = Units {
             l,
             v,
@@ -493,7 +493,7 @@ impl Problem {
         let lay = Layout::new(k);
         let m_ign = p.initial.mass_kg;
         let alpha = 1.0 / (G0 * p.isp_s);
-        let dur = [0.5 * p.tau_a_s, 0.5 * p.tau_p_s];
+        let dur = [0.5 * p.phases.tau_a_guess_s, 0.5 * p.phases.tau_p_guess_s];
         let h = [dur[0] / k as f64 / units.t, dur[1] / k as f64 / units.t];
         let g: [f64; 3] = std::array::from_fn(|i| p.gravity_m_s2[i] / units.acc);
         let beta = units.v / (G0 * p.isp_s);
@@ -687,7 +687,7 @@ impl Problem {
         let k = lay.k;
         let u = &self.units;
         let p = &self.params;
-        let dur = [0.5 * p.tau_a_s, 0.5 * p.tau_p_s];
+        let dur = [0.5 * p.phases.tau_a_guess_s, 0.5 * p.phases.tau_p_guess_s];
         let samples = (0..=2 * k)
             .map(|j| {
                 let t_s = if j <= k {
@@ -787,7 +787,7 @@ mod tests {
         let mut bad = p.clone();
         bad.isp_s = -1.0;
         assert!(
-            matches!(min_fuel(&bad, 20).unwrap_err(), LcvxError::Params(e) if e.field == "isp_s")
+            matches!(min_fuel(&bad, 20).unwrap_err(), LcvxError::Params(e) if e.errors[0].field == "isp_s")
         );
     }
 

@@ -110,7 +110,7 @@ impl Model for Lander {
     }
 
     fn state_scale(&self) -> Vec<f64> {
-        let s = &self.params.scales;
+        let s = &self.params.scaling;
         let mut v = vec![s.mass_kg];
         v.extend([s.position_m; 3]);
         v.extend([s.velocity_m_s; 3]);
@@ -125,7 +125,7 @@ impl Model for Lander {
     }
 
     fn dilation_scale(&self) -> f64 {
-        self.params.scales.dilation_s
+        self.params.scaling.dilation_s
     }
 
     fn control_active(&self, j: usize, node: usize, nodes: usize) -> bool {
@@ -221,12 +221,7 @@ impl Model for Lander {
     }
 
     fn dilation_bounds(&self) -> [(f64, f64); 2] {
-        let p = &self.params;
-        if p.fixed_dilations {
-            [(p.tau_a_s, p.tau_a_s), (p.tau_p_s, p.tau_p_s)]
-        } else {
-            [(p.tau_min_s, p.tau_max_s); 2]
-        }
+        self.params.phases.dilation_bounds_s()
     }
 
     fn ctcs_names(&self) -> Vec<&'static str> {

@@ -1,6 +1,8 @@
 //! What a lander scenario fixes: vehicle, limits, boundary conditions, phase
 //! durations and transcription scales, with their validation.
 
+use crate::model::Phases;
+use crate::validation::{describe, Checker, FieldError};
 use serde::{Deserialize, Serialize};
 
 /// Initial state of the lander (the aero phase starts here).
@@ -47,9 +49,9 @@ impl Default for LanderScales {
 /// `glideslope_deg` is the largest angle of the position (relative to the
 /// target) from the vertical on the powered phase, `|r_xy| <= tan(gs) r_z`;
 /// `pointing_max_deg` is the largest angle of the thrust from the vertical.
-/// `tau_a_s`, `tau_p_s` are the dilations (each phase lasts half of its
-/// dilation); they are pinned when `fixed_dilations`, otherwise they are the
-/// initial guess and `[tau_min_s, tau_max_s]` bounds both.
+/// The dilations are pinned at their guesses when `phases.fixed`; otherwise
+/// the guesses start the optimization and `[tau_min_s, tau_max_s]` bounds
+/// both.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LanderParams {
@@ -65,12 +67,8 @@ pub struct LanderParams {
     pub pointing_max_deg: Option<f64>,
     pub initial: LanderInitial,
     pub target: LanderTarget,
-    pub tau_a_s: f64,
-    pub tau_p_s: f64,
-    pub fixed_dilations: bool,
-    pub tau_min_s: f64,
-    pub tau_max_s: f64,
-    pub scales: LanderScales,
+    pub phases: Phases,
+    pub scaling: LanderScales,
     /// CTCS scale of the inter-sample minimum-thrust constraint; 0 enforces
     /// the floor at the nodes only (the lossless-convexification problem).
     #[serde(default = "default_ctcs_scale")]
@@ -81,41 +79,12 @@ fn default_ctcs_scale() -> f64 {
     super::CTCS_THRUST_MIN_SCALE
 }
 
-/// A lander parameter that cannot describe a physical, solvable problem.
+/// The lander parameters that cannot describe a physical, solvable
+/// problem, every one of them.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("lander parameter `{field}` = {value}: {reason}")]
+#[error("invalid lander parameters: {}", describe(.errors))]
 pub struct LanderParamsError {
-    pub field: &'static str,
-    pub value: String,
-    pub reason: &'static str,
-}
-
-fn bad(
-    field: &'static str,
-    value: impl std::fmt::Debug,
-    reason: &'static str,
-) -> LanderParamsError {
-    LanderParamsError {
-        field,
-        value: format!("{value:?}"),
-        reason,
-    }
-}
-
-fn finite3(field: &'static str, v: [f64; 3]) -> Result<(), LanderParamsError> {
-    if v.iter().all(|c| c.is_finite()) {
-        Ok(())
-    } else {
-        Err(bad(field, v, "every component must be finite"))
-    }
-}
-
-fn positive(field: &'static str, v: f64) -> Result<(), LanderParamsError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(bad(field, v, "must be finite and positive"))
-    }
+    pub errors: Vec<FieldError>,
 }
 
 impl LanderParams {
@@ -142,12 +111,14 @@ impl LanderParams {
                 position_m: [0.0; 3],
                 velocity_m_s: [0.0; 3],
             },
-            tau_a_s: 40.0,
-            tau_p_s: 40.0,
-            fixed_dilations: true,
-            tau_min_s: 10.0,
-            tau_max_s: 120.0,
-            scales: LanderScales {
+            phases: Phases {
+                tau_a_guess_s: 40.0,
+                tau_p_guess_s: 40.0,
+                tau_min_s: 10.0,
+                tau_max_s: 120.0,
+                fixed: true,
+            },
+            scaling: LanderScales {
                 position_m: 1000.0,
                 velocity_m_s: 100.0,
                 mass_kg: 1000.0,
@@ -157,92 +128,75 @@ impl LanderParams {
         }
     }
 
-    /// Checks every field; the first bad one is reported.
+    /// Checks every field; all problems at once, named by field (the lander
+    /// scenario's keys).
     pub fn validate(&self) -> Result<(), LanderParamsError> {
-        finite3("gravity_m_s2", self.gravity_m_s2)?;
-        positive("m_dry_kg", self.m_dry_kg)?;
-        if !(self.m_wet_kg.is_finite() && self.m_wet_kg > self.m_dry_kg) {
-            return Err(bad(
-                "m_wet_kg",
-                self.m_wet_kg,
-                "must be finite and above m_dry_kg",
-            ));
-        }
-        let m0 = self.initial.mass_kg;
-        if !(m0.is_finite() && m0 > self.m_dry_kg && m0 <= self.m_wet_kg) {
-            return Err(bad(
-                "initial.mass_kg",
-                m0,
-                "must lie in (m_dry_kg, m_wet_kg]",
-            ));
-        }
-        positive("isp_s", self.isp_s)?;
-        positive("thrust_max_n", self.thrust_max_n)?;
-        if !(self.thrust_min_n.is_finite()
-            && self.thrust_min_n >= 0.0
-            && self.thrust_min_n < self.thrust_max_n)
-        {
-            return Err(bad(
+        let mut c = Checker::default();
+        c.finite_all("gravity_m_s2", &self.gravity_m_s2);
+        let dry_ok = c.positive("m_dry_kg", self.m_dry_kg);
+        let wet_ok = c.positive("m_wet_kg", self.m_wet_kg);
+        let masses_ok =
+            dry_ok && wet_ok && c.exceeds("m_wet_kg", self.m_wet_kg, "m_dry_kg", self.m_dry_kg);
+        c.positive("isp_s", self.isp_s);
+        // A zero floor is an engine that may shut down: the CTCS integrand
+        // vanishes and the exact reference drops its floor constraint.
+        let tmin_ok = c.non_negative("thrust_min_n", self.thrust_min_n);
+        let tmax_ok = c.positive("thrust_max_n", self.thrust_max_n);
+        if tmin_ok && tmax_ok && self.thrust_min_n >= self.thrust_max_n {
+            c.fail(
                 "thrust_min_n",
                 self.thrust_min_n,
-                "must lie in [0, thrust_max_n)",
-            ));
+                &format!("must be below thrust_max_n = {}", self.thrust_max_n),
+            );
         }
-        positive("divert_accel_max_m_s2", self.divert_accel_max_m_s2)?;
-        if !(self.thrust_min_ctcs_scale.is_finite() && self.thrust_min_ctcs_scale >= 0.0) {
-            return Err(bad(
-                "thrust_min_ctcs_scale",
-                self.thrust_min_ctcs_scale,
-                "must be finite and non-negative",
-            ));
-        }
-        if !(self.glideslope_deg > 0.0 && self.glideslope_deg < 90.0) {
-            return Err(bad(
-                "glideslope_deg",
-                self.glideslope_deg,
-                "must lie in (0, 90) degrees from the vertical",
-            ));
-        }
+        c.positive("divert_accel_max_m_s2", self.divert_accel_max_m_s2);
+        c.open("glideslope_deg", self.glideslope_deg, 0.0, 90.0, " deg");
         if let Some(p) = self.pointing_max_deg {
-            // Beyond 90 degrees the pointing set is not a second-order cone.
-            if !(p > 0.0 && p < 90.0) {
-                return Err(bad(
-                    "pointing_max_deg",
-                    p,
-                    "must lie in (0, 90) degrees from the vertical",
-                ));
-            }
+            // The model states |T| cos(theta) <= T_z as the second-order cone
+            // |T| <= T_z / cos(theta): beyond 90 deg the set is not convex,
+            // and at 90 deg (the half-space T_z >= 0) the cone's factor
+            // 1 / cos(theta) is unbounded.
+            c.open("pointing_max_deg", p, 0.0, 90.0, " deg");
         }
-        finite3("initial.position_m", self.initial.position_m)?;
-        finite3("initial.velocity_m_s", self.initial.velocity_m_s)?;
-        finite3("target.position_m", self.target.position_m)?;
-        finite3("target.velocity_m_s", self.target.velocity_m_s)?;
-        positive("tau_a_s", self.tau_a_s)?;
-        positive("tau_p_s", self.tau_p_s)?;
-        if !self.fixed_dilations {
-            positive("tau_min_s", self.tau_min_s)?;
-            if !(self.tau_max_s.is_finite() && self.tau_max_s >= self.tau_min_s) {
-                return Err(bad(
-                    "tau_max_s",
-                    self.tau_max_s,
-                    "must be finite and >= tau_min_s",
-                ));
-            }
-            for (field, v) in [("tau_a_s", self.tau_a_s), ("tau_p_s", self.tau_p_s)] {
-                if v < self.tau_min_s || v > self.tau_max_s {
-                    return Err(bad(
-                        field,
-                        v,
-                        "initial guess must lie in [tau_min_s, tau_max_s]",
-                    ));
-                }
-            }
+
+        let i = &self.initial;
+        // With no propellant left the powered descent cannot fly.
+        if c.finite("initial.mass_kg", i.mass_kg)
+            && masses_ok
+            && !(i.mass_kg > self.m_dry_kg && i.mass_kg <= self.m_wet_kg)
+        {
+            c.fail(
+                "initial.mass_kg",
+                i.mass_kg,
+                &format!(
+                    "must lie in (m_dry_kg, m_wet_kg] = ({}, {}] kg",
+                    self.m_dry_kg, self.m_wet_kg
+                ),
+            );
         }
-        positive("scales.position_m", self.scales.position_m)?;
-        positive("scales.velocity_m_s", self.scales.velocity_m_s)?;
-        positive("scales.mass_kg", self.scales.mass_kg)?;
-        positive("scales.dilation_s", self.scales.dilation_s)?;
-        Ok(())
+        if c.finite_all("initial.position_m", &i.position_m) && i.position_m[2] <= 0.0 {
+            c.fail(
+                "initial.position_m",
+                i.position_m,
+                "z must be positive: the initial state must be above the ground",
+            );
+        }
+        c.finite_all("initial.velocity_m_s", &i.velocity_m_s);
+        c.finite_all("target.position_m", &self.target.position_m);
+        c.finite_all("target.velocity_m_s", &self.target.velocity_m_s);
+
+        let s = &self.scaling;
+        for (name, x) in [
+            ("position_m", s.position_m),
+            ("velocity_m_s", s.velocity_m_s),
+            ("mass_kg", s.mass_kg),
+            ("dilation_s", s.dilation_s),
+        ] {
+            c.positive(&format!("scaling.{name}"), x);
+        }
+        c.embed("phases", self.phases.validate());
+        c.non_negative("thrust_min_ctcs_scale", self.thrust_min_ctcs_scale);
+        c.finish().map_err(|errors| LanderParamsError { errors })
     }
 
     /// Mass flow per newton of thrust, 1 / (g0 Isp).
@@ -254,6 +208,15 @@ impl LanderParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn bad_fields(p: &LanderParams) -> Vec<String> {
+        p.validate()
+            .unwrap_err()
+            .errors
+            .into_iter()
+            .map(|e| e.field)
+            .collect()
+    }
 
     #[test]
     fn example_is_valid_and_weight_between_thrust_bounds() {
@@ -268,25 +231,42 @@ mod tests {
         let mut p = LanderParams::example();
         p.thrust_min_n = 4.0e4;
         let e = p.validate().unwrap_err();
-        assert_eq!(e.field, "thrust_min_n");
+        assert_eq!(e.errors.len(), 1);
+        assert_eq!(e.errors[0].field, "thrust_min_n");
         assert!(e.to_string().contains("40000"));
 
         let mut p = LanderParams::example();
         p.initial.mass_kg = 1400.0;
-        assert_eq!(p.validate().unwrap_err().field, "initial.mass_kg");
+        assert_eq!(bad_fields(&p), ["initial.mass_kg"]);
 
         let mut p = LanderParams::example();
-        p.pointing_max_deg = Some(95.0);
-        assert_eq!(p.validate().unwrap_err().field, "pointing_max_deg");
+        p.initial.mass_kg = p.m_dry_kg;
+        assert_eq!(bad_fields(&p), ["initial.mass_kg"]);
+
+        for theta in [90.0, 95.0] {
+            let mut p = LanderParams::example();
+            p.pointing_max_deg = Some(theta);
+            assert_eq!(bad_fields(&p), ["pointing_max_deg"]);
+        }
 
         let mut p = LanderParams::example();
-        p.fixed_dilations = false;
-        p.tau_a_s = 500.0;
-        assert_eq!(p.validate().unwrap_err().field, "tau_a_s");
+        p.phases.fixed = false;
+        p.phases.tau_a_guess_s = 500.0;
+        assert_eq!(bad_fields(&p), ["phases.tau_a_guess_s"]);
 
+        let mut p = LanderParams::example();
+        p.thrust_min_n = 0.0;
+        p.validate().unwrap();
+
+        // Every bad field at once.
         let mut p = LanderParams::example();
         p.gravity_m_s2[1] = f64::NAN;
-        assert_eq!(p.validate().unwrap_err().field, "gravity_m_s2");
+        p.thrust_min_ctcs_scale = -1.0;
+        p.scaling.mass_kg = 0.0;
+        assert_eq!(
+            bad_fields(&p),
+            ["gravity_m_s2", "scaling.mass_kg", "thrust_min_ctcs_scale"]
+        );
     }
 
     #[test]

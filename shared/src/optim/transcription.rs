@@ -2,23 +2,9 @@
 //! linearizes about. Everything inside the subproblem is scaled: a physical
 //! value is `scale * hat`.
 
+use super::goal::Goal;
+use super::settings::OptimizerSettings;
 use crate::model::{ignition_node, Dims, Model};
-use crate::scenario::OptimizerSettings;
-use crate::wire::Objective;
-
-/// What one optimization asks for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Goal {
-    /// P1 with this objective.
-    Objective(Objective),
-    /// P2: maximize mu with r(1/2) = origin + mu direction (soft).
-    Ray {
-        origin: [f64; 3],
-        direction: [f64; 3],
-    },
-    /// Maximize direction . r(1/2).
-    Support { direction: [f64; 3] },
-}
 
 /// A trajectory on the node grid in physical units.
 #[derive(Debug, Clone, PartialEq)]

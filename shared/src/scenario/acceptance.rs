@@ -1,7 +1,7 @@
 //! When a reachability subproblem's solution is accepted as a certified
 //! ignition point (spec section 5, step 3).
 
-use super::check::Checker;
+use crate::validation::Checker;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,14 +1,14 @@
 //! The 5-DoF booster scenario: every parameter of spec sections 2 to 4.
 
 use super::acceptance::Acceptance;
-use super::check::Checker;
 use super::error::ScenarioError;
-use super::optimizer::OptimizerSettings;
-use super::phases::Phases;
 use crate::aero_data::{AeroData, TableSource};
 use crate::booster::{Booster, CtcsScales, Limits, Scales, Vehicle};
 use crate::env::{Atmosphere, AtmosphereModel, Planet};
+use crate::model::Phases;
+use crate::optim::OptimizerSettings;
 use crate::tables::TableError;
+use crate::validation::Checker;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -246,12 +246,8 @@ impl BoosterScenario {
         let v = &self.vehicle;
         let dry_ok = c.positive("vehicle.m_dry_kg", v.m_dry_kg);
         let wet_ok = c.positive("vehicle.m_wet_kg", v.m_wet_kg);
-        if dry_ok && wet_ok && v.m_wet_kg <= v.m_dry_kg {
-            c.fail(
-                "vehicle.m_wet_kg",
-                v.m_wet_kg,
-                &format!("must exceed m_dry_kg = {}", v.m_dry_kg),
-            );
+        if dry_ok && wet_ok {
+            c.exceeds("vehicle.m_wet_kg", v.m_wet_kg, "m_dry_kg", v.m_dry_kg);
         }
         c.positive_all("vehicle.j_dry_kgm2", &v.j_dry_kgm2);
         c.positive_all("vehicle.j_wet_kgm2", &v.j_wet_kgm2);
@@ -370,8 +366,8 @@ impl BoosterScenario {
         c.finite_all("target.attitude_rad", &t.attitude_rad);
         c.finite_all("target.rate_rad_s", &t.rate_rad_s);
 
-        self.phases.check(c);
-        self.optimizer.check(c);
+        c.embed("phases", self.phases.validate());
+        c.embed("optimizer", self.optimizer.validate());
         self.acceptance.check(c);
     }
 }

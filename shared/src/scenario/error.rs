@@ -1,23 +1,8 @@
 //! What can be wrong with a scenario.
 
 use crate::tables::TableError;
-
-/// One field that fails validation.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct FieldError {
-    /// Dotted path of the key, e.g. `vehicle.m_dry_kg`.
-    pub field: String,
-    /// The offending value as written back (Rust debug formatting).
-    pub value: String,
-    /// Why it is rejected.
-    pub reason: String,
-}
-
-impl std::fmt::Display for FieldError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "`{}` = {}: {}", self.field, self.value, self.reason)
-    }
-}
+use crate::validation::describe;
+pub use crate::validation::FieldError;
 
 /// Why a scenario could not be loaded or built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -36,7 +21,7 @@ pub enum ScenarioError {
         message: String,
     },
     /// Well-formed, but these fields are out of range (all of them at once).
-    #[error("invalid scenario: {}", .0.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("; "))]
+    #[error("invalid scenario: {}", describe(.0))]
     Invalid(Vec<FieldError>),
     /// The aerodynamic or atmosphere tables could not be loaded.
     #[error("scenario tables: {0}")]

@@ -3,15 +3,21 @@
 //! with a problem small enough to solve exactly.
 
 use super::acceptance::Acceptance;
-use super::check::Checker;
 use super::error::ScenarioError;
-use super::optimizer::OptimizerSettings;
-use super::phases::Phases;
+use crate::lander::LanderParams;
+use crate::model::Phases;
+use crate::optim::OptimizerSettings;
+use crate::validation::Checker;
 // One definition of the boundary conditions and scales, shared with the
 // model's parameters.
 pub use crate::lander::{LanderInitial, LanderScales, LanderTarget};
 use serde::{Deserialize, Serialize};
 
+/// The scenario file: the model's parameters ([`LanderParams`], which owns
+/// their validation) under the same names at the top level, with the
+/// scenario's own sections. The parameters are repeated here rather than
+/// embedded with `#[serde(flatten)]` because serde cannot flatten and deny
+/// unknown fields at once, and a misspelt key must stay an error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LanderScenario {
@@ -73,69 +79,33 @@ impl LanderScenario {
         }
     }
 
+    /// The model's parameters: the same fields under the same names.
+    pub fn params(&self) -> LanderParams {
+        LanderParams {
+            gravity_m_s2: self.gravity_m_s2,
+            m_wet_kg: self.m_wet_kg,
+            m_dry_kg: self.m_dry_kg,
+            isp_s: self.isp_s,
+            thrust_min_n: self.thrust_min_n,
+            thrust_max_n: self.thrust_max_n,
+            divert_accel_max_m_s2: self.divert_accel_max_m_s2,
+            glideslope_deg: self.glideslope_deg,
+            pointing_max_deg: self.pointing_max_deg,
+            initial: self.initial.clone(),
+            target: self.target.clone(),
+            phases: self.phases.clone(),
+            scaling: self.scaling.clone(),
+            thrust_min_ctcs_scale: self.thrust_min_ctcs_scale,
+        }
+    }
+
     pub(crate) fn check(&self, c: &mut Checker) {
         if self.name.trim().is_empty() {
             c.fail("name", &self.name, "must not be empty");
         }
-        c.finite_all("gravity_m_s2", &self.gravity_m_s2);
-        let dry_ok = c.positive("m_dry_kg", self.m_dry_kg);
-        let wet_ok = c.positive("m_wet_kg", self.m_wet_kg);
-        let masses_ok = dry_ok && wet_ok && self.m_wet_kg > self.m_dry_kg;
-        if dry_ok && wet_ok && !masses_ok {
-            c.fail(
-                "m_wet_kg",
-                self.m_wet_kg,
-                &format!("must exceed m_dry_kg = {}", self.m_dry_kg),
-            );
-        }
-        c.positive("isp_s", self.isp_s);
-        let tmin_ok = c.positive("thrust_min_n", self.thrust_min_n);
-        let tmax_ok = c.positive("thrust_max_n", self.thrust_max_n);
-        if tmin_ok && tmax_ok && self.thrust_min_n >= self.thrust_max_n {
-            c.fail(
-                "thrust_min_n",
-                self.thrust_min_n,
-                &format!("must be below thrust_max_n = {}", self.thrust_max_n),
-            );
-        }
-        c.positive("divert_accel_max_m_s2", self.divert_accel_max_m_s2);
-        c.open("glideslope_deg", self.glideslope_deg, 0.0, 90.0, " deg");
-        if let Some(p) = self.pointing_max_deg {
-            c.open_closed("pointing_max_deg", p, 0.0, 180.0, " deg");
-        }
-
-        let i = &self.initial;
-        if c.finite("initial.mass_kg", i.mass_kg) && masses_ok {
-            c.closed(
-                "initial.mass_kg",
-                i.mass_kg,
-                self.m_dry_kg,
-                self.m_wet_kg,
-                " kg (m_dry_kg to m_wet_kg)",
-            );
-        }
-        if c.finite_all("initial.position_m", &i.position_m) && i.position_m[2] <= 0.0 {
-            c.fail(
-                "initial.position_m",
-                i.position_m,
-                "z must be positive: the initial state must be above the ground",
-            );
-        }
-        c.finite_all("initial.velocity_m_s", &i.velocity_m_s);
-        c.finite_all("target.position_m", &self.target.position_m);
-        c.finite_all("target.velocity_m_s", &self.target.velocity_m_s);
-
-        let s = &self.scaling;
-        for (name, x) in [
-            ("position_m", s.position_m),
-            ("velocity_m_s", s.velocity_m_s),
-            ("mass_kg", s.mass_kg),
-            ("dilation_s", s.dilation_s),
-        ] {
-            c.positive(&format!("scaling.{name}"), x);
-        }
-        self.phases.check(c);
-        self.optimizer.check(c);
+        // The model's parameters have the scenario's field names.
+        c.embed("", self.params().validate().map_err(|e| e.errors));
+        c.embed("optimizer", self.optimizer.validate());
         self.acceptance.check(c);
     }
 }

@@ -9,20 +9,18 @@
 
 mod acceptance;
 mod booster;
-mod check;
 mod error;
 mod lander;
-pub mod optimizer;
-mod phases;
 
 pub use acceptance::Acceptance;
 pub use booster::{AtmosphereConfig, AttitudeRule, BoosterInitial, BoosterScenario, BoosterTarget};
 pub use error::{FieldError, ScenarioError};
 pub use lander::{LanderInitial, LanderScales, LanderScenario, LanderTarget};
-pub use optimizer::{CtcsPenalty, OptimizerSettings};
-pub use phases::Phases;
+// The layers below own these sections; a scenario embeds them.
+pub use crate::model::Phases;
+pub use crate::optim::{CtcsPenalty, OptimizerSettings};
 
-use check::Checker;
+use crate::validation::Checker;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 

@@ -70,7 +70,7 @@ use facets::FacetIndex;
 use outer::OuterEstimate;
 
 /// How the next expansion direction is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum SamplerKind {
     Random,

@@ -1,8 +1,36 @@
-//! Collects every field error of a scenario in one pass, so that a user (or
-//! the HTTP service's 422 answer) sees all of them at once.
+//! Field-by-field validation of a parameter set. Each set (optimizer
+//! settings, lander parameters, phases) has one `validate()` that lists
+//! every bad field at once, so that a user, or the HTTP service's 422
+//! answer, sees all of them; a scenario embeds the sets and prefixes their
+//! field names with its section.
 
-use super::error::FieldError;
+/// One field that fails validation.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct FieldError {
+    /// Dotted path of the key, e.g. `vehicle.m_dry_kg`.
+    pub field: String,
+    /// The offending value as written back (Rust debug formatting).
+    pub value: String,
+    /// Why it is rejected.
+    pub reason: String,
+}
 
+impl std::fmt::Display for FieldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}` = {}: {}", self.field, self.value, self.reason)
+    }
+}
+
+/// The errors of one validation, separated by "; ".
+pub fn describe(errors: &[FieldError]) -> String {
+    errors
+        .iter()
+        .map(|e| e.to_string())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// Collects the field errors of one validation pass.
 #[derive(Debug, Default)]
 pub(crate) struct Checker {
     pub errors: Vec<FieldError>,
@@ -15,6 +43,26 @@ impl Checker {
             value: format!("{value:?}"),
             reason: reason.to_string(),
         });
+    }
+
+    /// Ok when nothing failed, else every error.
+    pub fn finish(self) -> Result<(), Vec<FieldError>> {
+        if self.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(self.errors)
+        }
+    }
+
+    /// Takes the errors of an embedded parameter set, its field names
+    /// prefixed with `section.` (unchanged when `section` is empty).
+    pub fn embed(&mut self, section: &str, result: Result<(), Vec<FieldError>>) {
+        for mut e in result.err().unwrap_or_default() {
+            if !section.is_empty() {
+                e.field = format!("{section}.{}", e.field);
+            }
+            self.errors.push(e);
+        }
     }
 
     /// Reports a non-finite value; true when the value is finite.
@@ -110,6 +158,16 @@ impl Checker {
             self.fail(field, v, &format!("must lie in [{lo}, {hi}]{unit}"));
             false
         }
+    }
+
+    /// `v` must exceed `other`, the value of field `other_field` (both
+    /// already checked on their own).
+    pub fn exceeds(&mut self, field: &str, v: f64, other_field: &str, other: f64) -> bool {
+        let ok = v > other;
+        if !ok {
+            self.fail(field, v, &format!("must exceed {other_field} = {other}"));
+        }
+        ok
     }
 
     pub fn at_least(&mut self, field: &str, v: usize, min: usize) {

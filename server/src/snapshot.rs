@@ -1,0 +1,255 @@
+//! What readers see of a job's hull: an immutable snapshot, published by
+//! the writer after each committed result and served to every GET without
+//! the writer lock, so reads of a large job never stall claims and results.
+//!
+//! - An active job's snapshot is replaced after each of its results has
+//!   committed (never before: a rolled-back result is never seen). The
+//!   shape (vertices, facets, OBJ) is rebuilt only when the hull grew;
+//!   otherwise the new snapshot shares the old shape.
+//! - A job without a published snapshot (a finished job, or an active one
+//!   the writer has not touched since a restart) is built by the reader
+//!   from its stored points (the same points in the same order give the
+//!   same hull). Finished jobs' snapshots are final and kept in a bounded
+//!   cache; an active job's is not cached by a reader, since the writer
+//!   may have moved on.
+//! - A snapshot carries the number of results it reflects, and one never
+//!   replaces a newer one.
+
+use ignition_shared::protocol::{self, HullVertex, HULL_ESTIMATE_NOTE};
+use ignition_shared::reach::state::CertifiedHull;
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::{Arc, Mutex};
+
+/// The hull's shape, named by point ids, with its downloads prepared.
+#[derive(Debug)]
+pub struct HullShape {
+    /// Each vertex with the pid of the point certifying it, ascending by
+    /// hull index.
+    pub vertices: Vec<HullVertex>,
+    /// Corners of each facet as point ids, outward by the right-hand rule.
+    pub facets: Vec<[u64; 3]>,
+    /// The triangulation with its corner coordinates, corners named by pid.
+    pub geometry: protocol::HullGeometry,
+    /// The hull as a Wavefront OBJ.
+    pub obj: String,
+    vertex_set: HashSet<u64>,
+}
+
+impl HullShape {
+    pub fn of(certified: &CertifiedHull) -> Self {
+        let hull = certified.hull();
+        let points = hull.points();
+        let pid = |hull_index: usize| certified.pid_of(hull_index) as u64;
+        let vertices: Vec<HullVertex> = hull
+            .vertex_ids()
+            .into_iter()
+            .map(|i| HullVertex {
+                pid: pid(i),
+                point: points[i],
+            })
+            .collect();
+        let mut geometry = protocol::HullGeometry::from(hull.summary());
+        // The summary names corners by hull index; a point the hull could
+        // not take shifts every later index off its pid.
+        for id in &mut geometry.point_ids {
+            *id = pid(*id as usize);
+        }
+        HullShape {
+            vertex_set: vertices.iter().map(|v| v.pid).collect(),
+            vertices,
+            facets: certified
+                .facet_pids()
+                .into_iter()
+                .map(|f| f.map(|v| v as u64))
+                .collect(),
+            geometry,
+            obj: hull.to_obj(),
+        }
+    }
+
+    pub fn is_vertex(&self, pid: u64) -> bool {
+        self.vertex_set.contains(&pid)
+    }
+}
+
+/// One job's hull as of `results` applied results.
+#[derive(Debug, Clone)]
+pub struct JobSnapshot {
+    /// Results applied (the job's `tasks_finished`) when it was taken.
+    pub results: u64,
+    /// Certified points.
+    pub points: u64,
+    pub volume: f64,
+    /// The sampler's gap (None while unbounded).
+    pub gap: Option<f64>,
+    pub shape: Arc<HullShape>,
+}
+
+impl JobSnapshot {
+    /// The snapshot as `GET /v1/jobs/{id}/hull` answers it.
+    pub fn hull(&self, job_id: &str) -> protocol::Hull {
+        protocol::Hull {
+            job_id: job_id.to_string(),
+            points: self.points,
+            volume: self.volume,
+            gap: self.gap,
+            vertices: self.shape.vertices.clone(),
+            facets: self.shape.facets.clone(),
+            summary: self.shape.geometry.clone(),
+            estimate_note: HULL_ESTIMATE_NOTE.to_string(),
+        }
+    }
+}
+
+/// Finished jobs whose snapshots stay cached.
+const FINISHED_CACHED: usize = 64;
+
+#[derive(Default)]
+struct FinishedCache {
+    by_job: HashMap<String, Arc<JobSnapshot>>,
+    /// Oldest first.
+    order: VecDeque<String>,
+}
+
+/// Every published snapshot. The locks are held only to clone or swap an
+/// `Arc`, never across an await or a computation.
+#[derive(Default)]
+pub struct Snapshots {
+    active: Mutex<HashMap<String, Arc<JobSnapshot>>>,
+    finished: Mutex<FinishedCache>,
+}
+
+impl Snapshots {
+    pub fn get(&self, job_id: &str) -> Option<Arc<JobSnapshot>> {
+        if let Some(s) = lock(&self.active).get(job_id) {
+            return Some(s.clone());
+        }
+        lock(&self.finished).by_job.get(job_id).cloned()
+    }
+
+    /// The shape of the job's published snapshot, for a writer whose hull
+    /// has not grown since.
+    pub fn shape(&self, job_id: &str) -> Option<Arc<HullShape>> {
+        lock(&self.active).get(job_id).map(|s| s.shape.clone())
+    }
+
+    /// Publishes an active job's snapshot unless a newer one is there.
+    pub fn publish(&self, job_id: &str, snapshot: JobSnapshot) {
+        let mut active = lock(&self.active);
+        match active.get(job_id) {
+            Some(old) if old.results > snapshot.results => {}
+            _ => {
+                active.insert(job_id.to_string(), Arc::new(snapshot));
+            }
+        }
+    }
+
+    /// Moves a job that has ended into the cache of finished jobs (its last
+    /// published snapshot is final).
+    pub fn finish(&self, job_id: &str) {
+        let Some(s) = lock(&self.active).remove(job_id) else {
+            return;
+        };
+        self.cache_finished(job_id, s);
+    }
+
+    /// Moves every job not in `active` to the finished cache.
+    pub fn finish_all_but(&self, active: &HashSet<String>) {
+        let ended: Vec<String> = lock(&self.active)
+            .keys()
+            .filter(|id| !active.contains(*id))
+            .cloned()
+            .collect();
+        for id in ended {
+            self.finish(&id);
+        }
+    }
+
+    /// Caches a finished job's snapshot.
+    pub fn cache_finished(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
+        let mut cache = lock(&self.finished);
+        if cache.by_job.insert(job_id.to_string(), snapshot).is_none() {
+            cache.order.push_back(job_id.to_string());
+        }
+        while cache.order.len() > FINISHED_CACHED {
+            if let Some(old) = cache.order.pop_front() {
+                cache.by_job.remove(&old);
+            }
+        }
+    }
+
+    /// Forgets a job (deleted).
+    pub fn remove(&self, job_id: &str) {
+        lock(&self.active).remove(job_id);
+        let mut cache = lock(&self.finished);
+        cache.by_job.remove(job_id);
+        cache.order.retain(|j| j != job_id);
+    }
+}
+
+/// A poisoned lock only means another thread panicked while swapping an
+/// `Arc`; the map itself is always whole.
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snapshot(results: u64, volume: f64) -> JobSnapshot {
+        JobSnapshot {
+            results,
+            points: 0,
+            volume,
+            gap: None,
+            shape: Arc::new(HullShape::of(&CertifiedHull::default())),
+        }
+    }
+
+    #[test]
+    fn an_older_snapshot_never_replaces_a_newer_one() {
+        let s = Snapshots::default();
+        s.publish("a", snapshot(5, 5.0));
+        s.publish("a", snapshot(3, 3.0));
+        assert_eq!(s.get("a").unwrap().volume, 5.0);
+        s.publish("a", snapshot(6, 6.0));
+        assert_eq!(s.get("a").unwrap().volume, 6.0);
+    }
+
+    #[test]
+    fn finished_jobs_are_cached_up_to_the_bound() {
+        let s = Snapshots::default();
+        for k in 0..(FINISHED_CACHED + 3) {
+            s.publish(&k.to_string(), snapshot(1, k as f64));
+            s.finish(&k.to_string());
+        }
+        assert!(s.get("0").is_none() && s.get("2").is_none());
+        assert_eq!(s.get("3").unwrap().volume, 3.0);
+        s.remove("3");
+        assert!(s.get("3").is_none());
+    }
+
+    #[test]
+    fn a_shape_names_corners_by_pid_when_a_point_was_left_out() {
+        // The hull cannot take pid 1, so hull indices and pids part from
+        // then on.
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [f64::NAN, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let certified = CertifiedHull::of_points(&pts);
+        let shape = HullShape::of(&certified);
+        assert_eq!(shape.vertices.len(), 4);
+        assert!(!shape.is_vertex(1) && shape.is_vertex(4));
+        for (k, pid) in shape.geometry.point_ids.iter().enumerate() {
+            assert_eq!(shape.geometry.vertices[k], pts[*pid as usize]);
+        }
+        for v in &shape.vertices {
+            assert_eq!(v.point, pts[v.pid as usize]);
+        }
+    }
+}

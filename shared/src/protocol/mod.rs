@@ -1,0 +1,22 @@
+//! The HTTP protocol of the reachability service: a request and a response
+//! type for every route, shared by the server's handlers, the worker and
+//! the tests, and the source of the schemas of the server's OpenAPI
+//! document (each derives `utoipa::ToSchema`). The states of jobs, tasks
+//! and results are enums, mapped to JSON here and, with the `sql` feature,
+//! to the server's TEXT columns.
+
+mod jobs;
+mod ops;
+#[cfg(feature = "sql")]
+mod sql;
+mod state;
+mod tasks;
+
+pub use jobs::*;
+pub use ops::*;
+pub use state::*;
+pub use tasks::*;
+
+pub use crate::reach::sampler::SamplerKind;
+pub use crate::trajectory::Trajectory;
+pub use crate::wire::{ExpansionTask, Objective, Outcome, SolveStats, TaskResult, TaskSpec};

@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Schema-driven fuzzing of a live server: schemathesis reads the served
+# OpenAPI document, generates requests for every operation (valid and
+# invalid ones), and checks that no answer is a server error and that every
+# answer matches the schema declared for its status. The server is the
+# `ignition` binary on a loopback port with a temp database; it is stopped
+# on exit.
+#
+# Bounded: MAX_EXAMPLES generated cases per operation (default 30); the
+# caller bounds the time (`timeout`).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+
+SCHEMATHESIS_VERSION=4.32.5
+MAX_EXAMPLES=${MAX_EXAMPLES:-30}
+VENV=${SCHEMATHESIS_VENV:-target/schemathesis-venv}
+TOKEN=schemathesis-token
+
+echo "== schemathesis $SCHEMATHESIS_VERSION"
+if ! "$VENV/bin/schemathesis" --version 2>/dev/null | grep -q "$SCHEMATHESIS_VERSION"; then
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet --disable-pip-version-check "schemathesis==$SCHEMATHESIS_VERSION"
+fi
+
+echo "== build the server"
+# The test profile: what `cargo test` already built.
+cargo build --quiet --profile test --bin ignition
+BIN=target/debug/ignition
+
+work=$(mktemp -d)
+server_pid=
+cleanup() {
+    if [ -n "$server_pid" ]; then
+        kill "$server_pid" 2>/dev/null || true
+        wait "$server_pid" 2>/dev/null || true
+    fi
+    rm -rf "$work"
+}
+trap cleanup EXIT
+
+port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+cat > "$work/server.toml" <<TOML
+bind = "127.0.0.1:$port"
+database = "$work/service.sqlite"
+worker_token = "$TOKEN"
+# Claims answer at once instead of long-polling; jobs stay small.
+max_claim_wait_ms = 50
+max_iterations = 50
+TOML
+
+"$BIN" serve --config "$work/server.toml" > "$work/server.out" 2> "$work/server.err" &
+server_pid=$!
+url="http://127.0.0.1:$port"
+for _ in $(seq 1 100); do
+    if grep -q "listening on" "$work/server.out" 2>/dev/null; then
+        break
+    fi
+    if ! kill -0 "$server_pid" 2>/dev/null; then
+        cat "$work/server.err"
+        echo "the server did not start" >&2
+        exit 1
+    fi
+    sleep 0.2
+done
+grep -q "listening on" "$work/server.out"
+echo "server on $url"
+
+echo "== fuzz every operation"
+status=0
+"$VENV/bin/schemathesis" run "$url/v1/openapi.json" \
+    --checks not_a_server_error,response_schema_conformance \
+    --header "Authorization: Bearer $TOKEN" \
+    --max-examples "$MAX_EXAMPLES" \
+    --seed 1 \
+    --workers 2 \
+    --request-timeout 10 \
+    --generation-database none \
+    --no-color \
+    --report junit --report-dir "$work/report" \
+    || status=$?
+if grep -q "panicked" "$work/server.err"; then
+    echo "the server logged a panic:" >&2
+    grep -B2 -A10 "panicked" "$work/server.err" >&2
+    status=1
+fi
+exit $status
