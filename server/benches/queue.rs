@@ -2,9 +2,9 @@
 //! small (rejected) result for it, over loopback HTTP, against a server on a
 //! temp SQLite file. Prints tasks/s (median, min, max over repeats).
 //!
-//! Then the same with readers: a second job holds `IGNITION_BENCH_POINTS`
-//! certified points (default 10,000; ignition points uniform in a ball, so
-//! its hull has a few hundred vertices, as a real job's does), and
+//! Then the same with readers: a second, finished job holds
+//! `IGNITION_BENCH_POINTS` certified points (default 10,000; ignition
+//! points uniform in a ball, so its hull has a few hundred vertices), and
 //! `IGNITION_BENCH_READERS` clients (default 20) poll its `/hull` and
 //! `/points` in turn, each every `IGNITION_BENCH_POLL_MS` (default 250 ms,
 //! four times a dashboard's rate). Repeats without and with readers
@@ -183,7 +183,13 @@ async fn drain(
                 let claimed: ClaimResponse =
                     post(&http, format!("{url}/v1/tasks/claim"), &claim).await;
                 for t in claimed.tasks {
-                    let k = remaining.fetch_sub(1, Ordering::Relaxed);
+                    // A job with more tasks than asked for leaves the rest
+                    // leased and unanswered.
+                    let Ok(k) = remaining
+                        .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |r| r.checked_sub(1))
+                    else {
+                        break;
+                    };
                     let ack: ResultResponse = post(
                         &http,
                         format!("{url}/v1/tasks/{}/result", t.task_id),
@@ -234,15 +240,15 @@ fn point_in_ball(k: u64) -> [f64; 3] {
     }
 }
 
-/// The job the readers poll: `points` certified points, kept active (its
-/// target is twice that) so its hull is the live one.
+/// The job the readers poll: `points` certified points. It is done, so no
+/// task of it is left for the throughput repeats' clients to claim.
 async fn large_job(url: &str, points: u64, clients: u64) -> String {
     let http = http_client();
-    let job = started_job(&http, url, 2 * points + 1).await;
+    let job = started_job(&http, url, points).await;
     drain(url, points - 1, clients, |k| accepted_at(point_in_ball(k))).await;
     let status: Job = get(&http, format!("{url}/v1/jobs/{job}")).await;
     assert_eq!(status.progress.accepted, points, "{status:?}");
-    assert_eq!(status.status, JobStatus::Running);
+    assert_eq!(status.status, JobStatus::Done);
     job
 }
 

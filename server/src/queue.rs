@@ -58,9 +58,10 @@ async fn runtime<'a>(
     if !runtimes.contains_key(job_id) {
         let mut loaded = JobRuntime::load(tx, job_id).await?;
         let results = loaded.reach.results() as u64;
+        let gap = loaded.gap();
         ctx.store
             .snapshots
-            .publish(job_id, loaded.snapshot(results, None));
+            .publish(job_id, loaded.snapshot(results, gap, None));
         runtimes.insert(job_id.to_string(), loaded);
     }
     Ok(runtimes.get_mut(job_id).expect("inserted above"))
@@ -1065,7 +1066,7 @@ async fn apply_result(
         } else {
             snapshots.shape(job_id)
         };
-        snapshots.publish(job_id, rt.snapshot(finished as u64, shape));
+        snapshots.publish(job_id, rt.snapshot(finished as u64, gap, shape));
     }
     let mut job_status = match rows.first() {
         Some(row) => CountedResult::from_row(row)?.status,

@@ -129,14 +129,20 @@ impl JobRuntime {
         applied
     }
 
-    /// What readers see after `results` results: the hull's `shape` when
-    /// it has not grown since it was built, else a new one.
-    pub fn snapshot(&mut self, results: u64, shape: Option<Arc<HullShape>>) -> JobSnapshot {
+    /// What readers see after `results` results, with the sampler's `gap`
+    /// (known to the caller): the hull's `shape` when it has not grown
+    /// since it was built, else a new one.
+    pub fn snapshot(
+        &self,
+        results: u64,
+        gap: Option<f64>,
+        shape: Option<Arc<HullShape>>,
+    ) -> JobSnapshot {
         JobSnapshot {
             results,
             points: self.reach.points().len() as u64,
             volume: self.reach.volume(),
-            gap: self.gap(),
+            gap,
             shape: shape.unwrap_or_else(|| Arc::new(HullShape::of(self.reach.certified()))),
         }
     }
