@@ -23,8 +23,10 @@ if ! "$VENV/bin/schemathesis" --version 2>/dev/null | grep -q "$SCHEMATHESIS_VER
 fi
 
 echo "== build the server"
-# The test profile: what `cargo test` already built.
-cargo build --quiet --profile test --bin ignition
+# The binary `cargo test --workspace` built (the integration tests run it):
+# the same command is a no-op after it. `cargo build --bin ignition` would
+# resolve the library's features for the one package, and rebuild it.
+cargo test --workspace --no-run --quiet
 BIN=target/debug/ignition
 
 work=$(mktemp -d)
