@@ -6,6 +6,11 @@
 # `ignition` binary on a loopback port with a temp database; it is stopped
 # on exit.
 #
+# One worker: with two threads, hypothesis parsing sources in both at once
+# failed on CI's Python 3.11.2 with "AST constructor recursion depth
+# mismatch" (that Python's AST constructor shares one recursion counter
+# between threads). A tool error, not a server one.
+#
 # Bounded: MAX_EXAMPLES generated cases per operation (default 30); the
 # caller bounds the time (`timeout`).
 set -euo pipefail
@@ -74,7 +79,7 @@ status=0
     --header "Authorization: Bearer $TOKEN" \
     --max-examples "$MAX_EXAMPLES" \
     --seed 1 \
-    --workers 2 \
+    --workers 1 \
     --request-timeout 10 \
     --generation-database none \
     --no-color \
