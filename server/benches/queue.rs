@@ -252,6 +252,24 @@ async fn large_job(url: &str, points: u64, clients: u64) -> String {
     job
 }
 
+/// The body of a successful GET, undecoded.
+async fn get_body(client: &reqwest::Client, url: String) -> Vec<u8> {
+    let r = client.get(url).send().await.expect("request");
+    assert!(r.status().is_success(), "{}", r.status());
+    r.bytes().await.expect("body").to_vec()
+}
+
+/// Checks once what the readers then fetch undecoded: the hull of the
+/// job's `points` points, and a full page of points.
+async fn check_reads(url: &str, job: &str, points: u64) {
+    let http = http_client();
+    let hull: Hull = get(&http, format!("{url}/v1/jobs/{job}/hull")).await;
+    assert_eq!(hull.points, points);
+    assert!(hull.vertices.len() > 4);
+    let page: PointPage = get(&http, format!("{url}/v1/jobs/{job}/points?limit=100")).await;
+    assert_eq!((page.items.len(), page.total), (100, points));
+}
+
 /// Latencies of the readers' requests, s.
 #[derive(Default)]
 struct ReadLatencies {
@@ -260,7 +278,10 @@ struct ReadLatencies {
 }
 
 /// `readers` clients polling the job's hull and points (in turn, one
-/// request per `poll` each) until `stop` is set.
+/// request per `poll` each) until `stop` is set. They read the bodies but
+/// do not decode them: a dashboard decodes in a browser on another
+/// machine, and here that work would take the cores the queue is measured
+/// on.
 fn spawn_readers(
     url: &str,
     job: &str,
@@ -284,16 +305,19 @@ fn spawn_readers(
                 while !stop.load(Ordering::Relaxed) {
                     tick.tick().await;
                     let start = Instant::now();
-                    if k.is_multiple_of(2) {
-                        let hull: Hull = get(&http, hull_url.clone()).await;
-                        assert!(hull.vertices.len() > 4);
-                        let s = start.elapsed().as_secs_f64();
-                        latencies.lock().unwrap().hull.push(s);
+                    let (url, is_hull) = if k.is_multiple_of(2) {
+                        (&hull_url, true)
                     } else {
-                        let page: PointPage = get(&http, points_url.clone()).await;
-                        assert_eq!(page.items.len(), 100);
-                        let s = start.elapsed().as_secs_f64();
-                        latencies.lock().unwrap().points.push(s);
+                        (&points_url, false)
+                    };
+                    let body = get_body(&http, url.clone()).await;
+                    let s = start.elapsed().as_secs_f64();
+                    assert!(!body.is_empty());
+                    let mut l = latencies.lock().unwrap();
+                    if is_hull {
+                        l.hull.push(s);
+                    } else {
+                        l.points.push(s);
                     }
                     k += 1;
                 }
@@ -383,6 +407,7 @@ fn main() {
             "readers' job: {points} points in {:.1} s",
             filled.elapsed().as_secs_f64()
         );
+        rt.block_on(check_reads(&url, &job, points));
         let latencies = Arc::new(Mutex::new(ReadLatencies::default()));
         let (mut alone, mut read) = (Vec::new(), Vec::new());
         for r in 0..repeats {

@@ -7,12 +7,13 @@ use crate::http::{parse_json, ApiContext};
 use crate::queue::write_tx;
 use crate::snapshot::{HullShape, JobSnapshot};
 use crate::store::{now_ms, rfc3339};
+use axum::body::Bytes;
 use const_format::concatcp;
 use ignition_shared::protocol::ConflictReason;
 use ignition_shared::protocol::{
-    CreateJob, Hull, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest,
-    JobStatus, Point, RejectedCounts, SamplerKind, ScenarioInput, ScenarioRef, TaskState,
-    VolumeHistory, VolumeRecord,
+    CreateJob, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest, JobStatus,
+    Point, RejectedCounts, SamplerKind, ScenarioInput, ScenarioRef, TaskState, VolumeHistory,
+    VolumeRecord,
 };
 use ignition_shared::reach::report::{self, ReportPoint};
 use ignition_shared::reach::state::CertifiedHull;
@@ -551,11 +552,11 @@ struct StoredPoint {
     z: f64,
 }
 
-/// The job's latest snapshot: the one the writer published, or else one
-/// built here from the stored points, on the reader pool and off the async
-/// threads (kept only for a job that has ended: an active job's writer
-/// publishes its own). The job's row is read first every time: a deleted
-/// job's snapshot may linger in the cache for a moment, but is never served.
+/// The job's latest snapshot: the one published, or else one built here
+/// from the stored points, on the reader pool and off the async threads,
+/// and published (an active job's writer replaces it after its next
+/// result). The job's row is read first every time: a deleted job's
+/// snapshot may linger in the cache for a moment, but is never served.
 async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
     ensure_job(&ctx.store.reader, id).await?;
     if let Some(s) = ctx.store.snapshots.get(id) {
@@ -580,18 +581,17 @@ async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
     let built = tokio::task::spawn_blocking(move || {
         let points: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let certified = CertifiedHull::of_points(&points);
-        JobSnapshot {
-            results,
-            points: points.len() as u64,
-            volume: certified.volume(),
-            gap,
-            shape: Arc::new(HullShape::of(&certified)),
-        }
+        let shape = Arc::new(HullShape::of(&certified));
+        JobSnapshot::new(results, points.len() as u64, certified.volume(), gap, shape)
     })
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull rebuild of job {id}: {e}")))?;
     let built = Arc::new(built);
-    if !job.status.is_active() {
+    // Kept either way, so the next reader serves it: a newer one (the
+    // writer's, or the final one of a job that ended meanwhile) wins.
+    if job.status.is_active() {
+        ctx.store.snapshots.publish(id, built.clone());
+    } else {
         ctx.store.snapshots.cache_finished(id, built.clone());
     }
     Ok(built)
@@ -599,8 +599,11 @@ async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
 
 /// The current hull: vertices (with the pids certifying them), facets,
 /// volume and the sampler's gap estimate.
-pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Hull> {
-    Ok(snapshot(ctx, id).await?.hull(id))
+pub async fn hull_json(ctx: &ApiContext, id: &str) -> ApiResult<Bytes> {
+    snapshot(ctx, id)
+        .await?
+        .hull_body(id)
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull of job {id} as JSON: {e}")))
 }
 
 pub async fn hull_obj(ctx: &ApiContext, id: &str) -> ApiResult<String> {
@@ -619,28 +622,31 @@ struct PointRow {
     created_at: i64,
 }
 
+/// A page of the points the job's snapshot holds, with that count as the
+/// total: the page, its `on_hull` flags and the total agree, even while
+/// the writer moves on. Point ids run 0, 1, 2... within a job, so a page is
+/// a range of the primary key (no OFFSET scan, no COUNT).
 pub async fn points(
     ctx: &ApiContext,
     id: &str,
     offset: u64,
     limit: u64,
 ) -> ApiResult<(Vec<Point>, u64)> {
-    let shape = snapshot(ctx, id).await?.shape.clone();
-    let pool = &ctx.store.reader;
+    let snapshot = snapshot(ctx, id).await?;
+    let total = snapshot.points;
+    let end = offset.saturating_add(limit).min(total);
+    let as_sql = |v: u64| v.min(i64::MAX as u64) as i64;
     let rows: Vec<PointRow> = sqlx::query_as(
         "SELECT p.pid, p.task_id, p.x, p.y, p.z, t.warm_point, p.created_at
          FROM points p JOIN tasks t ON t.id = p.task_id
-         WHERE p.job_id = ? ORDER BY p.pid LIMIT ? OFFSET ?",
+         WHERE p.job_id = ? AND p.pid >= ? AND p.pid < ? ORDER BY p.pid",
     )
     .bind(id)
-    .bind(limit.min(i64::MAX as u64) as i64)
-    .bind(offset.min(i64::MAX as u64) as i64)
-    .fetch_all(pool)
+    .bind(as_sql(offset))
+    .bind(as_sql(end))
+    .fetch_all(&ctx.store.reader)
     .await?;
-    let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM points WHERE job_id = ?")
-        .bind(id)
-        .fetch_one(pool)
-        .await?;
+    let shape = &snapshot.shape;
     let items = rows
         .into_iter()
         .map(|r| Point {
@@ -652,7 +658,7 @@ pub async fn points(
             created_at: rfc3339(r.created_at),
         })
         .collect();
-    Ok((items, count(total)))
+    Ok((items, total))
 }
 
 /// The points as `points.csv` (the columns of `ignition reach`).

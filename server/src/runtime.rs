@@ -138,13 +138,13 @@ impl JobRuntime {
         gap: Option<f64>,
         shape: Option<Arc<HullShape>>,
     ) -> JobSnapshot {
-        JobSnapshot {
+        JobSnapshot::new(
             results,
-            points: self.reach.points().len() as u64,
-            volume: self.reach.volume(),
+            self.reach.points().len() as u64,
+            self.reach.volume(),
             gap,
-            shape: shape.unwrap_or_else(|| Arc::new(HullShape::of(self.reach.certified()))),
-        }
+            shape.unwrap_or_else(|| Arc::new(HullShape::of(self.reach.certified()))),
+        )
     }
 
     /// The sampler's convergence measure; None while it is unbounded (hull

@@ -15,10 +15,11 @@
 //! - A snapshot carries the number of results it reflects, and one never
 //!   replaces a newer one.
 
+use axum::body::Bytes;
 use ignition_shared::protocol::{self, HullVertex, HULL_ESTIMATE_NOTE};
 use ignition_shared::reach::state::CertifiedHull;
 use std::collections::{HashMap, HashSet, VecDeque};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The hull's shape, named by point ids, with its downloads prepared.
 #[derive(Debug)]
@@ -73,7 +74,7 @@ impl HullShape {
 }
 
 /// One job's hull as of `results` applied results.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct JobSnapshot {
     /// Results applied (the job's `tasks_finished`) when it was taken.
     pub results: u64,
@@ -83,9 +84,40 @@ pub struct JobSnapshot {
     /// The sampler's gap (None while unbounded).
     pub gap: Option<f64>,
     pub shape: Arc<HullShape>,
+    /// The `/hull` JSON body, encoded by the first reader that asks: a
+    /// dashboard polling a large job then costs a copy of an `Arc`, not an
+    /// encoding of every vertex and facet per request.
+    hull_body: OnceLock<Bytes>,
 }
 
 impl JobSnapshot {
+    pub fn new(
+        results: u64,
+        points: u64,
+        volume: f64,
+        gap: Option<f64>,
+        shape: Arc<HullShape>,
+    ) -> Self {
+        JobSnapshot {
+            results,
+            points,
+            volume,
+            gap,
+            shape,
+            hull_body: OnceLock::new(),
+        }
+    }
+
+    /// [`Self::hull`] encoded as JSON, once per snapshot.
+    pub fn hull_body(&self, job_id: &str) -> serde_json::Result<Bytes> {
+        if let Some(body) = self.hull_body.get() {
+            return Ok(body.clone());
+        }
+        let body = Bytes::from(serde_json::to_vec(&self.hull(job_id))?);
+        // Two first readers may both encode; either body is the same.
+        Ok(self.hull_body.get_or_init(|| body).clone())
+    }
+
     /// The snapshot as `GET /v1/jobs/{id}/hull` answers it.
     pub fn hull(&self, job_id: &str) -> protocol::Hull {
         protocol::Hull {
@@ -120,11 +152,14 @@ pub struct Snapshots {
 }
 
 impl Snapshots {
+    /// The newest snapshot of the job, active or finished.
     pub fn get(&self, job_id: &str) -> Option<Arc<JobSnapshot>> {
-        if let Some(s) = lock(&self.active).get(job_id) {
-            return Some(s.clone());
+        let active = lock(&self.active).get(job_id).cloned();
+        let finished = lock(&self.finished).by_job.get(job_id).cloned();
+        match (active, finished) {
+            (Some(a), Some(f)) => Some(if a.results > f.results { a } else { f }),
+            (a, f) => a.or(f),
         }
-        lock(&self.finished).by_job.get(job_id).cloned()
     }
 
     /// The shape of the job's published snapshot, for a writer whose hull
@@ -133,13 +168,14 @@ impl Snapshots {
         lock(&self.active).get(job_id).map(|s| s.shape.clone())
     }
 
-    /// Publishes an active job's snapshot unless a newer one is there.
-    pub fn publish(&self, job_id: &str, snapshot: JobSnapshot) {
+    /// Publishes an active job's snapshot unless a newer one is there (the
+    /// writer after a result, or a reader that rebuilt it from the store).
+    pub fn publish(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
         let mut active = lock(&self.active);
         match active.get(job_id) {
             Some(old) if old.results > snapshot.results => {}
             _ => {
-                active.insert(job_id.to_string(), Arc::new(snapshot));
+                active.insert(job_id.to_string(), snapshot);
             }
         }
     }
@@ -165,12 +201,15 @@ impl Snapshots {
         }
     }
 
-    /// Caches a finished job's snapshot.
+    /// Caches a finished job's snapshot unless a newer one is there.
     pub fn cache_finished(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
         let mut cache = lock(&self.finished);
-        if cache.by_job.insert(job_id.to_string(), snapshot).is_none() {
-            cache.order.push_back(job_id.to_string());
+        match cache.by_job.get(job_id) {
+            Some(old) if old.results > snapshot.results => return,
+            Some(_) => {}
+            None => cache.order.push_back(job_id.to_string()),
         }
+        cache.by_job.insert(job_id.to_string(), snapshot);
         while cache.order.len() > FINISHED_CACHED {
             if let Some(old) = cache.order.pop_front() {
                 cache.by_job.remove(&old);
@@ -197,14 +236,28 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 mod tests {
     use super::*;
 
-    fn snapshot(results: u64, volume: f64) -> JobSnapshot {
-        JobSnapshot {
-            results,
-            points: 0,
-            volume,
-            gap: None,
-            shape: Arc::new(HullShape::of(&CertifiedHull::default())),
-        }
+    fn snapshot(results: u64, volume: f64) -> Arc<JobSnapshot> {
+        let shape = Arc::new(HullShape::of(&CertifiedHull::default()));
+        Arc::new(JobSnapshot::new(results, 0, volume, None, shape))
+    }
+
+    #[test]
+    fn the_hull_body_is_the_hull_encoded() {
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let certified = CertifiedHull::of_points(&pts);
+        let shape = Arc::new(HullShape::of(&certified));
+        let s = JobSnapshot::new(7, 4, certified.volume(), Some(0.5), shape);
+        let body = s.hull_body("j").unwrap();
+        let decoded: protocol::Hull = serde_json::from_slice(&body).unwrap();
+        assert_eq!(decoded, s.hull("j"));
+        assert!((decoded.volume - 1.0 / 6.0).abs() < 1e-15);
+        // The second read is the same encoding, not a new one.
+        assert_eq!(s.hull_body("j").unwrap().as_ptr(), body.as_ptr());
     }
 
     #[test]
@@ -215,6 +268,14 @@ mod tests {
         assert_eq!(s.get("a").unwrap().volume, 5.0);
         s.publish("a", snapshot(6, 6.0));
         assert_eq!(s.get("a").unwrap().volume, 6.0);
+        // A reader's rebuild that lost a race with the job's end never
+        // hides the final snapshot, nor replaces it in the cache.
+        s.publish("a", snapshot(8, 8.0));
+        s.finish("a");
+        s.publish("a", snapshot(7, 7.0));
+        assert_eq!(s.get("a").unwrap().volume, 8.0);
+        s.finish("a");
+        assert_eq!(s.get("a").unwrap().volume, 8.0);
     }
 
     #[test]

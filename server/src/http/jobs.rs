@@ -77,7 +77,10 @@ pub async fn hull(
             let text = jobs::hull_obj(&ctx, &id).await?;
             Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8")], text).into_response())
         }
-        HullFormat::Json => Ok(Json(jobs::hull_json(&ctx, &id).await?).into_response()),
+        HullFormat::Json => {
+            let body = jobs::hull_json(&ctx, &id).await?;
+            Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+        }
     }
 }
 

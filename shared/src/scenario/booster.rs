@@ -198,11 +198,7 @@ impl BoosterScenario {
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let mut c = Checker::default();
         self.check(&mut c);
-        if c.errors.is_empty() {
-            Ok(())
-        } else {
-            Err(ScenarioError::Invalid(c.errors))
-        }
+        c.finish().map_err(ScenarioError::Invalid)
     }
 
     /// Relative table directories are taken relative to `base`.

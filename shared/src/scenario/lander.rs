@@ -72,11 +72,7 @@ impl LanderScenario {
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let mut c = Checker::default();
         self.check(&mut c);
-        if c.errors.is_empty() {
-            Ok(())
-        } else {
-            Err(ScenarioError::Invalid(c.errors))
-        }
+        c.finish().map_err(ScenarioError::Invalid)
     }
 
     /// The model's parameters: the same fields under the same names.

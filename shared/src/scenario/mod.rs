@@ -229,11 +229,7 @@ impl Scenario {
             Self::Booster(b) => b.check(&mut c),
             Self::Lander(l) => l.check(&mut c),
         }
-        if c.errors.is_empty() {
-            Ok(())
-        } else {
-            Err(ScenarioError::Invalid(c.errors))
-        }
+        c.finish().map_err(ScenarioError::Invalid)
     }
 
     /// Fields, then the external tables if any (the embedded ones are

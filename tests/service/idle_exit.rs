@@ -2,11 +2,9 @@
 //! then stops by itself once no task has come for the idle limit, without
 //! any signal. A worker never exits while it has work.
 
-mod service_support;
-
+use crate::support::*;
 use ignition_shared::protocol::{JobSettingsRequest, JobStatus, SamplerKind};
 use ignition_worker::{SolverExecutor, WorkerConfig};
-use service_support::*;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 

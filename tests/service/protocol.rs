@@ -3,8 +3,7 @@
 //! trajectory shape, so every number the server reports can be checked
 //! against an exact value.
 
-mod service_support;
-
+use crate::support::*;
 use ignition_shared::protocol::{
     ClaimResponse, ConflictReason, Hull, JobPage, JobSettingsRequest, JobStatus, Objective,
     PointPage, SamplerKind, TaskSpec, Trajectory, VolumeHistory,
@@ -12,7 +11,6 @@ use ignition_shared::protocol::{
 use ignition_shared::wire::Outcome;
 use reqwest::StatusCode;
 use serde_json::json;
-use service_support::*;
 use std::time::Duration;
 
 /// Each test gets its own time bound.

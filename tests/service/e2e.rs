@@ -3,10 +3,8 @@
 //! SQLite file. Processes are killed with SIGKILL (no cleanup runs) or
 //! stopped with SIGTERM (graceful: exit status 0).
 
-mod service_support;
-
+use crate::support::*;
 use ignition_shared::protocol::{JobSettingsRequest, SamplerKind};
-use service_support::*;
 use std::time::Duration;
 
 async fn app(name: &str) -> TestApp {

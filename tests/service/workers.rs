@@ -5,12 +5,10 @@
 //! or duplicated, when the server is SIGKILLed and restarted. Workers are
 //! this test binary re-run as a child (the `child_worker_process` entry).
 
-mod service_support;
-
+use crate::support::*;
 use ignition_server::ServerConfig;
 use ignition_shared::protocol::{JobSettingsRequest, JobStatus, SamplerKind};
 use ignition_worker::SolverExecutor;
-use service_support::*;
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -4,7 +4,6 @@
 //! back a [`TestApp`] with its URL, its temp dir and a typed client that
 //! speaks the protocol types. Also: worker child processes, and results
 //! with the real trajectory shape.
-#![allow(dead_code)]
 
 use ignition_server::ServerConfig;
 use ignition_shared::protocol::{
@@ -237,14 +236,14 @@ impl ChildProcess {
         )
     }
 
-    /// This test binary re-run as a worker: the test file's ignored
-    /// `child_worker_process` entry calls [`child_worker_main`].
+    /// This test binary re-run as a worker: the ignored
+    /// `workers::child_worker_process` entry calls [`child_worker_main`].
     pub fn test_worker(url: &str, worker_id: &str) -> ChildProcess {
         ChildProcess(
             Command::new(std::env::current_exe().unwrap())
                 .args([
                     "--exact",
-                    "child_worker_process",
+                    "workers::child_worker_process",
                     "--ignored",
                     "--test-threads=1",
                 ])

@@ -4,15 +4,13 @@
 //! declares for that route, status and media type, with the document's
 //! components embedded so that its `$ref`s resolve.
 
-mod service_support;
-
+use crate::support::*;
 use ignition_shared::protocol::{
     ClaimRequest, CreateJob, JobSettingsRequest, ResultRequest, SamplerKind,
 };
 use ignition_shared::wire::Outcome;
 use reqwest::StatusCode;
 use serde_json::{json, Value};
-use service_support::*;
 use std::collections::BTreeSet;
 use std::sync::Mutex;
 

@@ -1,0 +1,12 @@
+//! The service tests, one binary: the real server (in this process or as
+//! an `ignition serve` child) over loopback, through the one harness in
+//! [`support`]. One binary instead of one per file: each would link and
+//! optimize the same server, client and harness again.
+
+mod support;
+
+mod e2e;
+mod idle_exit;
+mod openapi;
+mod protocol;
+mod workers;
