@@ -552,16 +552,16 @@ struct StoredPoint {
     z: f64,
 }
 
-/// The job's latest snapshot: the one published, or else one built here
-/// from the stored points, on the reader pool and off the async threads,
-/// and published (an active job's writer replaces it after its next
-/// result). The job's row is read first every time: a deleted job's
-/// snapshot may linger in the cache for a moment, but is never served.
+/// The job's latest snapshot: the one published (no store read: a
+/// deleted job's snapshots are removed after its commit, and a rebuild
+/// begun before that is never kept), or else one built here from the
+/// stored points, on the reader pool and off the async threads, and kept
+/// (an active job's writer replaces it after its next result).
 async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
-    ensure_job(&ctx.store.reader, id).await?;
     if let Some(s) = ctx.store.snapshots.get(id) {
         return Ok(s);
     }
+    let removals = ctx.store.snapshots.removal_count();
     // One read transaction: the points and the counters agree.
     let mut tx = ctx.store.reader.begin().await?;
     let job: SnapshotJobRow =
@@ -587,13 +587,11 @@ async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
     .await
     .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull rebuild of job {id}: {e}")))?;
     let built = Arc::new(built);
-    // Kept either way, so the next reader serves it: a newer one (the
-    // writer's, or the final one of a job that ended meanwhile) wins.
-    if job.status.is_active() {
-        ctx.store.snapshots.publish(id, built.clone());
-    } else {
-        ctx.store.snapshots.cache_finished(id, built.clone());
-    }
+    // A newer one (the writer's, or the final one of a job that ended
+    // meanwhile) wins.
+    ctx.store
+        .snapshots
+        .keep_rebuilt(id, built.clone(), job.status.is_active(), removals);
     Ok(built)
 }
 

@@ -19,6 +19,7 @@ use axum::body::Bytes;
 use ignition_shared::protocol::{self, HullVertex, HULL_ESTIMATE_NOTE};
 use ignition_shared::reach::state::CertifiedHull;
 use std::collections::{HashMap, HashSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// The hull's shape, named by point ids, with its downloads prepared.
@@ -143,12 +144,47 @@ struct FinishedCache {
     order: VecDeque<String>,
 }
 
+impl FinishedCache {
+    /// Keeps the snapshot unless a newer one is there; the oldest job
+    /// leaves past the bound.
+    fn insert_newer(&mut self, job_id: &str, snapshot: Arc<JobSnapshot>) {
+        match self.by_job.get(job_id) {
+            Some(old) if old.results > snapshot.results => return,
+            Some(_) => {}
+            None => self.order.push_back(job_id.to_string()),
+        }
+        self.by_job.insert(job_id.to_string(), snapshot);
+        while self.order.len() > FINISHED_CACHED {
+            if let Some(old) = self.order.pop_front() {
+                self.by_job.remove(&old);
+            }
+        }
+    }
+}
+
+/// Keeps an active job's snapshot unless a newer one is there.
+fn insert_newer(
+    map: &mut HashMap<String, Arc<JobSnapshot>>,
+    job_id: &str,
+    snapshot: Arc<JobSnapshot>,
+) {
+    match map.get(job_id) {
+        Some(old) if old.results > snapshot.results => {}
+        _ => {
+            map.insert(job_id.to_string(), snapshot);
+        }
+    }
+}
+
 /// Every published snapshot. The locks are held only to clone or swap an
 /// `Arc`, never across an await or a computation.
 #[derive(Default)]
 pub struct Snapshots {
     active: Mutex<HashMap<String, Arc<JobSnapshot>>>,
     finished: Mutex<FinishedCache>,
+    /// Jobs removed so far, counted under the `active` lock: a reader's
+    /// rebuild begun before a removal is never kept after it.
+    removals: AtomicU64,
 }
 
 impl Snapshots {
@@ -171,13 +207,7 @@ impl Snapshots {
     /// Publishes an active job's snapshot unless a newer one is there (the
     /// writer after a result, or a reader that rebuilt it from the store).
     pub fn publish(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
-        let mut active = lock(&self.active);
-        match active.get(job_id) {
-            Some(old) if old.results > snapshot.results => {}
-            _ => {
-                active.insert(job_id.to_string(), snapshot);
-            }
-        }
+        insert_newer(&mut lock(&self.active), job_id, snapshot);
     }
 
     /// Moves a job that has ended into the cache of finished jobs (its last
@@ -203,23 +233,50 @@ impl Snapshots {
 
     /// Caches a finished job's snapshot unless a newer one is there.
     pub fn cache_finished(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
-        let mut cache = lock(&self.finished);
-        match cache.by_job.get(job_id) {
-            Some(old) if old.results > snapshot.results => return,
-            Some(_) => {}
-            None => cache.order.push_back(job_id.to_string()),
-        }
-        cache.by_job.insert(job_id.to_string(), snapshot);
-        while cache.order.len() > FINISHED_CACHED {
-            if let Some(old) = cache.order.pop_front() {
-                cache.by_job.remove(&old);
+        lock(&self.finished).insert_newer(job_id, snapshot);
+    }
+
+    /// A token for [`Self::keep_rebuilt`], taken before a reader reads the
+    /// store.
+    pub fn removal_count(&self) -> u64 {
+        self.removals.load(Ordering::SeqCst)
+    }
+
+    /// Keeps a snapshot a reader built from the store (`active`: the job
+    /// was active then), unless a job was removed since `removals` was
+    /// taken: the rebuild may then be of a deleted job, and kept it would
+    /// be served to every later reader.
+    pub fn keep_rebuilt(
+        &self,
+        job_id: &str,
+        snapshot: Arc<JobSnapshot>,
+        active: bool,
+        removals: u64,
+    ) {
+        // Checked and kept under one lock: `remove` counts under the
+        // active lock before it clears either map, so a count that still
+        // matches here is older than its clearing of this map.
+        let unchanged = || self.removals.load(Ordering::SeqCst) == removals;
+        if active {
+            let mut map = lock(&self.active);
+            if unchanged() {
+                insert_newer(&mut map, job_id, snapshot);
+            }
+        } else {
+            let mut cache = lock(&self.finished);
+            if unchanged() {
+                cache.insert_newer(job_id, snapshot);
             }
         }
     }
 
     /// Forgets a job (deleted).
     pub fn remove(&self, job_id: &str) {
-        lock(&self.active).remove(job_id);
+        {
+            let mut active = lock(&self.active);
+            self.removals.fetch_add(1, Ordering::SeqCst);
+            active.remove(job_id);
+        }
         let mut cache = lock(&self.finished);
         cache.by_job.remove(job_id);
         cache.order.retain(|j| j != job_id);
@@ -276,6 +333,22 @@ mod tests {
         assert_eq!(s.get("a").unwrap().volume, 8.0);
         s.finish("a");
         assert_eq!(s.get("a").unwrap().volume, 8.0);
+    }
+
+    #[test]
+    fn a_rebuild_begun_before_a_removal_is_not_kept() {
+        let s = Snapshots::default();
+        for active in [true, false] {
+            let before = s.removal_count();
+            s.remove("gone");
+            s.keep_rebuilt("gone", snapshot(2, 2.0), active, before);
+            assert!(s.get("gone").is_none());
+            // A rebuild begun after it is kept.
+            let after = s.removal_count();
+            s.keep_rebuilt("other", snapshot(3, 3.0), active, after);
+            assert_eq!(s.get("other").unwrap().volume, 3.0);
+            s.remove("other");
+        }
     }
 
     #[test]
