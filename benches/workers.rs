@@ -28,13 +28,17 @@
 
 mod common;
 
+use ignition::client::ServiceClient;
 use ignition_shared::mission::Mission;
+use ignition_shared::protocol::{
+    ClaimRequest, ClaimResponse, CreateJob, Job, JobSettingsRequest, JobStatus, ResultRequest,
+    SamplerKind,
+};
 use ignition_shared::reach::execute::execute_task;
 use ignition_shared::reach::sampler::Expansion;
 use ignition_shared::reach::synthetic::{SyntheticAnswer, SyntheticSet};
 use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::{ExpansionTask, Objective, Outcome, TaskResult, TaskSpec};
-use serde_json::{json, Value};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -179,14 +183,17 @@ impl Phase {
     }
 }
 
-async fn job_status(http: &reqwest::Client, url: &str, job: &str) -> Value {
-    http.get(format!("{url}/v1/jobs/{job}"))
-        .send()
+async fn job_status(url: &str, job: &str) -> Job {
+    ServiceClient::new(url).job(job).await.expect("job status")
+}
+
+/// Submits a bundled scenario's job; its id.
+async fn submit(url: &str, scenario: &str, settings: JobSettingsRequest) -> String {
+    ServiceClient::new(url)
+        .submit(&CreateJob::bundled(scenario, settings))
         .await
-        .expect("job status")
-        .json()
-        .await
-        .expect("job status json")
+        .expect("job submission")
+        .id
 }
 
 /// Tasks finished per minute by `workers` processes on a fresh job.
@@ -199,16 +206,11 @@ async fn phase(
     warmup: Duration,
     window: Duration,
 ) -> Phase {
-    let created: Value = http
-        .post(format!("{url}/v1/jobs"))
-        .json(&json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": iterations}}))
-        .send()
-        .await
-        .expect("job submission")
-        .json()
-        .await
-        .expect("job json");
-    let job = created["id"].as_str().expect("job id").to_string();
+    let settings = JobSettingsRequest {
+        iterations: Some(iterations),
+        ..JobSettingsRequest::default()
+    };
+    let job = submit(url, "lander-3dof", settings).await;
     let procs: Vec<Process> = (0..workers)
         .map(|i| start_worker(url, &format!("bench-worker-{i}")))
         .collect();
@@ -216,12 +218,9 @@ async fn phase(
     // worker can run, stay out of the window.
     let ready = Instant::now();
     loop {
-        let status = job_status(http, url, &job).await;
-        assert!(
-            status["status"] == "queued" || status["status"] == "running",
-            "{status}"
-        );
-        if status["progress"]["accepted"].as_u64().unwrap_or(0) > 0 {
+        let status = job_status(url, &job).await;
+        assert!(status.status.is_active(), "{status:?}");
+        if status.progress.accepted > 0 {
             break;
         }
         assert!(
@@ -231,19 +230,15 @@ async fn phase(
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     tokio::time::sleep(warmup).await;
-    let done = |s: &Value| s["progress"]["done"].as_u64().expect("progress.done");
-    let accepted = |s: &Value| {
-        s["progress"]["accepted"]
-            .as_u64()
-            .expect("progress.accepted")
-    };
+    let done = |s: &Job| s.progress.done;
+    let accepted = |s: &Job| s.progress.accepted;
     let worker_cpu = || procs.iter().map(|p| cpu_seconds(p.0.id())).sum::<f64>();
     let start = Instant::now();
-    let status0 = job_status(http, url, &job).await;
+    let status0 = job_status(url, &job).await;
     let (worker0, server0) = (worker_cpu(), cpu_seconds(server_pid));
     let leased0 = leased_seconds(http, url).await;
     tokio::time::sleep(window).await;
-    let status1 = job_status(http, url, &job).await;
+    let status1 = job_status(url, &job).await;
     let leased1 = leased_seconds(http, url).await;
     let (first, last) = (done(&status0), done(&status1));
     let (worker1, server1) = (worker_cpu(), cpu_seconds(server_pid));
@@ -349,20 +344,26 @@ async fn simulated_slot(sim: Arc<Simulation>, name: String) {
         let claim = http
             .post(format!("{url}/v1/tasks/claim"))
             .bearer_auth(TOKEN)
-            .json(&json!({"worker_id": name, "capacity": 1, "threads": threads, "wait_ms": 1000}))
+            .json(&ClaimRequest {
+                worker_id: name.clone(),
+                capacity: 1,
+                threads: Some(threads as u32),
+                wait_ms: 1000,
+            })
             .send()
             .await;
         let Ok(claim) = claim else { continue };
-        let body: Value = claim.json().await.expect("claim json");
-        for leased in body["tasks"].as_array().into_iter().flatten() {
-            let task: ExpansionTask = serde_json::from_value(leased["task"].clone()).expect("task");
+        let body: ClaimResponse = claim.json().await.expect("claim json");
+        for leased in body.tasks {
             tokio::time::sleep(Duration::from_millis(task_ms)).await;
-            let result = simulated_result(&task, initial, set, task_ms);
-            let id = leased["task_id"].as_i64().expect("task id");
+            let result = simulated_result(&leased.task, initial, set, task_ms);
             let ack = http
-                .post(format!("{url}/v1/tasks/{id}/result"))
+                .post(format!("{url}/v1/tasks/{}/result", leased.task_id))
                 .bearer_auth(TOKEN)
-                .json(&json!({"attempt_token": leased["attempt_token"], "result": result}))
+                .json(&ResultRequest {
+                    attempt_token: leased.attempt_token,
+                    result,
+                })
                 .send()
                 .await
                 .expect("result posted");
@@ -402,17 +403,13 @@ fn simulated(dir: &Path) {
     let http = reqwest::Client::new();
     rt.block_on(async {
         let rss0 = common::rss_mib(&server_pid.to_string());
-        let created: Value = http
-            .post(format!("{url}/v1/jobs"))
-            .json(&json!({"scenario": {"bundled": "kerbin-rtls"},
-                          "settings": {"iterations": results, "sampler": "facet", "seed": 1}}))
-            .send()
-            .await
-            .expect("job submission")
-            .json()
-            .await
-            .expect("job json");
-        let job = created["id"].as_str().expect("job id").to_string();
+        let settings = JobSettingsRequest {
+            iterations: Some(results),
+            sampler: Some(SamplerKind::Facet),
+            seed: Some(1),
+            ..JobSettingsRequest::default()
+        };
+        let job = submit(&url, "kerbin-rtls", settings).await;
         let sim = Arc::new(Simulation {
             http: http.clone(),
             url: url.clone(),
@@ -445,10 +442,10 @@ fn simulated(dir: &Path) {
         let mut peak_rss = rss0;
         loop {
             tokio::time::sleep(Duration::from_millis(500)).await;
-            let status = job_status(&http, &url, &job).await;
-            let done = status["progress"]["done"].as_u64().expect("progress.done");
+            let status = job_status(&url, &job).await;
+            let done = status.progress.done;
             peak_rss = peak_rss.max(common::rss_mib(&server_pid.to_string()));
-            let finished = status["status"] != "queued" && status["status"] != "running";
+            let finished = !status.status.is_active();
             if done >= last_done + 1000 || finished {
                 let cpu = cpu_seconds(server_pid);
                 let t = start.elapsed().as_secs_f64();
@@ -463,7 +460,7 @@ fn simulated(dir: &Path) {
                 (last_done, last_cpu, last_t) = (done, cpu, t);
             }
             if finished {
-                assert_eq!(status["status"], "done", "{status}");
+                assert_eq!(status.status, JobStatus::Done, "{status:?}");
                 assert_eq!(done, results);
                 break;
             }
