@@ -8,6 +8,10 @@
 # runAsNonRoot can only check a numeric USER).
 
 FROM rust:1-slim-bookworm AS build
+# The source commit for `ignition --version` and /v1/version (the build
+# context may have no .git): docker build --build-arg IGNITION_COMMIT=$(git rev-parse --short=12 HEAD) .
+ARG IGNITION_COMMIT=
+ENV IGNITION_COMMIT=${IGNITION_COMMIT}
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin ignition

@@ -349,6 +349,7 @@ async fn simulated_slot(sim: Arc<Simulation>, name: String) {
                 capacity: 1,
                 threads: Some(threads as u32),
                 wait_ms: 1000,
+                build: Some(ignition_shared::protocol::BuildInfo::library()),
             })
             .send()
             .await;
@@ -363,6 +364,7 @@ async fn simulated_slot(sim: Arc<Simulation>, name: String) {
                 .json(&ResultRequest {
                     attempt_token: leased.attempt_token,
                     result,
+                    build: Some(ignition_shared::protocol::BuildInfo::library()),
                 })
                 .send()
                 .await

@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(
     name = "ignition",
-    version,
+    version = ignition::VERSION,
     about = "Where can a returning booster relight its engine and still land?"
 )]
 struct Cli {

@@ -121,6 +121,7 @@ fn claim_request(worker: &str, wait_ms: u64) -> ClaimRequest {
         capacity: 1,
         threads: Some(1),
         wait_ms,
+        build: Some(ignition_shared::protocol::BuildInfo::library()),
     }
 }
 
@@ -152,6 +153,7 @@ async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> Stri
         &ResultRequest {
             attempt_token: t.attempt_token.clone(),
             result: accepted_at([0.0; 3]),
+            build: Some(ignition_shared::protocol::BuildInfo::library()),
         },
     )
     .await;
@@ -196,6 +198,7 @@ async fn drain(
                         &ResultRequest {
                             attempt_token: t.attempt_token,
                             result: result(k),
+                            build: Some(ignition_shared::protocol::BuildInfo::library()),
                         },
                     )
                     .await;

@@ -5,6 +5,7 @@
 //! exist is an error at every layer, so a typo never goes unnoticed.
 
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
+use ignition_shared::protocol::BuildInfo;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -41,6 +42,11 @@ pub struct ServerConfig {
     pub max_iterations: u64,
     /// Largest page size of list endpoints.
     pub max_page_size: u64,
+    /// This server's build (`GET /v1/version`; workers must match its work
+    /// protocol and results model). Not configurable: the binary sets its
+    /// commit.
+    #[serde(skip)]
+    pub build: BuildInfo,
 }
 
 impl Default for ServerConfig {
@@ -59,6 +65,7 @@ impl Default for ServerConfig {
             reader_connections: 4,
             max_iterations: 1_000_000,
             max_page_size: 10_000,
+            build: BuildInfo::library(),
         }
     }
 }

@@ -52,7 +52,7 @@ async fn run_async(args: Args) -> Result<()> {
         .with_context(|| format!("creating {}", args.data.display()))?;
     let database = args.data.join("ignition.sqlite");
     let token = format!("demo-{}", std::process::id());
-    let server_cfg = ServerConfig::load(
+    let mut server_cfg = ServerConfig::load(
         None,
         &[
             ("bind".into(), "127.0.0.1:0".into()),
@@ -60,10 +60,11 @@ async fn run_async(args: Args) -> Result<()> {
             ("worker_token".into(), token.clone()),
         ],
     )?;
+    server_cfg.build = ignition::build_info();
     let (addr, server) = ignition_server::spawn(server_cfg).await?;
     let base = format!("http://{addr}");
     println!("server on {base}, database {}", database.display());
-    let worker_cfg = WorkerConfig::load(
+    let mut worker_cfg = WorkerConfig::load(
         None,
         &[
             ("server".into(), base.clone()),
@@ -72,6 +73,7 @@ async fn run_async(args: Args) -> Result<()> {
             ("worker_id".into(), "demo-local".into()),
         ],
     )?;
+    worker_cfg.build = ignition::build_info();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let worker = tokio::spawn(ignition_worker::run(
         worker_cfg,

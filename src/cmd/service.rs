@@ -61,7 +61,8 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     if let Some(v) = args.token {
         overrides.push(("worker_token".to_string(), v));
     }
-    let config = ServerConfig::load(args.config.as_deref(), &overrides)?;
+    let mut config = ServerConfig::load(args.config.as_deref(), &overrides)?;
+    config.build = ignition::build_info();
     runtime()?.block_on(ignition_server::serve(config, shutdown_signal()))
 }
 
@@ -82,7 +83,8 @@ pub fn work(args: WorkArgs) -> Result<()> {
     if let Some(v) = args.worker_id {
         overrides.push(("worker_id".to_string(), v));
     }
-    let config = WorkerConfig::load(args.config.as_deref(), &overrides)?;
+    let mut config = WorkerConfig::load(args.config.as_deref(), &overrides)?;
+    config.build = ignition::build_info();
     // The worker process is the machine's share this worker may use.
     let executor = SolverExecutor::with_threads(config.effective_threads() as usize)?;
     runtime()?.block_on(ignition_worker::run(

@@ -149,6 +149,8 @@ async fn every_route_answers_as_the_served_document_declares() {
     assert_eq!(status, StatusCode::OK);
     let (status, _) = get(&app, &contract, "/readyz", "/readyz").await;
     assert_eq!(status, StatusCode::OK);
+    let (status, _) = get(&app, &contract, "/v1/version", "/v1/version").await;
+    assert_eq!(status, StatusCode::OK);
 
     // Submission: created, malformed, invalid, too large.
     let submission = CreateJob::bundled(
@@ -205,6 +207,7 @@ async fn every_route_answers_as_the_served_document_declares() {
             capacity,
             threads: Some(2),
             wait_ms: 0,
+            build: Some(ignition_shared::protocol::BuildInfo::library()),
         })
     };
     let (status, _) = post(
@@ -274,6 +277,7 @@ async fn every_route_answers_as_the_served_document_declares() {
                 &value(ResultRequest {
                     attempt_token: task.attempt_token.clone(),
                     result: wrong,
+                    build: Some(ignition_shared::protocol::BuildInfo::library()),
                 }),
                 Some(TOKEN),
             )
@@ -283,6 +287,7 @@ async fn every_route_answers_as_the_served_document_declares() {
         let request = value(ResultRequest {
             attempt_token: task.attempt_token.clone(),
             result: accepted_for(&task, *p),
+            build: Some(ignition_shared::protocol::BuildInfo::library()),
         });
         let (status, _) = post(
             &app,
@@ -310,7 +315,7 @@ async fn every_route_answers_as_the_served_document_declares() {
                 (status, &ack["reason"]),
                 (StatusCode::OK, &json!("already_recorded"))
             );
-            let stale = json!({"attempt_token": "stale", "result": accepted(*p)});
+            let stale = json!({"attempt_token": "stale", "result": accepted(*p), "build": build()});
             let (status, _) = post(
                 &app,
                 &contract,
@@ -348,7 +353,7 @@ async fn every_route_answers_as_the_served_document_declares() {
         &contract,
         "/v1/tasks/{id}/result",
         "/v1/tasks/999999/result",
-        &json!({"attempt_token": "x", "result": accepted([0.0; 3])}),
+        &json!({"attempt_token": "x", "result": accepted([0.0; 3]), "build": build()}),
         Some(TOKEN),
     )
     .await;

@@ -328,7 +328,7 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
         let (status, _) = c
             .post(
                 "/v1/tasks/999999/result",
-                &json!({"attempt_token": "x", "result": accepted([0.0; 3])}),
+                &json!({"attempt_token": "x", "result": accepted([0.0; 3]), "build": build()}),
                 Some(TOKEN),
             )
             .await;
@@ -636,7 +636,7 @@ async fn bad_input_gets_the_right_status_and_names_the_fields() {
             StatusCode::UNPROCESSABLE_ENTITY
         );
 
-        let claim = json!({"worker_id": "w", "capacity": 1});
+        let claim = json!({"worker_id": "w", "capacity": 1, "build": build()});
         assert_eq!(
             c.post("/v1/tasks/claim", &claim, None).await.0,
             StatusCode::UNAUTHORIZED
@@ -713,6 +713,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/healthz", "get"),
             ("/readyz", "get"),
             ("/metrics", "get"),
+            ("/v1/version", "get"),
             ("/v1/openapi.json", "get"),
         ] {
             assert!(
@@ -725,7 +726,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .values()
                 .map(|p| p.as_object().unwrap().len())
                 .sum::<usize>(),
-            18
+            19
         );
         // The fields the old hand-written document missed, and the
         // required ones.
@@ -808,6 +809,7 @@ async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
                             capacity: 1,
                             threads: Some(1),
                             wait_ms: 0,
+                            build: Some(ignition_shared::protocol::BuildInfo::library()),
                         })
                         .send()
                         .await;
@@ -825,6 +827,7 @@ async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
                             .json(&ignition_shared::protocol::ResultRequest {
                                 attempt_token: task.attempt_token.clone(),
                                 result: accepted_for(&task, p),
+                                build: Some(ignition_shared::protocol::BuildInfo::library()),
                             })
                             .send()
                             .await;
@@ -903,6 +906,115 @@ async fn server_sigkill_mid_job_loses_and_duplicates_nothing() {
             .await
             .ok();
         assert_eq!(history.items.len(), items.len());
+    })
+    .await;
+}
+
+/// A claim or a result from a worker whose build differs in its work
+/// protocol or results model (or that sends none) is refused with 409
+/// `incompatible_worker`, naming what differs and what to upgrade; nothing
+/// it sent is recorded, and a worker of the server's build then gets the
+/// same task. `GET /v1/version` answers the server's build.
+#[tokio::test]
+async fn an_incompatible_worker_is_refused_and_nothing_it_sent_is_recorded() {
+    use ignition_shared::protocol::{
+        BuildInfo, ClaimRequest, ResultRequest, ResultResponse, RESULTS_MODEL, WORK_PROTOCOL,
+    };
+    bounded(60, async {
+        let app = spawn_app("incompatible").await;
+        let version: BuildInfo = app.api.get_as("/v1/version").await.ok();
+        assert_eq!(version, BuildInfo::library());
+        assert_eq!(
+            (version.work_protocol, version.results_model),
+            (WORK_PROTOCOL, RESULTS_MODEL)
+        );
+        let id = app.api.submit(settings(3)).await;
+        let mut other = BuildInfo::library();
+        other.results_model += 1;
+        for (build, says) in [
+            (Some(other.clone()), "results model"),
+            (None, "sent no build"),
+        ] {
+            let claim = ClaimRequest {
+                worker_id: "old-worker".into(),
+                capacity: 4,
+                threads: None,
+                wait_ms: 0,
+                build,
+            };
+            let reply = app
+                .api
+                .post_as::<ClaimResponse>("/v1/tasks/claim", &claim, Some(TOKEN))
+                .await;
+            assert_eq!(reply.status, StatusCode::CONFLICT);
+            let e = reply.error();
+            assert_eq!(e.reason, Some(ConflictReason::IncompatibleWorker));
+            assert!(e.message.contains(says), "{}", e.message);
+            assert!(e.message.contains("upgrade"), "{}", e.message);
+        }
+        let job = app.api.job(&id).await;
+        assert_eq!(job.status, JobStatus::Queued, "{job:?}");
+        assert_eq!((job.progress.in_flight, job.progress.done), (0, 0));
+
+        // A compatible claim gets the initial task; the result of another
+        // build is refused and leaves the job as it was.
+        let tasks = app.api.claim("new-worker", 1).await;
+        assert_eq!(tasks.len(), 1);
+        let foreign = ResultRequest {
+            attempt_token: tasks[0].attempt_token.clone(),
+            result: accepted([0.0; 3]),
+            build: Some(other),
+        };
+        let path = format!("/v1/tasks/{}/result", tasks[0].task_id);
+        let reply = app
+            .api
+            .post_as::<ResultResponse>(&path, &foreign, Some(TOKEN))
+            .await;
+        assert_eq!(reply.status, StatusCode::CONFLICT);
+        assert_eq!(
+            reply.error().reason,
+            Some(ConflictReason::IncompatibleWorker)
+        );
+        let job = app.api.job(&id).await;
+        assert_eq!((job.progress.done, job.progress.accepted), (0, 0));
+        let page: PointPage = app.api.get_as(&format!("/v1/jobs/{id}/points")).await.ok();
+        assert_eq!(page.total, 0);
+        // The lease still holds: the right build's result is applied.
+        let ack = app.api.result(&tasks[0], &accepted([0.0; 3])).await.ok();
+        assert!(ack.applied);
+        assert_eq!(app.api.job(&id).await.progress.accepted, 1);
+    })
+    .await;
+}
+
+/// A worker refused for its build stops claiming at once and exits with
+/// the server's reason, instead of failing task by task.
+#[tokio::test]
+async fn a_worker_of_another_build_stops_with_the_reason() {
+    use ignition_shared::protocol::BuildInfo;
+    bounded(60, async {
+        let app = TestApp::spawn("refused-worker", Launch::InProcess, |cfg| {
+            cfg.build.work_protocol += 1;
+        })
+        .await;
+        let id = app.api.submit(settings(3)).await;
+        let mut config = app.worker_config("old-build");
+        config.build = BuildInfo::library().with_commit(Some("0ld"));
+        let started = std::time::Instant::now();
+        let exit = ignition_worker::run(
+            config,
+            std::sync::Arc::new(ignition_worker::SolverExecutor::new()),
+            std::future::pending(),
+        )
+        .await;
+        let e = exit.expect_err("a refused worker exits with an error");
+        let text = e.to_string();
+        assert!(text.contains("refused this worker"), "{text}");
+        assert!(text.contains("work protocol"), "{text}");
+        assert!(text.contains("commit 0ld"), "{text}");
+        assert!(started.elapsed() < Duration::from_secs(10));
+        let job = app.api.job(&id).await;
+        assert_eq!((job.progress.in_flight, job.progress.done), (0, 0));
     })
     .await;
 }

@@ -521,6 +521,7 @@ impl ApiClient {
             capacity,
             threads: None,
             wait_ms,
+            build: Some(ignition_shared::protocol::BuildInfo::library()),
         };
         let claimed: ClaimResponse = self
             .post_as("/v1/tasks/claim", &request, Some(TOKEN))
@@ -543,6 +544,7 @@ impl ApiClient {
         let body = ResultRequest {
             attempt_token: token.into(),
             result: result.clone(),
+            build: Some(ignition_shared::protocol::BuildInfo::library()),
         };
         self.post_as(
             &format!("/v1/tasks/{}/result", task.task_id),
@@ -666,6 +668,11 @@ pub fn trajectory(p: [f64; 3]) -> Trajectory {
         ignition_point: p,
         extra: Default::default(),
     }
+}
+
+/// This library's build as JSON, for hand-written work-protocol bodies.
+pub fn build() -> Value {
+    serde_json::to_value(ignition_shared::protocol::BuildInfo::library()).unwrap()
 }
 
 pub fn accepted(p: [f64; 3]) -> TaskResult {

@@ -3,6 +3,7 @@
 //! overrides. A key that does not exist is an error at every layer.
 
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
+use ignition_shared::protocol::BuildInfo;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -40,6 +41,10 @@ pub struct WorkerConfig {
     /// 0 = never. For batch schedulers, so that workers give their
     /// allocation back once the queue is empty.
     pub idle_exit_seconds: u64,
+    /// This worker's build, sent with each claim and result. Not
+    /// configurable: the binary sets its commit.
+    #[serde(skip)]
+    pub build: BuildInfo,
 }
 
 impl Default for WorkerConfig {
@@ -57,6 +62,7 @@ impl Default for WorkerConfig {
             request_timeout_ms: 30_000,
             shutdown_grace_seconds: 60,
             idle_exit_seconds: 0,
+            build: BuildInfo::library(),
         }
     }
 }

@@ -13,8 +13,8 @@ pub use config::{ConfigError, WorkerConfig};
 pub use solver::SolverExecutor;
 
 use ignition_shared::protocol::{
-    AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, HeartbeatResponse, ReleaseResponse,
-    ResultRequest, ResultResponse, ScenarioDocument,
+    AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, ConflictReason, ErrorBody,
+    HeartbeatResponse, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument,
 };
 use ignition_shared::scenario::Scenario;
 use ignition_shared::wire::{ExpansionTask, TaskResult};
@@ -84,6 +84,9 @@ struct Shared {
     running: Mutex<HashMap<i64, Arc<AtomicBool>>>,
     /// When a slot last had a task (claimed or running).
     last_busy: Mutex<std::time::Instant>,
+    /// Set when the server refused this build: every slot stops claiming,
+    /// and the worker exits with this message.
+    incompatible: Mutex<Option<String>>,
 }
 
 /// Works for the server in `config` until `shutdown` resolves, then drains.
@@ -114,6 +117,7 @@ pub async fn run(
         abandon: AtomicBool::new(false),
         running: Mutex::new(HashMap::new()),
         last_busy: Mutex::new(std::time::Instant::now()),
+        incompatible: Mutex::new(None),
     });
     tracing::info!(worker = %shared.worker_id, threads, server = %shared.config.server, "worker started");
     let mut slots = tokio::task::JoinSet::new();
@@ -130,7 +134,7 @@ pub async fn run(
             );
         }
         _ = async { while slots.join_next().await.is_some() {} } => {
-            return Ok(());
+            return refusal(&shared);
         }
     }
     tracing::info!("shutting down: no new claims, finishing running tasks");
@@ -152,7 +156,39 @@ pub async fn run(
         while slots.join_next().await.is_some() {}
     }
     tracing::info!("worker stopped");
-    Ok(())
+    refusal(&shared)
+}
+
+/// The worker's exit: an error when the server refused its build.
+fn refusal(shared: &Shared) -> anyhow::Result<()> {
+    match lock(&shared.incompatible).clone() {
+        Some(why) => Err(anyhow::anyhow!("the server refused this worker: {why}")),
+        None => Ok(()),
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The server's reason when it refused this worker's build (409
+/// `incompatible_worker`); the slots then stop for good.
+fn refused_build(shared: &Shared, status: StatusCode, text: &str) -> bool {
+    if status != StatusCode::CONFLICT {
+        return false;
+    }
+    let Ok(body) = serde_json::from_str::<ErrorBody>(text) else {
+        return false;
+    };
+    if body.reason != Some(ConflictReason::IncompatibleWorker) {
+        return false;
+    }
+    let mut slot = lock(&shared.incompatible);
+    if slot.is_none() {
+        tracing::error!(reason = %body.message, "the server refused this worker's build; no more claims");
+        *slot = Some(body.message);
+    }
+    true
 }
 
 fn mark_busy(shared: &Shared) {
@@ -188,7 +224,7 @@ async fn idle_timeout(shared: &Shared) {
 }
 
 fn stopping(shared: &Shared) -> bool {
-    *shared.stopping.borrow()
+    *shared.stopping.borrow() || lock(&shared.incompatible).is_some()
 }
 
 /// Sleeps `d`, or less if shutdown begins.
@@ -209,6 +245,7 @@ async fn slot(shared: Arc<Shared>) {
             capacity: 1,
             threads: Some(shared.threads),
             wait_ms: shared.config.claim_wait_ms,
+            build: Some(shared.config.build.clone()),
         };
         let tasks = match post::<ClaimResponse>(&shared, "/v1/tasks/claim", &body).await {
             Ok(r) => {
@@ -223,6 +260,9 @@ async fn slot(shared: Arc<Shared>) {
                 continue;
             }
             Err(Failure::Refused(status, e)) => {
+                if refused_build(&shared, status, &e) {
+                    break;
+                }
                 failures += 1;
                 let delay = shared.config.backoff(failures);
                 tracing::error!(%status, error = %e, "claim refused (wrong token?)");
@@ -362,6 +402,7 @@ async fn post_result(shared: &Shared, leased: &LeasedTask, result: TaskResult) {
     let body = ResultRequest {
         attempt_token: leased.attempt_token.clone(),
         result,
+        build: Some(shared.config.build.clone()),
     };
     // Past the lease (plus the time a restarted server needs) the result is
     // refused anyway.
@@ -379,7 +420,9 @@ async fn post_result(shared: &Shared, leased: &LeasedTask, result: TaskResult) {
                 return;
             }
             Err(Failure::Refused(status, e)) => {
-                tracing::warn!(task = leased.task_id, %status, error = %e, "result refused");
+                if !refused_build(shared, status, &e) {
+                    tracing::warn!(task = leased.task_id, %status, error = %e, "result refused");
+                }
                 return;
             }
             Err(Failure::Transient(e)) => {

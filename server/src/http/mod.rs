@@ -22,9 +22,10 @@ use axum::routing::{delete, get, post, MethodRouter};
 use axum::Router;
 use error::{ApiError, FieldError};
 use ignition_shared::protocol::{
-    AttemptRequest, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health, HeartbeatResponse,
-    Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage, PointPage, PointsQuery,
-    ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument, Trajectory, VolumeHistory,
+    AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health,
+    HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage,
+    PointPage, PointsQuery, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument,
+    Trajectory, VolumeHistory,
 };
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
@@ -293,6 +294,10 @@ pub const ROUTES: &[Route] = &[
             ),
             MALFORMED,
             UNAUTHORIZED,
+            error(
+                409,
+                "incompatible worker: its work protocol or results model differs (nothing leased)",
+            ),
             TOO_LARGE,
             error(422, "invalid request"),
         ],
@@ -338,7 +343,7 @@ pub const ROUTES: &[Route] = &[
             UNKNOWN_TASK,
             error(
                 409,
-                "stale attempt token, expired lease or finished job (applied = false)",
+                "stale attempt token, expired lease, finished job or incompatible worker (nothing recorded)",
             ),
             TOO_LARGE,
             error(422, "result fails validation"),
@@ -399,6 +404,16 @@ pub const ROUTES: &[Route] = &[
             Body::Text("text/plain"),
         )],
         handler: || get(ops::metrics),
+    },
+    Route {
+        method: "get",
+        path: "/v1/version",
+        summary: "The server's build: version, source commit, work protocol and results model",
+        auth: false,
+        query: None,
+        request: None,
+        replies: &[reply(200, "the build", Body::Json(schema_of::<BuildInfo>))],
+        handler: || get(ops::version),
     },
     Route {
         method: "get",

@@ -8,7 +8,7 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use const_format::concatcp;
-use ignition_shared::protocol::{Health, HealthStatus, JobStatus, TaskState};
+use ignition_shared::protocol::{BuildInfo, Health, HealthStatus, JobStatus, TaskState};
 use ignition_shared::wire::Outcome;
 use std::collections::BTreeMap;
 
@@ -16,6 +16,10 @@ pub async fn healthz() -> Json<Health> {
     Json(Health {
         status: HealthStatus::Ok,
     })
+}
+
+pub async fn version(State(ctx): State<ApiContext>) -> Json<BuildInfo> {
+    Json(ctx.config.build.clone())
 }
 
 pub async fn readyz(State(ctx): State<ApiContext>) -> ApiResult<Json<Health>> {

@@ -6,8 +6,8 @@ use crate::queue;
 use axum::extract::{Path, State};
 use axum::Json;
 use ignition_shared::protocol::{
-    AttemptRequest, ClaimRequest, ClaimResponse, HeartbeatResponse, ReleaseResponse, ResultRequest,
-    ResultResponse,
+    AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, ConflictReason, HeartbeatResponse,
+    ReleaseResponse, ResultRequest, ResultResponse,
 };
 use std::time::Duration;
 
@@ -49,11 +49,25 @@ fn check_claim(req: &ClaimRequest) -> ApiResult<()> {
     }
 }
 
+/// Refuses a worker whose build may not work for this server, before it
+/// leases anything or has anything recorded (it is not even counted as
+/// connected).
+fn check_build(ctx: &ApiContext, worker: Option<&BuildInfo>) -> ApiResult<()> {
+    match ctx.config.build.refuses(worker) {
+        None => Ok(()),
+        Some(why) => {
+            tracing::warn!(reason = %why, "incompatible worker refused");
+            Err(ApiError::conflict(ConflictReason::IncompatibleWorker, why))
+        }
+    }
+}
+
 pub async fn claim(
     State(ctx): State<ApiContext>,
     ApiJson(req): ApiJson<ClaimRequest>,
 ) -> ApiResult<Json<ClaimResponse>> {
     check_claim(&req)?;
+    check_build(&ctx, req.build.as_ref())?;
     let wait = Duration::from_millis(req.wait_ms.min(ctx.config.max_claim_wait_ms));
     let tasks = queue::claim(&ctx, &req.worker_id, req.capacity, req.threads, wait).await?;
     Ok(Json(ClaimResponse {
@@ -77,6 +91,7 @@ pub async fn result(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<ResultRequest>,
 ) -> ApiResult<Json<ResultResponse>> {
+    check_build(&ctx, req.build.as_ref())?;
     Ok(Json(
         queue::submit_result(&ctx, task_id(&id)?, &req.attempt_token, req.result).await?,
     ))

@@ -11,11 +11,13 @@ mod ops;
 mod sql;
 mod state;
 mod tasks;
+mod version;
 
 pub use jobs::*;
 pub use ops::*;
 pub use state::*;
 pub use tasks::*;
+pub use version::*;
 
 pub use crate::reach::sampler::SamplerKind;
 pub use crate::trajectory::Trajectory;

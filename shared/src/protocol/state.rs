@@ -138,6 +138,9 @@ text_enum! {
         JobFinished = "job_finished",
         /// The same attempt's result was already stored.
         AlreadyRecorded = "already_recorded",
+        /// The worker's build may not work for this server (work protocol
+        /// or results model differ, or it sent none).
+        IncompatibleWorker = "incompatible_worker",
     }
 }
 

@@ -2,6 +2,7 @@
 //! release.
 
 use super::state::{ConflictReason, JobStatus};
+use super::version::BuildInfo;
 use crate::wire::{ExpansionTask, TaskResult};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -23,6 +24,11 @@ pub struct ClaimRequest {
     /// by the server's `max_claim_wait_ms`).
     #[serde(default)]
     pub wait_ms: u64,
+    /// The worker's build; a server refuses a worker without one, or one
+    /// whose work protocol or results model differs (409
+    /// `incompatible_worker`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<BuildInfo>,
 }
 
 /// Answer to a claim: the leased tasks, possibly none.
@@ -72,6 +78,21 @@ pub struct HeartbeatResponse {
 pub struct ResultRequest {
     pub attempt_token: String,
     pub result: TaskResult,
+    /// The build that computed the result; checked as in a claim, so a
+    /// result from another solver is never recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<BuildInfo>,
+}
+
+impl ResultRequest {
+    /// A result computed by this library's build.
+    pub fn new(attempt_token: String, result: TaskResult) -> ResultRequest {
+        ResultRequest {
+            attempt_token,
+            result,
+            build: Some(BuildInfo::library()),
+        }
+    }
 }
 
 /// Answer to a posted result.
