@@ -57,7 +57,12 @@ pub async fn serve(
     let (listener, ctx) = start(config).await?;
     let addr = listener.local_addr()?;
     println!("listening on http://{addr}");
-    tracing::info!(%addr, database = %ctx.config.database.display(), "serving");
+    tracing::info!(
+        %addr,
+        database = %ctx.config.database.display(),
+        build = %ctx.config.build.describe(),
+        "serving"
+    );
     run(listener, ctx, shutdown).await
 }
 

@@ -119,7 +119,13 @@ pub async fn run(
         last_busy: Mutex::new(std::time::Instant::now()),
         incompatible: Mutex::new(None),
     });
-    tracing::info!(worker = %shared.worker_id, threads, server = %shared.config.server, "worker started");
+    tracing::info!(
+        worker = %shared.worker_id,
+        threads,
+        server = %shared.config.server,
+        build = %shared.config.build.describe(),
+        "worker started"
+    );
     let mut slots = tokio::task::JoinSet::new();
     for _ in 0..threads {
         slots.spawn(slot(shared.clone()));
@@ -145,12 +151,7 @@ pub async fn run(
     if drained.is_err() {
         tracing::warn!("grace period over: cancelling running tasks and releasing their leases");
         shared.abandon.store(true, Ordering::SeqCst);
-        for cancel in shared
-            .running
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .values()
-        {
+        for cancel in lock(&shared.running).values() {
             cancel.store(true, Ordering::SeqCst);
         }
         while slots.join_next().await.is_some() {}
@@ -192,7 +193,7 @@ fn refused_build(shared: &Shared, status: StatusCode, text: &str) -> bool {
 }
 
 fn mark_busy(shared: &Shared) {
-    *shared.last_busy.lock().unwrap_or_else(|p| p.into_inner()) = std::time::Instant::now();
+    *lock(&shared.last_busy) = std::time::Instant::now();
 }
 
 /// Resolves once no task has been claimed or running for
@@ -204,20 +205,10 @@ async fn idle_timeout(shared: &Shared) {
     let limit = Duration::from_secs(shared.config.idle_exit_seconds);
     loop {
         tokio::time::sleep(Duration::from_millis(250)).await;
-        let busy = !shared
-            .running
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .is_empty();
+        let busy = !lock(&shared.running).is_empty();
         if busy {
             mark_busy(shared);
-        } else if shared
-            .last_busy
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .elapsed()
-            >= limit
-        {
+        } else if lock(&shared.last_busy).elapsed() >= limit {
             return;
         }
     }
@@ -294,11 +285,7 @@ async fn run_task(shared: &Arc<Shared>, leased: LeasedTask) {
     let cancel = Arc::new(AtomicBool::new(false));
     // Set when the server says the task should stop (job cancelled, lease lost).
     let server_stop = Arc::new(AtomicBool::new(false));
-    shared
-        .running
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .insert(leased.task_id, cancel.clone());
+    lock(&shared.running).insert(leased.task_id, cancel.clone());
     let (done_tx, done_rx) = watch::channel(false);
     let heartbeats = tokio::spawn(heartbeat_loop(
         shared.clone(),
@@ -324,11 +311,7 @@ async fn run_task(shared: &Arc<Shared>, leased: LeasedTask) {
     let _ = done_tx.send(true);
     let _ = heartbeats.await;
     mark_busy(shared);
-    shared
-        .running
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .remove(&leased.task_id);
+    lock(&shared.running).remove(&leased.task_id);
     let result = match outcome {
         Ok(r) => r,
         Err(e) => {
@@ -420,7 +403,12 @@ async fn post_result(shared: &Shared, leased: &LeasedTask, result: TaskResult) {
                 return;
             }
             Err(Failure::Refused(status, e)) => {
-                if !refused_build(shared, status, &e) {
+                if refused_build(shared, status, &e) {
+                    // The lease still holds: give it back, so that a worker
+                    // of the server's build gets the task at once, without
+                    // using up an attempt.
+                    release(shared, leased).await;
+                } else {
                     tracing::warn!(task = leased.task_id, %status, error = %e, "result refused");
                 }
                 return;
@@ -455,12 +443,7 @@ async fn release(shared: &Shared, leased: &LeasedTask) {
 /// The scenario of `hash`, from the cache or the server (retried until it
 /// answers; None if it does not know the hash or shutdown begins).
 async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
-    if let Some(s) = shared
-        .scenarios
-        .lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .get(hash)
-    {
+    if let Some(s) = lock(&shared.scenarios).get(hash) {
         return Some(s.clone());
     }
     let url = shared.config.server_url(&format!("/v1/scenarios/{hash}"));
@@ -484,11 +467,7 @@ async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
                         tracing::warn!(hash, got = %s.content_hash(), "scenario hash differs after a round trip");
                     }
                     let s = Arc::new(s);
-                    shared
-                        .scenarios
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .insert(hash.to_string(), s.clone());
+                    lock(&shared.scenarios).insert(hash.to_string(), s.clone());
                     return Some(s);
                 }
                 Err(e) => {
