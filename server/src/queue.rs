@@ -18,7 +18,6 @@ use ignition_shared::trajectory::Trajectory;
 use ignition_shared::wire::{ExpansionTask, Outcome, TaskResult, TaskSpec};
 use sqlx::{FromRow, SqliteConnection};
 use std::collections::{HashMap, HashSet};
-use std::sync::Arc;
 use std::time::Duration;
 
 /// Runs `op` in one `BEGIN IMMEDIATE` transaction on the writer; on any
@@ -62,7 +61,7 @@ async fn runtime<'a>(
         let gap = loaded.gap();
         ctx.store
             .snapshots
-            .publish(job_id, Arc::new(loaded.snapshot(results, gap, None)));
+            .publish(job_id, loaded.snapshot(results, gap, None));
         runtimes.insert(job_id.to_string(), loaded);
     }
     Ok(runtimes.get_mut(job_id).expect("inserted above"))
@@ -1067,7 +1066,7 @@ async fn apply_result(
         } else {
             snapshots.shape(job_id)
         };
-        snapshots.publish(job_id, Arc::new(rt.snapshot(finished as u64, gap, shape)));
+        snapshots.publish(job_id, rt.snapshot(finished as u64, gap, shape));
     }
     let mut job_status = match rows.first() {
         Some(row) => CountedResult::from_row(row)?.status,

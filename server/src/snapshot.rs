@@ -9,11 +9,13 @@
 //! - A job without a published snapshot (a finished job, or an active one
 //!   the writer has not touched since a restart) is built by the reader
 //!   from its stored points (the same points in the same order give the
-//!   same hull). Finished jobs' snapshots are final and kept in a bounded
-//!   cache; an active job's is not cached by a reader, since the writer
-//!   may have moved on.
+//!   same hull) and kept: a finished job's in a bounded cache, an active
+//!   job's until the writer publishes a newer one.
 //! - A snapshot carries the number of results it reflects, and one never
 //!   replaces a newer one.
+//! - A served snapshot costs no store read. A deleted job's snapshots are
+//!   removed after its commit, and a reader's rebuild begun before a
+//!   removal is never kept.
 
 use axum::body::Bytes;
 use ignition_shared::protocol::{self, HullVertex, HULL_ESTIMATE_NOTE};
@@ -204,10 +206,10 @@ impl Snapshots {
         lock(&self.active).get(job_id).map(|s| s.shape.clone())
     }
 
-    /// Publishes an active job's snapshot unless a newer one is there (the
-    /// writer after a result, or a reader that rebuilt it from the store).
-    pub fn publish(&self, job_id: &str, snapshot: Arc<JobSnapshot>) {
-        insert_newer(&mut lock(&self.active), job_id, snapshot);
+    /// Publishes an active job's snapshot (the writer's, after a result)
+    /// unless a newer one is there.
+    pub fn publish(&self, job_id: &str, snapshot: JobSnapshot) {
+        insert_newer(&mut lock(&self.active), job_id, Arc::new(snapshot));
     }
 
     /// Moves a job that has ended into the cache of finished jobs (its last
@@ -293,9 +295,9 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 mod tests {
     use super::*;
 
-    fn snapshot(results: u64, volume: f64) -> Arc<JobSnapshot> {
+    fn snapshot(results: u64, volume: f64) -> JobSnapshot {
         let shape = Arc::new(HullShape::of(&CertifiedHull::default()));
-        Arc::new(JobSnapshot::new(results, 0, volume, None, shape))
+        JobSnapshot::new(results, 0, volume, None, shape)
     }
 
     #[test]
@@ -341,11 +343,11 @@ mod tests {
         for active in [true, false] {
             let before = s.removal_count();
             s.remove("gone");
-            s.keep_rebuilt("gone", snapshot(2, 2.0), active, before);
+            s.keep_rebuilt("gone", Arc::new(snapshot(2, 2.0)), active, before);
             assert!(s.get("gone").is_none());
             // A rebuild begun after it is kept.
             let after = s.removal_count();
-            s.keep_rebuilt("other", snapshot(3, 3.0), active, after);
+            s.keep_rebuilt("other", Arc::new(snapshot(3, 3.0)), active, after);
             assert_eq!(s.get("other").unwrap().volume, 3.0);
             s.remove("other");
         }

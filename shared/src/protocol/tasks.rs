@@ -84,17 +84,6 @@ pub struct ResultRequest {
     pub build: Option<BuildInfo>,
 }
 
-impl ResultRequest {
-    /// A result computed by this library's build.
-    pub fn new(attempt_token: String, result: TaskResult) -> ResultRequest {
-        ResultRequest {
-            attempt_token,
-            result,
-            build: Some(BuildInfo::library()),
-        }
-    }
-}
-
 /// Answer to a posted result.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ResultResponse {

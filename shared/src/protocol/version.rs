@@ -61,10 +61,8 @@ impl BuildInfo {
 
     /// `ignition 0.1.0 (commit 1f248fe)`, for messages and `--version`.
     pub fn describe(&self) -> String {
-        match &self.commit {
-            Some(c) => format!("ignition {} (commit {c})", self.version),
-            None => format!("ignition {} (commit unknown)", self.version),
-        }
+        let commit = self.commit.as_deref().unwrap_or("unknown");
+        format!("ignition {} (commit {commit})", self.version)
     }
 
     /// Why a worker of build `worker` may not work for a server of this
