@@ -1,18 +1,15 @@
 //! A typed client of the reachability service's job routes: every body is a
 //! protocol type, and an error answer comes back as its message and its
-//! rejected fields. `ignition demo` follows its job through it, and builds
-//! the job's report from the replies.
+//! rejected fields. `ignition demo` follows its job through it and fetches
+//! the job's result bundle.
 
 use anyhow::{bail, Context, Result};
 use ignition_shared::protocol::{
     CreateJob, ErrorBody, Hull, Job, JobCreated, Point, PointPage, VolumeHistory,
 };
-use ignition_shared::reach::report::{ReachReport, ReportHull, ReportPoint, ReportVolume};
 use ignition_shared::trajectory::Trajectory;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
-use std::collections::BTreeMap;
-use std::time::SystemTime;
 
 /// Points asked for per page when all of a job's points are read.
 const POINTS_PAGE: u64 = 500;
@@ -31,7 +28,8 @@ impl ServiceClient {
         }
     }
 
-    async fn answer<T: DeserializeOwned>(what: &str, r: reqwest::Response) -> Result<T> {
+    /// The body of a success; an error answer as its message and fields.
+    async fn answer_bytes(what: &str, r: reqwest::Response) -> Result<Vec<u8>> {
         let status = r.status();
         let bytes = r
             .bytes()
@@ -52,16 +50,24 @@ impl ServiceClient {
             };
             bail!("{what}: {status}: {detail}");
         }
+        Ok(bytes.to_vec())
+    }
+
+    async fn answer<T: DeserializeOwned>(what: &str, r: reqwest::Response) -> Result<T> {
+        let bytes = Self::answer_bytes(what, r).await?;
         serde_json::from_slice(&bytes).with_context(|| format!("{what}: reading the answer"))
     }
 
-    async fn get<T: DeserializeOwned>(&self, path: &str) -> Result<T> {
-        let r = self
-            .http
+    async fn send_get(&self, path: &str) -> Result<reqwest::Response> {
+        self.http
             .get(format!("{}{path}", self.base))
             .send()
             .await
-            .with_context(|| format!("GET {path}"))?;
+            .with_context(|| format!("GET {}{path}", self.base))
+    }
+
+    async fn get<T: DeserializeOwned>(&self, path: &str) -> Result<T> {
+        let r = self.send_get(path).await?;
         Self::answer(&format!("GET {path}"), r).await
     }
 
@@ -117,65 +123,11 @@ impl ServiceClient {
             .with_context(|| format!("certificate of point {pid}"))
     }
 
-    /// The job's reachability report from the service's replies, with the
-    /// certificates of the hull's vertices; checked with
-    /// [`ReachReport::validated`].
-    pub async fn report(&self, id: &str) -> Result<ReachReport> {
-        let hull = self.hull(id).await?;
-        let points = self.points(id).await?;
-        let history = self.volume_history(id).await?;
-        let mut certificates = BTreeMap::new();
-        for v in &hull.vertices {
-            certificates.insert(v.pid as usize, self.trajectory(id, v.pid).await?);
-        }
-        Ok(report_of(hull, &points, &history, certificates)?.validated()?)
+    /// The job's result bundle (a gzipped tar, see
+    /// `ignition_shared::bundle`).
+    pub async fn bundle(&self, id: &str) -> Result<Vec<u8>> {
+        let path = format!("/v1/jobs/{id}/bundle");
+        let r = self.send_get(&path).await?;
+        Self::answer_bytes(&format!("GET {path}"), r).await
     }
-}
-
-/// The report of a job's hull, points and volume history (no task list:
-/// the service does not hand out its tasks).
-pub fn report_of(
-    hull: Hull,
-    points: &[Point],
-    history: &VolumeHistory,
-    certificates: BTreeMap<usize, Trajectory>,
-) -> Result<ReachReport> {
-    let at = |ts: &str| -> Result<SystemTime> {
-        humantime::parse_rfc3339(ts).with_context(|| format!("volume history time `{ts}`"))
-    };
-    let t0 = match history.items.first() {
-        Some(v) => Some(at(&v.at)?),
-        None => None,
-    };
-    let volume_history = history
-        .items
-        .iter()
-        .map(|v| {
-            let wall_s = match t0 {
-                Some(t0) => at(&v.at)?
-                    .duration_since(t0)
-                    .map_or(0.0, |d| d.as_secs_f64()),
-                None => 0.0,
-            };
-            Ok(ReportVolume {
-                tasks_finished: v.tasks_finished as usize,
-                points: v.pid as usize + 1,
-                volume_m3: v.volume,
-                gap: v.gap,
-                wall_s,
-            })
-        })
-        .collect::<Result<_>>()?;
-    Ok(ReachReport {
-        points: points.iter().map(ReportPoint::from).collect(),
-        hull: ReportHull {
-            volume_m3: hull.volume,
-            gap: hull.gap,
-            vertices: hull.vertices.iter().map(|v| v.pid as usize).collect(),
-            facets: hull.facets.iter().map(|f| f.map(|v| v as usize)).collect(),
-        },
-        volume_history,
-        tasks: Vec::new(),
-        certificates,
-    })
 }

@@ -31,6 +31,10 @@ enum Command {
     Work(cmd::service::WorkArgs),
     /// The main job: embedded server and local workers on the reference scenario.
     Demo(cmd::demo::Args),
+    /// Download a job's result bundle from a server.
+    Fetch(cmd::fetch::Args),
+    /// Check a result bundle without the server: checksums, certificates, hull.
+    Verify(cmd::verify::Args),
 }
 
 fn main() {
@@ -48,6 +52,8 @@ fn main() {
         Command::Serve(a) => cmd::service::serve(a),
         Command::Work(a) => cmd::service::work(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Fetch(a) => cmd::fetch::run(a),
+        Command::Verify(a) => cmd::verify::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -33,9 +33,16 @@ const UNCOMPARED_KEYS: &[&str] = &[
     "links",
     "eta_seconds",
     "scenario_hash",
+    // A bundle's manifest: file sizes and digests cover the timings above,
+    // and builds name their commit.
+    "bytes",
+    "sha256",
+    "commit",
+    "point_builds",
 ];
-/// CSV columns holding wall times.
-const UNCOMPARED_COLUMNS: &[&str] = &["wall_s"];
+/// CSV columns holding wall times, and the build a point records (it names
+/// the commit).
+const UNCOMPARED_COLUMNS: &[&str] = &["wall_s", "solve_s", "build"];
 
 fn golden_dir(case: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -322,12 +329,15 @@ fn expansion_args<'a>(command: &'a str, iterations: &'a str) -> Vec<&'a str> {
 }
 
 /// `reach` on one thread: the report's file set and columns, and every
-/// point, volume and certificate equal to the golden run.
+/// point, volume and certificate equal to the golden run; the directory is
+/// a bundle that `ignition verify` accepts.
 #[test]
 fn reach_lander_matches_the_golden_output() {
     let dir = scratch("reach");
     ignition(&expansion_args("reach", "11"), &dir);
     check_against_golden("reach", &dir.join("out"));
+    let verified = ignition(&["verify", "out"], &dir);
+    assert!(verified.contains("every check passed"), "{verified}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -342,6 +352,8 @@ fn demo_lander_matches_the_golden_output() {
     args.extend(["--data", "data"]);
     ignition(&args, &dir);
     check_against_golden("demo", &dir.join("out"));
+    let verified = ignition(&["verify", "out"], &dir);
+    assert!(verified.contains("every check passed"), "{verified}");
     // One report, one set of columns: demo's CSVs have reach's headers.
     for f in ["points.csv", "volume_history.csv"] {
         let header = |case: &str| {

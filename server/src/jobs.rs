@@ -9,19 +9,24 @@ use crate::snapshot::{HullShape, JobSnapshot};
 use crate::store::{now_ms, rfc3339};
 use axum::body::Bytes;
 use const_format::concatcp;
+use ignition_shared::bundle::{Bundle, BundleInput, ManifestCounts, ManifestJob, ManifestSettings};
 use ignition_shared::protocol::ConflictReason;
+use ignition_shared::protocol::Trajectory;
 use ignition_shared::protocol::{
     CreateJob, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest, JobStatus,
     Point, RejectedCounts, SamplerKind, ScenarioInput, ScenarioRef, TaskState, VolumeHistory,
     VolumeRecord,
 };
-use ignition_shared::reach::report::{self, ReportPoint};
+use ignition_shared::reach::report::{
+    self, PointProvenance, ReachReport, ReportHull, ReportPoint, ReportVolume,
+};
 use ignition_shared::reach::state::CertifiedHull;
 use ignition_shared::scenario::{Scenario, ScenarioError};
 use ignition_shared::wire::{Objective, Outcome, TaskSpec};
 use serde::Deserialize;
 use serde_json::Value;
-use sqlx::SqlitePool;
+use sqlx::{SqliteConnection, SqlitePool};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 pub const DEFAULT_ITERATIONS: u64 = 100;
@@ -342,6 +347,12 @@ fn count(n: i64) -> u64 {
 
 /// Status and progress of one job, as `GET /v1/jobs/{id}` shows it.
 pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
+    let mut conn = pool.acquire().await?;
+    view_in(&mut conn, id).await
+}
+
+/// [`view`] on one connection (or in a transaction).
+async fn view_in(conn: &mut SqliteConnection, id: &str) -> ApiResult<Job> {
     let row: JobRow = sqlx::query_as(
         "SELECT j.id, j.status, j.message, j.scenario_hash, s.name AS scenario_name, j.iterations,
                 j.sampler, j.seed, j.max_attempts, j.tasks_created, j.tasks_finished, j.accepted,
@@ -349,12 +360,12 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
          FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
     )
     .bind(id)
-    .fetch_optional(pool)
+    .fetch_optional(&mut *conn)
     .await?
     .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     let outcomes: Vec<OutcomeCount> = sqlx::query_as(OUTCOME_COUNTS_SQL)
         .bind(id)
-        .fetch_all(pool)
+        .fetch_all(&mut *conn)
         .await?;
     let mut rejected = RejectedCounts::default();
     for OutcomeCount { outcome, n } in outcomes {
@@ -362,6 +373,7 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
             Some(Outcome::NotConverged) => &mut rejected.not_converged,
             Some(Outcome::DefectTooLarge) => &mut rejected.defect_too_large,
             Some(Outcome::LandingMiss) => &mut rejected.landing_miss,
+            Some(Outcome::PathViolation) => &mut rejected.path_violation,
             Some(Outcome::NumericalFailure) => &mut rejected.numerical_failure,
             Some(Outcome::Accepted) | None => continue,
         };
@@ -370,10 +382,11 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
     let rejected_total = rejected.not_converged
         + rejected.defect_too_large
         + rejected.landing_miss
+        + rejected.path_violation
         + rejected.numerical_failure;
     let states: Vec<StateCount> = sqlx::query_as(OUTSTANDING_COUNTS_SQL)
         .bind(id)
-        .fetch_all(pool)
+        .fetch_all(&mut *conn)
         .await?;
     let (mut queued, mut in_flight) = (0, 0);
     for StateCount { state, n } in states {
@@ -618,6 +631,57 @@ struct PointRow {
     z: f64,
     warm_point: Option<i64>,
     created_at: i64,
+    worker_id: Option<String>,
+    build: Option<String>,
+    attempt: Option<i64>,
+    scp_iterations: Option<i64>,
+    solve_s: Option<f64>,
+    landing_miss_m: Option<f64>,
+    worst_path: Option<String>,
+    worst_path_relative: Option<f64>,
+}
+
+const POINT_COLUMNS: &str = "p.pid, p.task_id, p.x, p.y, p.z, t.warm_point, p.created_at,
+    p.worker_id, p.build, p.attempt, p.scp_iterations, p.solve_s, p.landing_miss_m,
+    p.worst_path, p.worst_path_relative";
+const POINT_PAGE_SQL: &str = concatcp!(
+    "SELECT ",
+    POINT_COLUMNS,
+    " FROM points p JOIN tasks t ON t.id = p.task_id
+     WHERE p.job_id = ? AND p.pid >= ? AND p.pid < ? ORDER BY p.pid"
+);
+const ALL_POINTS_SQL: &str = concatcp!(
+    "SELECT ",
+    POINT_COLUMNS,
+    " FROM points p JOIN tasks t ON t.id = p.task_id WHERE p.job_id = ? ORDER BY p.pid"
+);
+
+impl PointRow {
+    fn into_point(self, shape: &HullShape) -> Point {
+        // Rows stored before provenance was kept have none of it.
+        let provenance = match (self.worker_id, self.build, self.attempt) {
+            (Some(worker_id), Some(build), Some(attempt)) => Some(PointProvenance {
+                worker_id,
+                build,
+                attempt: attempt.clamp(0, u32::MAX as i64) as u32,
+                scp_iterations: self.scp_iterations.map_or(0, count),
+                solve_s: self.solve_s.unwrap_or(0.0),
+                landing_miss_m: self.landing_miss_m,
+                worst_path: self.worst_path,
+                worst_path_relative: self.worst_path_relative,
+            }),
+            _ => None,
+        };
+        Point {
+            pid: count(self.pid),
+            task_id: self.task_id,
+            point: [self.x, self.y, self.z],
+            on_hull: shape.is_vertex(count(self.pid)),
+            warm_point: self.warm_point.map(count),
+            created_at: rfc3339(self.created_at),
+            provenance,
+        }
+    }
 }
 
 /// A page of the points the job's snapshot holds, with that count as the
@@ -634,28 +698,14 @@ pub async fn points(
     let total = snapshot.points;
     let end = offset.saturating_add(limit).min(total);
     let as_sql = |v: u64| v.min(i64::MAX as u64) as i64;
-    let rows: Vec<PointRow> = sqlx::query_as(
-        "SELECT p.pid, p.task_id, p.x, p.y, p.z, t.warm_point, p.created_at
-         FROM points p JOIN tasks t ON t.id = p.task_id
-         WHERE p.job_id = ? AND p.pid >= ? AND p.pid < ? ORDER BY p.pid",
-    )
-    .bind(id)
-    .bind(as_sql(offset))
-    .bind(as_sql(end))
-    .fetch_all(&ctx.store.reader)
-    .await?;
+    let rows: Vec<PointRow> = sqlx::query_as(POINT_PAGE_SQL)
+        .bind(id)
+        .bind(as_sql(offset))
+        .bind(as_sql(end))
+        .fetch_all(&ctx.store.reader)
+        .await?;
     let shape = &snapshot.shape;
-    let items = rows
-        .into_iter()
-        .map(|r| Point {
-            pid: count(r.pid),
-            task_id: r.task_id,
-            point: [r.x, r.y, r.z],
-            on_hull: shape.is_vertex(count(r.pid)),
-            warm_point: r.warm_point.map(count),
-            created_at: rfc3339(r.created_at),
-        })
-        .collect();
+    let items = rows.into_iter().map(|r| r.into_point(shape)).collect();
     Ok((items, total))
 }
 
@@ -674,14 +724,15 @@ struct VolumeRow {
     at: i64,
 }
 
+const VOLUME_HISTORY_SQL: &str =
+    "SELECT pid, tasks_finished, volume, gap, at FROM volume_history WHERE job_id = ? ORDER BY pid";
+
 pub async fn volume_history(pool: &SqlitePool, id: &str) -> ApiResult<VolumeHistory> {
     ensure_job(pool, id).await?;
-    let rows: Vec<VolumeRow> = sqlx::query_as(
-        "SELECT pid, tasks_finished, volume, gap, at FROM volume_history WHERE job_id = ? ORDER BY pid",
-    )
-    .bind(id)
-    .fetch_all(pool)
-    .await?;
+    let rows: Vec<VolumeRow> = sqlx::query_as(VOLUME_HISTORY_SQL)
+        .bind(id)
+        .fetch_all(pool)
+        .await?;
     Ok(VolumeHistory {
         job_id: id.to_string(),
         items: rows
@@ -695,6 +746,127 @@ pub async fn volume_history(pool: &SqlitePool, id: &str) -> ApiResult<VolumeHist
             })
             .collect(),
     })
+}
+
+/// The job's result bundle (`ignition_shared::bundle`) as a gzipped tar:
+/// the job, its points with their provenance, the hull they make, the
+/// volume history and the certificate of every hull vertex, all read in
+/// one transaction so that they agree while the job runs on.
+pub async fn bundle(ctx: &ApiContext, id: &str) -> ApiResult<Vec<u8>> {
+    let mut tx = ctx.store.reader.begin().await?;
+    let job = view_in(&mut tx, id).await?;
+    let document: String = sqlx::query_scalar("SELECT document FROM scenarios WHERE hash = ?")
+        .bind(&job.scenario.hash)
+        .fetch_one(&mut *tx)
+        .await?;
+    let rows: Vec<PointRow> = sqlx::query_as(ALL_POINTS_SQL)
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await?;
+    let history: Vec<VolumeRow> = sqlx::query_as(VOLUME_HISTORY_SQL)
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await?;
+    let coords: Vec<[f64; 3]> = rows.iter().map(|r| [r.x, r.y, r.z]).collect();
+    let (certified, coords) = tokio::task::spawn_blocking(move || {
+        let certified = CertifiedHull::of_points(&coords);
+        (certified, coords)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull of job {id}: {e}")))?;
+    let shape = HullShape::of(&certified);
+    let mut certificates = BTreeMap::new();
+    for v in &shape.vertices {
+        let text: String =
+            sqlx::query_scalar("SELECT trajectory FROM points WHERE job_id = ? AND pid = ?")
+                .bind(id)
+                .bind(v.pid as i64)
+                .fetch_one(&mut *tx)
+                .await?;
+        let certificate: Trajectory = serde_json::from_str(&text)?;
+        certificates.insert(v.pid as usize, certificate);
+    }
+    tx.rollback().await?;
+    let scenario = Scenario::from_json_value(&serde_json::from_str(&document)?)
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("stored scenario of job {id}: {e}")))?;
+    let t0 = history.first().map(|v| v.at).unwrap_or(0);
+    let report = ReachReport {
+        points: rows
+            .into_iter()
+            .map(|r| ReportPoint::from(&r.into_point(&shape)))
+            .collect(),
+        hull: ReportHull {
+            volume_m3: certified.volume(),
+            gap: job.gap,
+            vertices: shape.vertices.iter().map(|v| v.pid as usize).collect(),
+            facets: shape.facets.iter().map(|f| f.map(|v| v as usize)).collect(),
+        },
+        volume_history: history
+            .iter()
+            .map(|v| ReportVolume {
+                tasks_finished: count(v.tasks_finished) as usize,
+                points: count(v.pid) as usize + 1,
+                volume_m3: v.volume,
+                gap: v.gap,
+                wall_s: (v.at - t0) as f64 / 1000.0,
+            })
+            .collect(),
+        tasks: Vec::new(),
+        certificates,
+    };
+    drop(coords);
+    let p = &job.progress;
+    let rejected = &p.rejected;
+    let counts = ManifestCounts {
+        tasks_finished: p.done,
+        accepted: p.accepted,
+        rejected: [
+            (Outcome::NotConverged, rejected.not_converged),
+            (Outcome::DefectTooLarge, rejected.defect_too_large),
+            (Outcome::LandingMiss, rejected.landing_miss),
+            (Outcome::PathViolation, rejected.path_violation),
+            (Outcome::NumericalFailure, rejected.numerical_failure),
+        ]
+        .into_iter()
+        .map(|(o, n)| (o.as_str().to_string(), n))
+        .collect(),
+        dead: p.dead,
+        points: 0,
+        hull_vertices: 0,
+        certificates: 0,
+    };
+    let input_job = ManifestJob {
+        id: job.id.clone(),
+        status: job.status.as_str().to_string(),
+        created_at: job.created_at.clone(),
+        finished_at: job.finished_at.clone(),
+    };
+    let settings = ManifestSettings {
+        iterations: job.settings.iterations,
+        sampler: job.settings.sampler.name().to_string(),
+        seed: job.settings.seed,
+        threads: None,
+        max_attempts: Some(job.settings.max_attempts),
+    };
+    let producer = ctx.config.build.clone();
+    let scenario_hash = job.scenario.hash.clone();
+    let id = id.to_string();
+    tokio::task::spawn_blocking(move || {
+        let report = report.validated().map_err(anyhow::Error::from)?;
+        let bundle = Bundle::assemble(BundleInput {
+            report: &report,
+            scenario: &scenario,
+            scenario_hash,
+            job: Some(input_job),
+            settings,
+            counts,
+            producer,
+        })?;
+        Ok::<_, anyhow::Error>(bundle.to_tar_gz(&format!("ignition-job-{id}"))?)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("bundle: {e}")))?
+    .map_err(ApiError::Internal)
 }
 
 /// The stored certificate of point `pid`, as the worker posted it.

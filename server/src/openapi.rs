@@ -124,6 +124,16 @@ fn response(
             builder.content("application/json", json_content(schema_of, schemas))
         }
         Body::Text(media) => builder.content(media, text_content()),
+        Body::Binary(media) => builder.content(
+            media,
+            ContentBuilder::new()
+                .schema(Some(
+                    ObjectBuilder::new()
+                        .schema_type(Type::String)
+                        .content_media_type(media),
+                ))
+                .build(),
+        ),
         Body::JsonOrText(schema_of, media) => builder
             .content("application/json", json_content(schema_of, schemas))
             .content(media, text_content()),

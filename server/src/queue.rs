@@ -618,6 +618,8 @@ struct Lease {
     deadline: Option<i64>,
     leased_at: Option<i64>,
     worker_id: Option<String>,
+    /// Claims of the task so far, this one included.
+    attempts: i64,
     seq: i64,
     spec: String,
     job_status: JobStatus,
@@ -628,7 +630,7 @@ struct Lease {
 
 const LEASE_SQL: &str =
     "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
-        t.seq, t.spec, j.status AS job_status, j.iterations, j.tasks_created, j.tasks_finished
+        t.attempts, t.seq, t.spec, j.status AS job_status, j.iterations, j.tasks_created, j.tasks_finished
  FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?";
 const BEGIN_LEASE_SQL: &str = concatcp!("BEGIN IMMEDIATE;\n", LEASE_SQL);
 
@@ -842,15 +844,18 @@ fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<Fie
 /// Applies a worker's result once: the task row, and for an accepted point
 /// the points table, the hull and the volume history, all in one
 /// transaction. A repeated or stale result changes nothing.
+/// Records `result` of the claim `token`, computed by the build labelled
+/// `build` (stored with an accepted point).
 pub async fn submit_result(
     ctx: &ApiContext,
     task_id: i64,
     token: &str,
     result: TaskResult,
+    build: &str,
 ) -> ApiResult<ResultResponse> {
     let now = now_ms();
     let mut writer = ctx.store.writer().await;
-    let ack = result_in(ctx, &mut writer, task_id, token, &result, now).await;
+    let ack = result_in(ctx, &mut writer, task_id, token, &result, build, now).await;
     if ack.is_err() {
         writer.settle().await;
     }
@@ -878,6 +883,7 @@ async fn result_in(
     task_id: i64,
     token: &str,
     result: &TaskResult,
+    build: &str,
     now: i64,
 ) -> ApiResult<Result<ResultResponse, ApiError>> {
     writer.unfinished = true;
@@ -914,7 +920,7 @@ async fn result_in(
     let spec: TaskSpec = serde_json::from_str(&lease.spec)?;
     validate_result(&spec, result).map_err(ApiError::Invalid)?;
     Ok(Ok(apply_result(
-        ctx, writer, task_id, &lease, &spec, result, now,
+        ctx, writer, task_id, &lease, &spec, result, build, now,
     )
     .await?))
 }
@@ -955,6 +961,7 @@ async fn apply_result(
     lease: &Lease,
     spec: &TaskSpec,
     result: &TaskResult,
+    build: &str,
     now: i64,
 ) -> ApiResult<ResultResponse> {
     let job_id = lease.job_id.as_str();
@@ -1024,8 +1031,10 @@ async fn apply_result(
     if let Some((pid, p, traj)) = point {
         batch
             .sql(
-                "INSERT INTO points (job_id, pid, task_id, x, y, z, trajectory, created_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO points (job_id, pid, task_id, x, y, z, trajectory, created_at,
+                    worker_id, build, attempt, scp_iterations, solve_s, landing_miss_m,
+                    worst_path, worst_path_relative)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             )
             .bind(job_id.to_string())
             .bind(pid)
@@ -1034,7 +1043,15 @@ async fn apply_result(
             .bind(p[1])
             .bind(p[2])
             .bind(traj)
-            .bind(now);
+            .bind(now)
+            .bind(lease.worker_id.clone())
+            .bind(build.to_string())
+            .bind(lease.attempts)
+            .bind(result.stats.scp_iterations as i64)
+            .bind(result.stats.wall_s)
+            .bind(result.stats.landing_miss_m)
+            .bind(result.stats.worst_path.clone())
+            .bind(result.stats.worst_path_relative);
         batch
             .sql(
                 "INSERT INTO volume_history (job_id, pid, tasks_finished, volume, gap, at)

@@ -3,6 +3,7 @@
 
 pub mod aero_data;
 pub mod booster;
+pub mod bundle;
 pub mod config_layer;
 pub mod env;
 pub mod integrate;

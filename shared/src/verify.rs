@@ -21,6 +21,23 @@ pub struct WorstPath {
     pub t_s: f64,
 }
 
+impl WorstPath {
+    /// `q_alpha reaches 1.2e5 Pa deg at t = 40.10 s, 6.00% beyond its limit
+    /// ... (allowed 5%)`: the message of a value beyond `allowed`.
+    pub fn beyond(&self, allowed: f64) -> String {
+        format!(
+            "{} reaches {:.6e} {} at t = {:.2} s, {:.2}% beyond its limit {:.6e} (allowed {}%)",
+            self.name,
+            self.value,
+            self.unit,
+            self.t_s,
+            100.0 * self.relative_violation,
+            self.limit,
+            100.0 * allowed
+        )
+    }
+}
+
 /// How far beyond its limit a re-integrated value may lie before the check
 /// calls it violated. A value at an active limit lands a hair on either side
 /// of it: the optimizer meets the limit to its convergence tolerance, the
@@ -76,6 +93,15 @@ impl Verification {
             .iter()
             .filter(|w| w.relative_violation > tol.nodal_relative);
         path.chain(nodal).collect()
+    }
+
+    /// The path quantity with the largest relative violation (the one
+    /// nearest its limit when all hold); `None` for a model without path
+    /// constraints.
+    pub fn worst_path(&self) -> Option<&WorstPath> {
+        self.worst
+            .iter()
+            .max_by(|a, b| a.relative_violation.total_cmp(&b.relative_violation))
     }
 
     /// Largest relative violation over all path quantities.

@@ -47,16 +47,20 @@ pub enum Outcome {
     DefectTooLarge,
     /// Re-integrated landing farther from the pad than the tolerance.
     LandingMiss,
+    /// A path constraint of the re-integrated flight is exceeded by more
+    /// than the scenario's `acceptance.max_path_violation`.
+    PathViolation,
     /// Solver failure, non-finite values.
     NumericalFailure,
 }
 
 impl Outcome {
-    pub const ALL: [Outcome; 5] = [
+    pub const ALL: [Outcome; 6] = [
         Outcome::Accepted,
         Outcome::NotConverged,
         Outcome::DefectTooLarge,
         Outcome::LandingMiss,
+        Outcome::PathViolation,
         Outcome::NumericalFailure,
     ];
     pub fn as_str(&self) -> &'static str {
@@ -65,6 +69,7 @@ impl Outcome {
             Outcome::NotConverged => "not_converged",
             Outcome::DefectTooLarge => "defect_too_large",
             Outcome::LandingMiss => "landing_miss",
+            Outcome::PathViolation => "path_violation",
             Outcome::NumericalFailure => "numerical_failure",
         }
     }
@@ -81,6 +86,13 @@ pub struct SolveStats {
     pub landing_miss_m: Option<f64>,
     /// Speed at the end of the re-integrated trajectory, m/s.
     pub final_speed_m_s: Option<f64>,
+    /// The path constraint of the re-integrated flight nearest its limit
+    /// (or furthest beyond it), by name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_path: Option<String>,
+    /// Its relative violation, (value - limit) / |limit| (<= 0: satisfied).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_path_relative: Option<f64>,
     /// Objective value of the converged solution.
     pub objective: Option<f64>,
 }

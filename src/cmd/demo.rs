@@ -158,19 +158,19 @@ async fn run_async(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The job's report, built from the service's replies, written as
-/// `ignition reach` writes its own (plus `job.json`).
+/// The job's result bundle, unpacked as `ignition reach` writes its own
+/// (plus `job.json`), with the figures.
 async fn write_outputs(client: &ServiceClient, id: &str, out: &Path, job: &Job) -> Result<()> {
     std::fs::create_dir_all(out)?;
     super::write_json(&out.join("job.json"), job)?;
-    let report = client.report(id).await?;
-    report.write(out)?;
-    super::reach::write_figures(out, &report)?;
+    let archive = client.bundle(id).await?;
+    let report = super::fetch::unpack_with_figures(&archive, out)?;
     println!(
-        "wrote {}: hull of {} points, volume {:.6e} m^3 (an estimate: every vertex certified by its trajectory, no inner or outer guarantee)",
+        "wrote {}: hull of {} points, volume {:.6e} m^3 (an estimate: every vertex certified by its trajectory, no inner or outer guarantee); check it with `ignition verify {}`",
         out.display(),
         report.points.len(),
-        report.hull.volume_m3
+        report.hull.volume_m3,
+        out.display()
     );
     Ok(())
 }

@@ -1,12 +1,14 @@
 //! One module per subcommand.
 
 pub mod demo;
+pub mod fetch;
 pub mod figures;
 pub mod reach;
 pub mod report;
 pub mod service;
 pub mod simulate;
 pub mod solve;
+pub mod verify;
 
 use anyhow::{Context, Result};
 use ignition_shared::scenario::Scenario;

@@ -3,6 +3,7 @@
 
 use super::load_scenario;
 use anyhow::{Context, Result};
+use ignition_shared::bundle::{counts_of_run, Bundle, BundleInput, ManifestSettings};
 use ignition_shared::mission::Mission;
 use ignition_shared::reach::engine::{run_reach, ReachConfig, ReachRun};
 use ignition_shared::reach::report::ReachReport;
@@ -67,7 +68,14 @@ pub fn run(args: Args) -> Result<()> {
         ));
     })?;
     bar.finish();
-    write_outputs(&args.out, &run)?;
+    let settings = ManifestSettings {
+        iterations: args.iterations as u64,
+        sampler: args.sampler.name().to_string(),
+        seed: args.seed,
+        threads: Some(threads as u64),
+        max_attempts: None,
+    };
+    write_outputs(&args.out, &mission, &run, settings)?;
     let counts = run.outcome_counts();
     println!(
         "done in {:.1} s: hull of {} points, {} vertices, volume {:.6e} m^3; outcomes {:?}",
@@ -84,12 +92,28 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The report's file set and the reachability figures.
-pub fn write_outputs(dir: &Path, run: &ReachRun) -> Result<ReachReport> {
-    let report = ReachReport::from_run(run)?;
-    report
-        .write(dir)
-        .with_context(|| format!("writing the report into {}", dir.display()))?;
+/// The run as a bundle (the report's files, the scenario with its tables,
+/// the manifest) and the reachability figures.
+pub fn write_outputs(
+    dir: &Path,
+    mission: &Mission,
+    run: &ReachRun,
+    settings: ManifestSettings,
+) -> Result<ReachReport> {
+    let build = ignition::build_info();
+    let report = ReachReport::from_run(run, &build)?;
+    let bundle = Bundle::assemble(BundleInput {
+        report: &report,
+        scenario: &mission.scenario,
+        scenario_hash: mission.scenario.content_hash(),
+        job: None,
+        settings,
+        counts: counts_of_run(run),
+        producer: build,
+    })?;
+    bundle
+        .write_dir(dir)
+        .with_context(|| format!("writing the bundle into {}", dir.display()))?;
     write_figures(dir, &report)?;
     Ok(report)
 }

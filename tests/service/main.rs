@@ -5,6 +5,7 @@
 
 mod support;
 
+mod bundle;
 mod e2e;
 mod idle_exit;
 mod openapi;

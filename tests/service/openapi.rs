@@ -505,6 +505,13 @@ async fn every_route_answers_as_the_served_document_declares() {
     assert_eq!(status, StatusCode::OK);
     let (status, _) = get(&app, &contract, history, "/v1/jobs/nope/volume-history").await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+    let bundle = "/v1/jobs/{id}/bundle";
+    let (status, ct, _) = c.get_text(&format!("{job_path}/bundle"), None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(ct, "application/gzip");
+    contract.check_text("get", bundle, status, &ct);
+    let (status, _) = get(&app, &contract, bundle, "/v1/jobs/nope/bundle").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
     let hash = job["scenario"]["hash"].as_str().unwrap();
     let (status, _) = get(
         &app,

@@ -232,7 +232,10 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
         let rows: Vec<&str> = csv.lines().collect();
         // The columns of `ignition reach`'s points.csv.
         assert_eq!(rows[0], ignition_shared::reach::report::POINTS_COLUMNS);
-        assert_eq!(rows[0], "pid,x_m,y_m,z_m,on_hull,warm_pid");
+        assert_eq!(
+            rows[0],
+            "pid,x_m,y_m,z_m,on_hull,warm_pid,worker_id,build,attempt,scp_iterations,solve_s,landing_miss_m,worst_path,worst_path_relative"
+        );
         assert_eq!(rows.len(), 6);
         assert!(rows[5].starts_with("4,1e0,1e0,1e0,true,"), "{}", rows[5]);
 
@@ -715,6 +718,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/metrics", "get"),
             ("/v1/version", "get"),
             ("/v1/openapi.json", "get"),
+            ("/v1/jobs/{id}/bundle", "get"),
         ] {
             assert!(
                 paths[path][method].is_object(),
@@ -726,7 +730,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .values()
                 .map(|p| p.as_object().unwrap().len())
                 .sum::<usize>(),
-            19
+            20
         );
         // The fields the old hand-written document missed, and the
         // required ones.

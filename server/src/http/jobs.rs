@@ -8,6 +8,7 @@ use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
+use ignition_shared::bundle;
 use ignition_shared::protocol::{
     HullFormat, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage, PointPage,
     PointsFormat, PointsQuery, SelfLink, VolumeHistory,
@@ -136,4 +137,20 @@ pub async fn trajectory(
         .map_err(|_| ApiError::NotFound(format!("point {pid} of job {id}")))?;
     let text = jobs::trajectory(&ctx.store.reader, &id, pid).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], text).into_response())
+}
+
+/// The result bundle, a gzipped tar named for the job.
+pub async fn bundle(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Response> {
+    let body = jobs::bundle(&ctx, &id).await?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, bundle::ARCHIVE_MEDIA_TYPE.to_string()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"ignition-job-{id}.tar.gz\""),
+            ),
+        ],
+        body,
+    )
+        .into_response())
 }

@@ -21,6 +21,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post, MethodRouter};
 use axum::Router;
 use error::{ApiError, FieldError};
+use ignition_shared::bundle;
 use ignition_shared::protocol::{
     AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health,
     HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage,
@@ -91,6 +92,8 @@ pub enum Body {
     JsonOrText(SchemaOf, &'static str),
     /// A JSON object of no fixed shape (the OpenAPI document itself).
     AnyJson,
+    /// Bytes of a media type (an archive).
+    Binary(&'static str),
 }
 
 /// One documented answer of a route.
@@ -261,6 +264,19 @@ pub const ROUTES: &[Route] = &[
             UNKNOWN_JOB,
         ],
         handler: || get(jobs::volume_history),
+    },
+    Route {
+        method: "get",
+        path: "/v1/jobs/{id}/bundle",
+        summary: "Result bundle (gzipped tar): manifest with SHA-256 of every file, scenario and tables, hull, points with provenance, volume history, the certificate of every hull vertex; check it with `ignition verify`",
+        auth: false,
+        query: None,
+        request: None,
+        replies: &[
+            reply(200, "the bundle", Body::Binary(bundle::ARCHIVE_MEDIA_TYPE)),
+            UNKNOWN_JOB,
+        ],
+        handler: || get(jobs::bundle),
     },
     Route {
         method: "get",

@@ -9,6 +9,7 @@ use ignition_shared::protocol::{
     AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, ConflictReason, HeartbeatResponse,
     ReleaseResponse, ResultRequest, ResultResponse,
 };
+use ignition_shared::reach::report::build_label;
 use std::time::Duration;
 
 const MAX_CAPACITY: u32 = 1024;
@@ -92,8 +93,10 @@ pub async fn result(
     ApiJson(req): ApiJson<ResultRequest>,
 ) -> ApiResult<Json<ResultResponse>> {
     check_build(&ctx, req.build.as_ref())?;
+    // check_build refuses a result without a build.
+    let build = req.build.as_ref().map(build_label).unwrap_or_default();
     Ok(Json(
-        queue::submit_result(&ctx, task_id(&id)?, &req.attempt_token, req.result).await?,
+        queue::submit_result(&ctx, task_id(&id)?, &req.attempt_token, req.result, &build).await?,
     ))
 }
 

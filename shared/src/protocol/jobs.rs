@@ -3,7 +3,7 @@
 
 use super::state::{HullFormat, JobStatus, PointsFormat};
 use crate::reach::hull::HullSummary;
-use crate::reach::report::ReportPoint;
+use crate::reach::report::{PointProvenance, ReportPoint};
 use crate::reach::sampler::SamplerKind;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -164,6 +164,7 @@ pub struct RejectedCounts {
     pub not_converged: u64,
     pub defect_too_large: u64,
     pub landing_miss: u64,
+    pub path_violation: u64,
     pub numerical_failure: u64,
 }
 
@@ -318,6 +319,10 @@ pub struct Point {
     pub warm_point: Option<u64>,
     #[schema(format = DateTime)]
     pub created_at: String,
+    /// Who solved it and what its check measured; null for a point stored
+    /// by a server before it kept provenance.
+    #[schema(required = true)]
+    pub provenance: Option<PointProvenance>,
 }
 
 impl From<&Point> for ReportPoint {
@@ -327,6 +332,7 @@ impl From<&Point> for ReportPoint {
             point: p.point,
             on_hull: p.on_hull,
             warm_pid: p.warm_point.map(|w| w as usize),
+            provenance: p.provenance.clone(),
         }
     }
 }

@@ -18,7 +18,7 @@ pub const WORK_PROTOCOL: u32 = 1;
 /// read, the SCP and the verification of a certificate. Bumped by any
 /// change that can change a result, so that one job's points never mix
 /// answers of two different solvers.
-pub const RESULTS_MODEL: u32 = 1;
+pub const RESULTS_MODEL: u32 = 2;
 
 /// A build of Ignition (`GET /v1/version`; sent by workers with each claim
 /// and result).

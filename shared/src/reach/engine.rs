@@ -41,6 +41,10 @@ pub struct PointRecord {
     pub kind: &'static str,
     pub scp_iterations: usize,
     pub wall_s: f64,
+    /// What the re-integration measured (see [`crate::wire::SolveStats`]).
+    pub landing_miss_m: Option<f64>,
+    pub worst_path: Option<String>,
+    pub worst_path_relative: Option<f64>,
     pub message: Option<String>,
 }
 
@@ -192,6 +196,9 @@ pub fn run_reach(
                 },
                 scp_iterations: res.stats.scp_iterations,
                 wall_s: res.stats.wall_s,
+                landing_miss_m: res.stats.landing_miss_m,
+                worst_path: res.stats.worst_path.clone(),
+                worst_path_relative: res.stats.worst_path_relative,
                 message: res.message,
             });
             let report = Progress {

@@ -1,5 +1,6 @@
 //! Running one reachability task: the SCP solve, then the acceptance test of
-//! spec 5.3 (converged, small defect, re-integrated landing on the pad). The
+//! spec 5.3 (converged, small defect, re-integrated landing on the pad,
+//! path constraints held along the re-integrated flight). The
 //! local engine and remote workers both call this.
 
 use crate::mission::Mission;
@@ -124,6 +125,8 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         max_defect_scaled: sol.max_defect,
         landing_miss_m: None,
         final_speed_m_s: None,
+        worst_path: None,
+        worst_path_relative: None,
         objective: Some(sol.objective),
     };
     let status_outcome = match &outcome.status {
@@ -157,6 +160,17 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
                         v.landing_miss_m, mission.acceptance.landing_tolerance_m
                     )),
                 )
+            } else if let Some(w) = v
+                .worst_path()
+                .filter(|w| w.relative_violation > mission.acceptance.max_path_violation)
+            {
+                (
+                    Outcome::PathViolation,
+                    Some(format!(
+                        "re-integrated {}",
+                        w.beyond(mission.acceptance.max_path_violation)
+                    )),
+                )
             } else {
                 (Outcome::Accepted, None)
             }
@@ -166,6 +180,10 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
     if let Ok((v, _)) = &verification {
         stats.landing_miss_m = Some(v.landing_miss_m);
         stats.final_speed_m_s = Some(v.final_speed_m_s);
+        if let Some(w) = v.worst_path() {
+            stats.worst_path = Some(w.name.clone());
+            stats.worst_path_relative = Some(w.relative_violation);
+        }
         trajectory.extra.insert(
             "verification".into(),
             serde_json::to_value(v).unwrap_or_default(),

@@ -9,14 +9,17 @@
 //! - the file set a report writes.
 
 use super::engine::ReachRun;
+use crate::protocol::BuildInfo;
 use crate::trajectory::Trajectory;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use utoipa::ToSchema;
 
-/// Header of `points.csv`: one row per certified (accepted) point.
-pub const POINTS_COLUMNS: &str = "pid,x_m,y_m,z_m,on_hull,warm_pid";
+/// Header of `points.csv`: one row per certified (accepted) point, with
+/// its provenance ([`PointProvenance`]; empty where unknown).
+pub const POINTS_COLUMNS: &str = "pid,x_m,y_m,z_m,on_hull,warm_pid,worker_id,build,attempt,scp_iterations,solve_s,landing_miss_m,worst_path,worst_path_relative";
 /// Header of `volume_history.csv`: one row per result the history records
 /// (every result locally, every accepted result in the service).
 pub const VOLUME_COLUMNS: &str = "tasks_finished,points,volume_m3,gap,wall_s";
@@ -26,7 +29,7 @@ pub const TASKS_COLUMNS: &str =
     "task,kind,outcome,pid,warm_pid,dir_x,dir_y,dir_z,x_m,y_m,z_m,scp_iterations,wall_s,message";
 
 /// A certified ignition point.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReportPoint {
     pub pid: usize,
     pub point: [f64; 3],
@@ -34,6 +37,44 @@ pub struct ReportPoint {
     pub on_hull: bool,
     /// Point whose certificate warm-started the solve (None for the first).
     pub warm_pid: Option<usize>,
+    /// Who computed it and what its check measured (None for points the
+    /// service stored before it kept provenance).
+    pub provenance: Option<PointProvenance>,
+}
+
+/// Where a certified point comes from: the worker and build that solved
+/// it, on which attempt, how the solve went and what the re-integration of
+/// its certificate measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PointProvenance {
+    /// The worker's id (`local` for `ignition reach`).
+    pub worker_id: String,
+    /// The build that solved it: version, `+commit` where known.
+    pub build: String,
+    /// 1 for the task's first claim, 2 after one expired lease, ...
+    pub attempt: u32,
+    pub scp_iterations: u64,
+    /// Wall time of the solve and its check, s.
+    pub solve_s: f64,
+    /// Distance of the re-integrated landing from the pad, m.
+    #[schema(required = true)]
+    pub landing_miss_m: Option<f64>,
+    /// The path constraint nearest (or furthest beyond) its limit in the
+    /// re-integration; None for a model without path constraints.
+    #[schema(required = true)]
+    pub worst_path: Option<String>,
+    /// Its relative violation, (value - limit) / |limit| (<= 0: held).
+    #[schema(required = true)]
+    pub worst_path_relative: Option<f64>,
+}
+
+/// The build label points record: `0.1.0+1f248fe`, or `0.1.0` without a
+/// known commit.
+pub fn build_label(build: &BuildInfo) -> String {
+    match &build.commit {
+        Some(c) => format!("{}+{c}", build.version),
+        None => build.version.clone(),
+    }
 }
 
 /// The hull of the certified points, in point ids.
@@ -175,9 +216,9 @@ impl ReachReport {
         Ok(self)
     }
 
-    /// The report of a local run: every task, the certificates of the
-    /// hull vertices.
-    pub fn from_run(run: &ReachRun) -> Result<Self, ReportError> {
+    /// The report of a local run by `build`: every task, the certificates
+    /// of the hull vertices.
+    pub fn from_run(run: &ReachRun, build: &BuildInfo) -> Result<Self, ReportError> {
         let vertices = if run.hull().dimension() == 3 {
             run.reach.vertex_pids()
         } else {
@@ -185,10 +226,11 @@ impl ReachReport {
             (0..run.reach.points().len()).collect()
         };
         let on_hull: std::collections::HashSet<usize> = vertices.iter().copied().collect();
-        let mut warm = vec![None; run.reach.points().len()];
+        let label = build_label(build);
+        let mut record_of = vec![None; run.reach.points().len()];
         for r in &run.records {
             if let Some(pid) = r.hull_id {
-                warm[pid] = r.origin_point;
+                record_of[pid] = Some(r);
             }
         }
         let points = run
@@ -200,7 +242,17 @@ impl ReachReport {
                 pid,
                 point,
                 on_hull: on_hull.contains(&pid),
-                warm_pid: warm[pid],
+                warm_pid: record_of[pid].and_then(|r| r.origin_point),
+                provenance: record_of[pid].map(|r| PointProvenance {
+                    worker_id: LOCAL_WORKER.into(),
+                    build: label.clone(),
+                    attempt: 1,
+                    scp_iterations: r.scp_iterations as u64,
+                    solve_s: r.wall_s,
+                    landing_miss_m: r.landing_miss_m,
+                    worst_path: r.worst_path.clone(),
+                    worst_path_relative: r.worst_path_relative,
+                }),
             })
             .collect();
         let t0 = run.volume_history.first().map(|v| v.wall_s).unwrap_or(0.0);
@@ -415,46 +467,77 @@ impl ReachReport {
         .expect("plain data serializes")
     }
 
-    /// Writes the report's file set into `dir`: `points.csv`,
-    /// `volume_history.csv`, `tasks.csv` (where tasks are known),
-    /// `hull.json`, `hull.obj` and `trajectories/point-NNNNN.json` for each
-    /// certificate. Returns the files written.
-    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
-        let traj_dir = dir.join("trajectories");
-        std::fs::create_dir_all(&traj_dir).map_err(|source| ReportError::Io {
-            path: traj_dir.clone(),
-            source,
-        })?;
+    /// The report's file set, by path relative to its directory:
+    /// `points.csv`, `volume_history.csv`, `tasks.csv` (where tasks are
+    /// known), `hull.json`, `hull.obj` and `trajectories/point-NNNNN.json`
+    /// for each certificate.
+    pub fn files(&self) -> Result<Vec<(String, Vec<u8>)>, ReportError> {
         let mut files = vec![
-            write_file(dir.join("points.csv"), self.points_csv())?,
-            write_file(dir.join("volume_history.csv"), self.volume_history_csv())?,
+            (POINTS_FILE.to_string(), self.points_csv().into_bytes()),
+            (
+                VOLUME_FILE.to_string(),
+                self.volume_history_csv().into_bytes(),
+            ),
         ];
         if !self.tasks.is_empty() {
-            files.push(write_file(dir.join("tasks.csv"), self.tasks_csv())?);
+            files.push((TASKS_FILE.to_string(), self.tasks_csv().into_bytes()));
         }
-        files.push(write_file(dir.join("hull.obj"), self.hull_obj())?);
-        files.push(write_json(dir.join("hull.json"), &self.hull_json())?);
+        files.push((HULL_OBJ_FILE.to_string(), self.hull_obj().into_bytes()));
+        files.push(json(HULL_JSON_FILE.to_string(), &self.hull_json())?);
         for (pid, t) in &self.certificates {
-            files.push(write_json(
-                traj_dir.join(format!("point-{pid:05}.json")),
-                t,
-            )?);
+            files.push(json(certificate_file(*pid), t)?);
         }
         Ok(files)
     }
-}
 
-fn write_file(path: PathBuf, body: String) -> Result<PathBuf, ReportError> {
-    match std::fs::write(&path, body) {
-        Ok(()) => Ok(path),
-        Err(source) => Err(ReportError::Io { path, source }),
+    /// Writes [`ReachReport::files`] into `dir`; returns the paths written.
+    pub fn write(&self, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+        write_files(dir, &self.files()?)
     }
 }
 
-fn write_json<T: Serialize>(path: PathBuf, value: &T) -> Result<PathBuf, ReportError> {
+/// Writes `files` (paths relative to `dir`, `/`-separated) into `dir`,
+/// making the directories they need; returns the paths written.
+pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<Vec<PathBuf>, ReportError> {
+    let mut written = Vec::with_capacity(files.len());
+    for (rel, body) in files {
+        let path = dir.join(rel);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent).map_err(|source| ReportError::Io {
+                path: parent.to_path_buf(),
+                source,
+            })?;
+        }
+        std::fs::write(&path, body).map_err(|source| ReportError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// The worker id of points `ignition reach` solved on its own threads.
+pub const LOCAL_WORKER: &str = "local";
+pub const POINTS_FILE: &str = "points.csv";
+pub const VOLUME_FILE: &str = "volume_history.csv";
+pub const TASKS_FILE: &str = "tasks.csv";
+pub const HULL_JSON_FILE: &str = "hull.json";
+pub const HULL_OBJ_FILE: &str = "hull.obj";
+
+/// Path of point `pid`'s certificate within a report.
+pub fn certificate_file(pid: usize) -> String {
+    format!("trajectories/point-{pid:05}.json")
+}
+
+/// A file of pretty JSON.
+fn json<T: Serialize>(path: String, value: &T) -> Result<(String, Vec<u8>), ReportError> {
     match serde_json::to_string_pretty(value) {
-        Ok(body) => write_file(path, body),
-        Err(source) => Err(ReportError::Json { path, source }),
+        Ok(body) => Ok((path, body.into_bytes())),
+        Err(source) => Err(ReportError::Json {
+            path: PathBuf::from(path),
+            source,
+        }),
     }
 }
 
@@ -465,8 +548,9 @@ pub const ESTIMATE_NOTE: &str = "the hull of certified points: an estimate of th
 /// service's CSV download uses it too.
 pub fn points_csv(points: &[ReportPoint]) -> String {
     let mut out = format!("{POINTS_COLUMNS}\n");
+    let num = |v: Option<f64>| v.map(|v| format!("{v:e}")).unwrap_or_default();
     for p in points {
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{},{:e},{:e},{:e},{},{}",
             p.pid,
@@ -476,6 +560,23 @@ pub fn points_csv(points: &[ReportPoint]) -> String {
             p.on_hull,
             p.warm_pid.map(|w| w.to_string()).unwrap_or_default()
         );
+        match &p.provenance {
+            Some(v) => {
+                let _ = writeln!(
+                    out,
+                    ",{},{},{},{},{:.4},{},{},{}",
+                    csv_text(&v.worker_id),
+                    csv_text(&v.build),
+                    v.attempt,
+                    v.scp_iterations,
+                    v.solve_s,
+                    num(v.landing_miss_m),
+                    csv_text(v.worst_path.as_deref().unwrap_or("")),
+                    num(v.worst_path_relative)
+                );
+            }
+            None => out.push_str(",,,,,,,,\n"),
+        }
     }
     out
 }

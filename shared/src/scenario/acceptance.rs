@@ -14,6 +14,12 @@ pub struct Acceptance {
     pub landing_tolerance_m: f64,
     /// Relative tolerance of that verification integration.
     pub verify_rtol: f64,
+    /// Largest relative violation, (value - limit) / |limit|, of a path
+    /// constraint anywhere along the re-integrated flight. The SCP meets
+    /// its path constraints to the reachability tolerance, not exactly:
+    /// see BENCHMARKS.md ("Path constraints of accepted points") for the
+    /// violations accepted points show.
+    pub max_path_violation: f64,
 }
 
 impl Default for Acceptance {
@@ -22,6 +28,7 @@ impl Default for Acceptance {
             max_defect_scaled: 1e-3,
             landing_tolerance_m: 20.0,
             verify_rtol: 1e-9,
+            max_path_violation: 0.05,
         }
     }
 }
@@ -31,5 +38,12 @@ impl Acceptance {
         c.positive("acceptance.max_defect_scaled", self.max_defect_scaled);
         c.positive("acceptance.landing_tolerance_m", self.landing_tolerance_m);
         c.open("acceptance.verify_rtol", self.verify_rtol, 0.0, 1.0, "");
+        c.open(
+            "acceptance.max_path_violation",
+            self.max_path_violation,
+            0.0,
+            1.0,
+            "",
+        );
     }
 }

@@ -165,6 +165,32 @@ impl BoosterScenario {
         })
     }
 
+    /// The text of the four tables, by file name: the files in
+    /// `tables.dir`, or the embedded Kerbin tables where it names none.
+    pub fn table_texts(&self) -> Result<Vec<(String, String)>, ScenarioError> {
+        let embedded = crate::aero_data::kerbin_csv();
+        match &self.tables.dir {
+            None => Ok(embedded
+                .iter()
+                .map(|(n, t)| (n.to_string(), t.to_string()))
+                .collect()),
+            Some(dir) => embedded
+                .iter()
+                .map(|(name, _)| {
+                    let path = Path::new(dir).join(name);
+                    std::fs::read_to_string(&path)
+                        .map(|text| (name.to_string(), text))
+                        .map_err(|e| {
+                            ScenarioError::Table(TableError::Invalid {
+                                table: path.display().to_string(),
+                                reason: format!("cannot read: {e}"),
+                            })
+                        })
+                })
+                .collect(),
+        }
+    }
+
     /// Validates and assembles the model.
     pub fn build(&self) -> Result<Booster, ScenarioError> {
         self.validate()?;
