@@ -4,6 +4,7 @@
 //! client would, shows progress, and writes the reachability outputs.
 
 use super::load_scenario;
+use super::progress::Progress;
 use anyhow::{bail, Context, Result};
 use ignition::client::ServiceClient;
 use ignition_server::ServerConfig;
@@ -11,7 +12,6 @@ use ignition_shared::protocol::{
     CreateJob, Job, JobSettingsRequest, JobStatus, SamplerKind, ScenarioDocument, ScenarioInput,
 };
 use ignition_worker::{SolverExecutor, WorkerConfig};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -108,16 +108,11 @@ async fn run_async(args: Args) -> Result<()> {
         args.sampler
     );
 
-    let bar = ProgressBar::new(args.iterations);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]")
-            .expect("template"),
-    );
+    let progress = Progress::new(args.iterations, "tasks");
     let job = loop {
         let job = client.job(&id).await?;
         let p = &job.progress;
-        bar.set_position(p.done);
-        bar.set_message(format!(
+        let message = format!(
             "accepted {} rejected {} in flight {} volume {:.4e} m^3 gap {} ETA {}",
             p.accepted,
             p.rejected_total,
@@ -129,13 +124,14 @@ async fn run_async(args: Args) -> Result<()> {
             job.eta_seconds
                 .map(|s| format!("{s:.0} s"))
                 .unwrap_or_else(|| "-".into()),
-        ));
+        );
+        progress.update(p.done, p.target, &message);
         if !job.status.is_active() {
             break job;
         }
         tokio::time::sleep(Duration::from_millis(500)).await;
     };
-    bar.finish();
+    progress.finish();
     println!(
         "job {id} {}: {} of {} tasks, {} accepted, {} rejected, {} dead",
         job.status,

@@ -2,6 +2,7 @@
 //! threads and write every output a user looks at.
 
 use super::load_scenario;
+use super::progress::Progress;
 use anyhow::{Context, Result};
 use ignition_shared::bundle::{counts_of_run, Bundle, BundleInput, ManifestSettings};
 use ignition_shared::mission::Mission;
@@ -9,7 +10,6 @@ use ignition_shared::reach::engine::{run_reach, ReachConfig, ReachRun};
 use ignition_shared::reach::report::ReachReport;
 use ignition_shared::reach::sampler::SamplerKind;
 use ignition_shared::wire::Objective;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -55,19 +55,18 @@ pub fn run(args: Args) -> Result<()> {
         threads,
         args.seed
     );
-    let bar = ProgressBar::new(args.iterations as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}, ETA {eta}]")
-            .expect("valid template"),
-    );
+    let progress = Progress::new(args.iterations as u64, "expansions");
     let run = run_reach(&mission, &config, &mut |p, _| {
-        bar.set_position(p.done as u64);
-        bar.set_message(format!(
-            "accepted {} rejected {} volume {:.4e} m^3 gap {:.3}",
-            p.accepted, p.rejected, p.volume_m3, p.gap
-        ));
+        progress.update(
+            p.done as u64,
+            p.target as u64,
+            &format!(
+                "accepted {} rejected {} volume {:.4e} m^3 gap {:.3}",
+                p.accepted, p.rejected, p.volume_m3, p.gap
+            ),
+        );
     })?;
-    bar.finish();
+    progress.finish();
     let settings = ManifestSettings {
         iterations: args.iterations as u64,
         sampler: args.sampler.name().to_string(),

@@ -1,13 +1,10 @@
 //! `ignition verify`: checks a result bundle (archive or directory) without
 //! the server; see `ignition_shared::bundle::check` for what is checked.
 
+use super::progress::Progress;
 use anyhow::{bail, Result};
 use ignition_shared::bundle::check::check_bundle;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -19,36 +16,11 @@ pub struct Args {
     pub json: Option<PathBuf>,
 }
 
-/// Lines of progress when the output is not a terminal.
-const LINE_EVERY: Duration = Duration::from_secs(5);
-
 pub fn run(args: Args) -> Result<()> {
-    let terminal = std::io::stderr().is_terminal();
-    let bar = ProgressBar::hidden();
-    if terminal {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{bar:30} {pos}/{len} certificates re-integrated [{elapsed_precise}, ETA {eta}]",
-            )
-            .expect("valid template"),
-        );
-    }
-    let last_line = Mutex::new(Instant::now());
-    let progress = |done: usize, total: usize| {
-        if terminal {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            return;
-        }
-        let mut last = last_line.lock().unwrap_or_else(|p| p.into_inner());
-        if done == total || last.elapsed() >= LINE_EVERY {
-            eprintln!("verify: {done} of {total} certificates re-integrated");
-            *last = Instant::now();
-        }
-    };
+    let bar = Progress::new(0, "certificates re-integrated");
+    let progress = |done: usize, total: usize| bar.update(done as u64, total as u64, "");
     let check = check_bundle(&args.path, &progress)?;
-    bar.finish_and_clear();
+    bar.finish();
     print!("{}", check.table());
     if let Some(path) = &args.json {
         super::write_json(path, &check)?;

@@ -562,7 +562,7 @@ impl Model for Booster {
                 Bound::Upper,
             ));
             let gs = norm2(x[ix::R], x[ix::R + 1]).atan2(x[ix::R + 2]) * RAD2DEG;
-            if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > 1.0 {
+            if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > l.glideslope_min_range_m {
                 out.push(pv("glideslope", "deg", gs, l.glideslope_deg, Bound::Upper));
             }
         }

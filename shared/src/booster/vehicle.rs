@@ -78,6 +78,18 @@ pub struct Limits {
     pub fin_travel_max: f64,
     /// Speed below which the fin no-stall box is not enforced, m/s.
     pub fin_box_min_speed_m_s: f64,
+    /// Distance from the pad inside which a re-integrated flight's
+    /// glideslope angle is not reported, m. At the cone's apex the angle is
+    /// undefined: a flight that touches down 3 m beside the pad is at 90
+    /// deg, which is a landing miss (held to the acceptance's landing
+    /// tolerance), not a glideslope violation. The optimizer imposes the
+    /// cone at the nodes regardless.
+    #[serde(default = "default_glideslope_min_range_m")]
+    pub glideslope_min_range_m: f64,
+}
+
+fn default_glideslope_min_range_m() -> f64 {
+    20.0
 }
 
 impl Default for Limits {
@@ -92,6 +104,7 @@ impl Default for Limits {
             throttle_max: 1.0,
             fin_travel_max: 1.0,
             fin_box_min_speed_m_s: 1.0,
+            glideslope_min_range_m: default_glideslope_min_range_m(),
         }
     }
 }

@@ -307,6 +307,7 @@ impl BoosterScenario {
         }
         c.positive("limits.fin_travel_max", l.fin_travel_max);
         c.non_negative("limits.fin_box_min_speed_m_s", l.fin_box_min_speed_m_s);
+        c.non_negative("limits.glideslope_min_range_m", l.glideslope_min_range_m);
 
         let k = &self.ctcs;
         for (name, s) in [
