@@ -5,7 +5,8 @@
 
 use anyhow::{bail, Context, Result};
 use ignition_shared::protocol::{
-    CreateJob, ErrorBody, Hull, Job, JobCreated, Point, PointPage, VolumeHistory,
+    CreateJob, ErrorBody, Hull, Job, JobCancelled, JobCreated, JobPage, JobStatus, Point,
+    PointPage, VolumeHistory,
 };
 use ignition_shared::trajectory::Trajectory;
 use serde::de::DeserializeOwned;
@@ -88,6 +89,18 @@ impl ServiceClient {
 
     pub async fn job(&self, id: &str) -> Result<Job> {
         self.get(&format!("/v1/jobs/{id}")).await
+    }
+
+    /// A page of jobs, newest first, of one status or all.
+    pub async fn jobs(&self, status: Option<JobStatus>, limit: u64) -> Result<JobPage> {
+        let filter = status
+            .map(|s| format!("&status={}", s.as_str()))
+            .unwrap_or_default();
+        self.get(&format!("/v1/jobs?limit={limit}{filter}")).await
+    }
+
+    pub async fn cancel(&self, id: &str) -> Result<JobCancelled> {
+        self.post(&format!("/v1/jobs/{id}/cancel"), &()).await
     }
 
     pub async fn hull(&self, id: &str) -> Result<Hull> {

@@ -31,6 +31,14 @@ enum Command {
     Work(cmd::service::WorkArgs),
     /// The main job: embedded server and local workers on the reference scenario.
     Demo(cmd::demo::Args),
+    /// Submit a job to a server.
+    Submit(cmd::jobs::SubmitArgs),
+    /// List a server's jobs.
+    Jobs(cmd::jobs::JobsArgs),
+    /// A job's status and progress (--watch: follow it to the end).
+    Status(cmd::jobs::StatusArgs),
+    /// Cancel a job.
+    Cancel(cmd::jobs::CancelArgs),
     /// Download a job's result bundle from a server.
     Fetch(cmd::fetch::Args),
     /// Check a result bundle without the server: checksums, certificates, hull.
@@ -52,6 +60,10 @@ fn main() {
         Command::Serve(a) => cmd::service::serve(a),
         Command::Work(a) => cmd::service::work(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Submit(a) => cmd::jobs::submit(a),
+        Command::Jobs(a) => cmd::jobs::jobs(a),
+        Command::Status(a) => cmd::jobs::status(a),
+        Command::Cancel(a) => cmd::jobs::cancel(a),
         Command::Fetch(a) => cmd::fetch::run(a),
         Command::Verify(a) => cmd::verify::run(a),
     };

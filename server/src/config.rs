@@ -5,6 +5,7 @@
 //! exist is an error at every layer, so a typo never goes unnoticed.
 
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
+use ignition_shared::config_layer::{read_secret_file, serialize_secret, ExposeSecret, Secret};
 use ignition_shared::protocol::BuildInfo;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
@@ -13,15 +14,21 @@ use std::path::{Path, PathBuf};
 /// Prefix of the environment variables that override server settings.
 pub const ENV_PREFIX: &str = "IGNITION_SERVER__";
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServerConfig {
     /// Address the HTTP listener binds (port 0 picks a free port).
     pub bind: String,
     /// SQLite database file; created with its schema when missing.
     pub database: PathBuf,
-    /// Bearer token workers must present on /v1/tasks routes.
-    pub worker_token: String,
+    /// Bearer token workers must present on /v1/tasks routes (redacted in
+    /// logs and `Debug`).
+    #[serde(serialize_with = "serialize_secret")]
+    pub worker_token: Secret,
+    /// File holding the worker token (surrounding whitespace trimmed); when
+    /// set, it replaces `worker_token`, so the secret need not be in the
+    /// environment or on a command line.
+    pub worker_token_file: PathBuf,
     /// Largest accepted request body, bytes; larger bodies get 413.
     pub body_limit_bytes: u64,
     /// How long a claimed task stays leased without a heartbeat, s.
@@ -54,7 +61,8 @@ impl Default for ServerConfig {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
             database: PathBuf::from("ignition.sqlite"),
-            worker_token: String::new(),
+            worker_token: Secret::default(),
+            worker_token_file: PathBuf::new(),
             body_limit_bytes: 8 * 1024 * 1024,
             lease_seconds: 60,
             max_attempts: 3,
@@ -74,9 +82,18 @@ impl ServerConfig {
     /// Defaults, then `file`, then `IGNITION_SERVER__*` variables, then
     /// `overrides` (key, value) pairs as the CLI passes them.
     pub fn load(file: Option<&Path>, overrides: &[(String, String)]) -> Result<Self, ConfigError> {
-        let config: ServerConfig = load_layered(file, ENV_PREFIX, std::env::vars(), overrides)?;
+        let mut config: ServerConfig = load_layered(file, ENV_PREFIX, std::env::vars(), overrides)?;
+        config.read_token_file()?;
         config.validate()?;
         Ok(config)
+    }
+
+    /// If `worker_token_file` is set, reads the token from it (trimmed).
+    pub fn read_token_file(&mut self) -> Result<(), ConfigError> {
+        if let Some(token) = read_secret_file("worker_token_file", &self.worker_token_file)? {
+            self.worker_token = token;
+        }
+        Ok(())
     }
 
     pub fn bind_addr(&self) -> Result<SocketAddr, ConfigError> {
@@ -99,7 +116,7 @@ impl ServerConfig {
             reason: reason.into(),
         };
         self.bind_addr()?;
-        if self.worker_token.is_empty() {
+        if self.worker_token.expose_secret().is_empty() {
             return Err(bad(
                 "worker_token",
                 String::new(),
@@ -161,7 +178,7 @@ mod tests {
             load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
         assert_eq!(c.lease_seconds, 10);
         assert_eq!(c.max_attempts, 7);
-        assert_eq!(c.worker_token, "flag");
+        assert_eq!(c.worker_token.expose_secret(), "flag");
         assert_eq!(c.body_limit_bytes, ServerConfig::default().body_limit_bytes);
     }
 
@@ -198,9 +215,37 @@ mod tests {
         assert!(c.validate().is_err(), "an empty token must be refused");
         c.worker_token = "t".into();
         c.validate().unwrap();
+        let shown = format!("{c:?}");
+        assert!(!shown.contains("worker_token: \"t\""), "{shown}");
         c.lease_seconds = 0;
         assert!(
             matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "lease_seconds")
+        );
+    }
+
+    #[test]
+    fn the_worker_token_comes_from_its_file_and_never_shows() {
+        let dir = temp_file("token-file", "").parent().unwrap().to_path_buf();
+        let secret = dir.join("worker-token");
+        std::fs::write(&secret, "  s3cret-from-file\n").unwrap();
+        let overrides = vec![
+            ("worker-token".to_string(), "from-flag".to_string()),
+            (
+                "worker-token-file".to_string(),
+                secret.display().to_string(),
+            ),
+        ];
+        let mut c: ServerConfig =
+            load_layered(None, ENV_PREFIX, std::iter::empty(), &overrides).unwrap();
+        c.read_token_file().unwrap();
+        assert_eq!(c.worker_token.expose_secret(), "s3cret-from-file");
+        let shown = format!("{c:?}");
+        assert!(!shown.contains("s3cret"), "the token shows: {shown}");
+        std::fs::write(&secret, "\n").unwrap();
+        let e = c.read_token_file().unwrap_err();
+        assert!(
+            matches!(e, ConfigError::Invalid { ref key, .. } if key == "worker_token_file"),
+            "{e}"
         );
     }
 

@@ -9,6 +9,41 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
+/// A secret setting (a token): redacted in `Debug` output and so in logs,
+/// zeroed when dropped (the `secrecy` crate). It loads from the layers like
+/// any key, or from a file named by the matching `*_file` key
+/// ([`read_secret_file`]), so that it need not be on a command line.
+pub type Secret = secrecy::SecretString;
+
+pub use secrecy::ExposeSecret;
+
+/// serde `serialize_with` of a [`Secret`]: the layering serializes the
+/// defaults (empty), and tests write settings files on purpose.
+pub fn serialize_secret<S: serde::Serializer>(secret: &Secret, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(secret.expose_secret())
+}
+
+/// The secret in the file at `path` (surrounding whitespace trimmed), for
+/// the setting `key` (a `*_file` key); `None` when `path` is empty.
+pub fn read_secret_file(key: &str, path: &Path) -> Result<Option<Secret>, ConfigError> {
+    if path.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    let invalid = |reason: String| ConfigError::Invalid {
+        origin: "settings".into(),
+        key: key.into(),
+        value: path.display().to_string(),
+        reason,
+    };
+    let text =
+        std::fs::read_to_string(path).map_err(|e| invalid(format!("cannot read it: {e}")))?;
+    let secret = text.trim();
+    if secret.is_empty() {
+        return Err(invalid("the file is empty".into()));
+    }
+    Ok(Some(Secret::from(secret)))
+}
+
 /// Why settings cannot be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {

@@ -4,7 +4,6 @@
 //! client would, shows progress, and writes the reachability outputs.
 
 use super::load_scenario;
-use super::progress::Progress;
 use anyhow::{bail, Context, Result};
 use ignition::client::ServiceClient;
 use ignition_server::ServerConfig;
@@ -108,42 +107,7 @@ async fn run_async(args: Args) -> Result<()> {
         args.sampler
     );
 
-    let progress = Progress::new(args.iterations, "tasks");
-    let job = loop {
-        let job = client.job(&id).await?;
-        let p = &job.progress;
-        let message = format!(
-            "accepted {} rejected {} in flight {} volume {:.4e} m^3 gap {} ETA {}",
-            p.accepted,
-            p.rejected_total,
-            p.in_flight,
-            job.volume,
-            job.gap
-                .map(|g| format!("{g:.3}"))
-                .unwrap_or_else(|| "-".into()),
-            job.eta_seconds
-                .map(|s| format!("{s:.0} s"))
-                .unwrap_or_else(|| "-".into()),
-        );
-        progress.update(p.done, p.target, &message);
-        if !job.status.is_active() {
-            break job;
-        }
-        tokio::time::sleep(Duration::from_millis(500)).await;
-    };
-    progress.finish();
-    println!(
-        "job {id} {}: {} of {} tasks, {} accepted, {} rejected, {} dead",
-        job.status,
-        job.progress.done,
-        job.progress.target,
-        job.progress.accepted,
-        job.progress.rejected_total,
-        job.progress.dead
-    );
-    if let Some(m) = &job.message {
-        println!("message: {m}");
-    }
+    let job = super::jobs::watch(&client, &id).await?;
     write_outputs(&client, &id, &args.out, &job).await?;
     let _ = stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(60), worker).await;

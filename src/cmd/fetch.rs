@@ -3,7 +3,6 @@
 //! (`--out DIR`), ready for `ignition verify`.
 
 use anyhow::{bail, Context, Result};
-use ignition::client::ServiceClient;
 use ignition_shared::bundle::{read_manifest, read_report, unpack_tar_gz};
 use ignition_shared::reach::report::ReachReport;
 use std::path::{Path, PathBuf};
@@ -12,13 +11,8 @@ use std::path::{Path, PathBuf};
 pub struct Args {
     /// The job's id.
     pub job: String,
-    /// The server's URL.
-    #[arg(
-        long,
-        env = "IGNITION_SERVER_URL",
-        default_value = "http://127.0.0.1:8080"
-    )]
-    pub server: String,
+    #[command(flatten)]
+    pub server: super::jobs::ServerArg,
     /// Write the bundle archive (gzipped tar) to this file.
     #[arg(long)]
     pub bundle: Option<PathBuf>,
@@ -34,7 +28,7 @@ pub fn run(args: Args) -> Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let client = ServiceClient::new(&args.server);
+    let client = args.server.client()?;
     let archive = rt.block_on(client.bundle(&args.job))?;
     if let Some(file) = &args.bundle {
         if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -3,6 +3,7 @@
 pub mod demo;
 pub mod fetch;
 pub mod figures;
+pub mod jobs;
 pub mod progress;
 pub mod reach;
 pub mod report;

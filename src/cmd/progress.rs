@@ -13,8 +13,9 @@ const LINE_EVERY: Duration = Duration::from_secs(10);
 
 pub struct Progress {
     bar: ProgressBar,
-    /// `None` on a terminal; else when the last line was printed.
-    last_line: Option<Mutex<Instant>>,
+    /// `None` on a terminal; else when the last line was printed (none
+    /// yet: the first update prints one).
+    last_line: Option<Mutex<Option<Instant>>>,
     started: Instant,
     what: &'static str,
 }
@@ -39,7 +40,7 @@ impl Progress {
         );
         Progress {
             bar,
-            last_line: (!terminal).then(|| Mutex::new(Instant::now())),
+            last_line: (!terminal).then(|| Mutex::new(None)),
             started: Instant::now(),
             what,
         }
@@ -54,13 +55,13 @@ impl Progress {
             return;
         };
         let mut last = last.lock().unwrap_or_else(|p| p.into_inner());
-        if done >= total || last.elapsed() >= LINE_EVERY {
+        if done >= total || last.is_none_or(|t| t.elapsed() >= LINE_EVERY) {
             eprintln!(
                 "progress: {done}/{total} {} {message} [{:.0} s]",
                 self.what,
                 self.started.elapsed().as_secs_f64()
             );
-            *last = Instant::now();
+            *last = Some(Instant::now());
         }
     }
 

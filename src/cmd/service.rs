@@ -17,9 +17,13 @@ pub struct ServeArgs {
     /// SQLite database file.
     #[arg(long)]
     pub database: Option<PathBuf>,
-    /// Bearer token workers must present.
+    /// Bearer token workers must present (visible to other users in the
+    /// process list; prefer --token-file or IGNITION_SERVER__WORKER_TOKEN).
     #[arg(long)]
     pub token: Option<String>,
+    /// File holding the worker token (trimmed); replaces --token when given.
+    #[arg(long)]
+    pub token_file: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -60,6 +64,9 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     }
     if let Some(v) = args.token {
         overrides.push(("worker_token".to_string(), v));
+    }
+    if let Some(v) = args.token_file {
+        overrides.push(("worker_token_file".to_string(), v.display().to_string()));
     }
     let mut config = ServerConfig::load(args.config.as_deref(), &overrides)?;
     config.build = ignition::build_info();

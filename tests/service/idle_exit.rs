@@ -49,3 +49,49 @@ async fn a_worker_with_an_idle_limit_finishes_the_job_then_exits() {
         "exited before the idle limit: {ran:?}"
     );
 }
+
+/// Shutdown interrupts a claim that waits for work: a worker long-polling
+/// for 10 s with nothing queued stops well within a second of the signal
+/// (`ignition demo` stops this way once its job is done).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn shutdown_interrupts_a_waiting_claim() {
+    let app = spawn_app("shutdown-claim").await;
+    let worker = WorkerConfig {
+        claim_wait_ms: 10_000,
+        ..app.worker_config("shutdown-claim")
+    };
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let run = tokio::spawn(ignition_worker::run(
+        worker,
+        Arc::new(SolverExecutor::with_threads(1).unwrap()),
+        async {
+            let _ = stop_rx.await;
+        },
+    ));
+    // Let the worker reach its long-poll: the server counts it connected.
+    let connected = Instant::now();
+    loop {
+        let (_, _, metrics) = app.api.get_text("/metrics", None).await;
+        if metrics.contains("ignition_connected_workers 1") {
+            break;
+        }
+        assert!(
+            connected.elapsed() < Duration::from_secs(10),
+            "the worker never claimed:\n{metrics}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let stopped = Instant::now();
+    stop_tx.send(()).unwrap();
+    tokio::time::timeout(Duration::from_secs(5), run)
+        .await
+        .expect("the worker stops")
+        .unwrap()
+        .unwrap();
+    let took = stopped.elapsed();
+    assert!(
+        took < Duration::from_secs(1),
+        "shutdown waited out the claim: {took:?}"
+    );
+}

@@ -6,6 +6,7 @@
 mod support;
 
 mod bundle;
+mod client_cli;
 mod e2e;
 mod idle_exit;
 mod openapi;

@@ -3,6 +3,7 @@
 //! overrides. A key that does not exist is an error at every layer.
 
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
+use ignition_shared::config_layer::{read_secret_file, serialize_secret, ExposeSecret, Secret};
 use ignition_shared::protocol::BuildInfo;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -10,13 +11,14 @@ use std::time::Duration;
 
 pub const ENV_PREFIX: &str = "IGNITION_WORKER__";
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorkerConfig {
     /// Base URL of the server, e.g. `http://10.0.0.5:8080`.
     pub server: String,
-    /// The server's worker token.
-    pub token: String,
+    /// The server's worker token (redacted in logs and `Debug`).
+    #[serde(serialize_with = "serialize_secret")]
+    pub token: Secret,
     /// File holding the token (surrounding whitespace trimmed); when set, it
     /// replaces `token`, so the secret need not be on a command line.
     pub token_file: PathBuf,
@@ -51,7 +53,7 @@ impl Default for WorkerConfig {
     fn default() -> Self {
         WorkerConfig {
             server: "http://127.0.0.1:8080".into(),
-            token: String::new(),
+            token: Secret::default(),
             token_file: PathBuf::new(),
             threads: 0,
             worker_id: String::new(),
@@ -79,22 +81,9 @@ impl WorkerConfig {
 
     /// If `token_file` is set, reads the token from it (trimmed) into `token`.
     pub fn read_token_file(&mut self) -> Result<(), ConfigError> {
-        if self.token_file.as_os_str().is_empty() {
-            return Ok(());
+        if let Some(token) = read_secret_file("token_file", &self.token_file)? {
+            self.token = token;
         }
-        let invalid = |reason: String| ConfigError::Invalid {
-            origin: "settings".into(),
-            key: "token_file".into(),
-            value: self.token_file.display().to_string(),
-            reason,
-        };
-        let text = std::fs::read_to_string(&self.token_file)
-            .map_err(|e| invalid(format!("cannot read it: {e}")))?;
-        let token = text.trim();
-        if token.is_empty() {
-            return Err(invalid("the file is empty".into()));
-        }
-        self.token = token.to_string();
         Ok(())
     }
 
@@ -108,7 +97,7 @@ impl WorkerConfig {
         if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
             return Err(bad("server", &self.server, "must be an http:// URL"));
         }
-        if self.token.is_empty() {
+        if self.token.expose_secret().is_empty() {
             return Err(bad(
                 "token",
                 "",
@@ -188,7 +177,7 @@ mod tests {
         let overrides = vec![("token".to_string(), "flag".to_string())];
         let c: WorkerConfig =
             load_layered(Some(&path), ENV_PREFIX, env.into_iter(), &overrides).unwrap();
-        assert_eq!((c.threads, c.token.as_str()), (5, "flag"));
+        assert_eq!((c.threads, c.token.expose_secret()), (5, "flag"));
         let e = load_layered::<WorkerConfig>(
             None,
             ENV_PREFIX,
@@ -227,13 +216,19 @@ mod tests {
         let mut c: WorkerConfig =
             load_layered(None, ENV_PREFIX, std::iter::empty(), &overrides).unwrap();
         c.read_token_file().unwrap();
-        assert_eq!(c.token, "s3cret");
+        assert_eq!(c.token.expose_secret(), "s3cret");
+        let shown = format!("{c:?}");
+        assert!(!shown.contains("s3cret"), "the token shows: {shown}");
         c.validate().unwrap();
 
         let env = vec![("IGNITION_WORKER__TOKEN".to_string(), "from-env".to_string())];
         let mut c: WorkerConfig = load_layered(None, ENV_PREFIX, env.into_iter(), &[]).unwrap();
         c.read_token_file().unwrap();
-        assert_eq!(c.token, "from-env", "without a token file the token stays");
+        assert_eq!(
+            c.token.expose_secret(),
+            "from-env",
+            "without a token file the token stays"
+        );
 
         std::fs::write(&path, "\n \n").unwrap();
         let mut c = WorkerConfig {

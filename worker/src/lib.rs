@@ -12,6 +12,7 @@ pub mod solver;
 pub use config::{ConfigError, WorkerConfig};
 pub use solver::SolverExecutor;
 
+use ignition_shared::config_layer::ExposeSecret;
 use ignition_shared::protocol::{
     AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, ConflictReason, ErrorBody,
     HeartbeatResponse, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument,
@@ -238,7 +239,17 @@ async fn slot(shared: Arc<Shared>) {
             wait_ms: shared.config.claim_wait_ms,
             build: Some(shared.config.build.clone()),
         };
-        let tasks = match post::<ClaimResponse>(&shared, "/v1/tasks/claim", &body).await {
+        // A shutdown abandons a claim that is waiting for work, so the
+        // worker does not sit out the long-poll. The server leases nothing
+        // while it waits; a lease made in the instant of shutdown goes back
+        // to the queue when it expires.
+        let claim = post::<ClaimResponse>(&shared, "/v1/tasks/claim", &body);
+        let mut shutdown = shared.stopping.clone();
+        let answer = tokio::select! {
+            answer = claim => answer,
+            _ = shutdown.wait_for(|s| *s) => break,
+        };
+        let tasks = match answer {
             Ok(r) => {
                 failures = 0;
                 r.tasks
@@ -453,7 +464,7 @@ async fn scenario(shared: &Shared, hash: &str) -> Option<Arc<Scenario>> {
             let response = shared
                 .client
                 .get(&url)
-                .bearer_auth(&shared.config.token)
+                .bearer_auth(shared.config.token.expose_secret())
                 .send()
                 .await
                 .map_err(|e| Failure::Transient(e.to_string()))?;
@@ -500,7 +511,7 @@ async fn post<T: DeserializeOwned>(
     let response = shared
         .client
         .post(shared.config.server_url(path))
-        .bearer_auth(&shared.config.token)
+        .bearer_auth(shared.config.token.expose_secret())
         .json(body)
         .send()
         .await

@@ -22,6 +22,7 @@ use axum::routing::{delete, get, post, MethodRouter};
 use axum::Router;
 use error::{ApiError, FieldError};
 use ignition_shared::bundle;
+use ignition_shared::config_layer::ExposeSecret;
 use ignition_shared::protocol::{
     AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health,
     HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage,
@@ -499,7 +500,12 @@ async fn require_token(State(ctx): State<ApiContext>, request: Request, next: Ne
         .and_then(|v| v.strip_prefix("Bearer "))
         .map(str::trim);
     match presented {
-        Some(token) if same_secret(token.as_bytes(), ctx.config.worker_token.as_bytes()) => {
+        Some(token)
+            if same_secret(
+                token.as_bytes(),
+                ctx.config.worker_token.expose_secret().as_bytes(),
+            ) =>
+        {
             next.run(request).await
         }
         _ => ApiError::Unauthorized.into_response(),

@@ -1,0 +1,272 @@
+//! The client commands: `ignition submit`, `jobs`, `status` and `cancel`
+//! (with `fetch`), so that users of a server need no curl. The server's URL
+//! comes from `--server`, else `IGNITION_SERVER_URL`, else the `server` key
+//! of the client settings file (`IGNITION_CLIENT_CONFIG`, default
+//! `~/.config/ignition/client.toml`), else `http://127.0.0.1:8080`.
+
+use super::load_scenario;
+use super::progress::Progress;
+use anyhow::{bail, Context, Result};
+use ignition::client::ServiceClient;
+use ignition_shared::protocol::{
+    CreateJob, Job, JobSettingsRequest, JobStatus, SamplerKind, ScenarioDocument, ScenarioInput,
+};
+use ignition_shared::scenario::{Scenario, BUNDLED};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Where the server is.
+#[derive(clap::Args, Clone)]
+pub struct ServerArg {
+    /// The server's URL [default: IGNITION_SERVER_URL, the client settings
+    /// file, or http://127.0.0.1:8080].
+    #[arg(long, env = "IGNITION_SERVER_URL")]
+    pub server: Option<String>,
+}
+
+/// The client settings file.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ClientSettings {
+    server: Option<String>,
+}
+
+const DEFAULT_SERVER: &str = "http://127.0.0.1:8080";
+
+impl ServerArg {
+    /// The client of the server these arguments name.
+    pub fn client(&self) -> Result<ServiceClient> {
+        if let Some(url) = &self.server {
+            return Ok(ServiceClient::new(url));
+        }
+        let path = match std::env::var_os("IGNITION_CLIENT_CONFIG") {
+            Some(p) => Some(PathBuf::from(p)),
+            None => std::env::var_os("HOME")
+                .map(|h| PathBuf::from(h).join(".config/ignition/client.toml")),
+        };
+        let settings = match path.filter(|p| p.exists()) {
+            Some(p) => {
+                let text = std::fs::read_to_string(&p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+                toml::from_str::<ClientSettings>(&text)
+                    .with_context(|| format!("client settings {}", p.display()))?
+            }
+            None => ClientSettings::default(),
+        };
+        Ok(ServiceClient::new(
+            settings.server.as_deref().unwrap_or(DEFAULT_SERVER),
+        ))
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?)
+}
+
+#[derive(clap::Args)]
+pub struct SubmitArgs {
+    /// A bundled scenario's name, or a scenario file (TOML) whose tables
+    /// are the embedded ones.
+    #[arg(long, default_value = "kerbin-rtls")]
+    pub scenario: String,
+    /// Tasks in the job, the initial solve included [server default: 100].
+    #[arg(long)]
+    pub iterations: Option<u64>,
+    #[arg(long)]
+    pub sampler: Option<SamplerKind>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Claims one task may have [server default].
+    #[arg(long)]
+    pub max_attempts: Option<u32>,
+    /// Follow the job until it ends (as `status --watch`).
+    #[arg(long)]
+    pub watch: bool,
+    #[command(flatten)]
+    pub server: ServerArg,
+}
+
+pub fn submit(args: SubmitArgs) -> Result<()> {
+    let scenario = if BUNDLED.contains(&args.scenario.as_str())
+        && !std::path::Path::new(&args.scenario).exists()
+    {
+        ScenarioInput::Bundled(ignition_shared::protocol::BundledScenario {
+            bundled: args.scenario.clone(),
+        })
+    } else {
+        // Checked here first: a broken file is reported with its lines.
+        let scenario = load_scenario(&args.scenario)?;
+        if let Scenario::Booster(b) = &scenario {
+            if let Some(dir) = &b.tables.dir {
+                bail!(
+                    "{} names its own tables ({dir}); the service takes scenarios with the embedded tables only so far",
+                    args.scenario
+                );
+            }
+        }
+        let serde_json::Value::Object(doc) = scenario.to_json_value() else {
+            bail!("a scenario is a JSON object");
+        };
+        ScenarioInput::Inline(ScenarioDocument(doc))
+    };
+    let job = CreateJob {
+        scenario,
+        settings: JobSettingsRequest {
+            iterations: args.iterations,
+            sampler: args.sampler,
+            seed: args.seed,
+            max_attempts: args.max_attempts,
+        },
+    };
+    let client = args.server.client()?;
+    let rt = runtime()?;
+    let created = rt.block_on(client.submit(&job))?;
+    println!("{}", created.id);
+    if args.watch {
+        rt.block_on(watch(&client, &created.id))?;
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct JobsArgs {
+    /// Only jobs of this status (queued, running, done, failed, cancelled).
+    #[arg(long)]
+    pub status: Option<JobStatus>,
+    /// Newest jobs shown.
+    #[arg(long, default_value_t = 50)]
+    pub limit: u64,
+    #[command(flatten)]
+    pub server: ServerArg,
+}
+
+pub fn jobs(args: JobsArgs) -> Result<()> {
+    let client = args.server.client()?;
+    let page = runtime()?.block_on(client.jobs(args.status, args.limit))?;
+    println!(
+        "{:<36}  {:<9}  {:<12}  {:>11}  {:>8}  {:>8}  {:>12}  eta",
+        "id", "status", "scenario", "done", "accepted", "rejected", "volume m^3"
+    );
+    for j in &page.items {
+        println!(
+            "{:<36}  {:<9}  {:<12}  {:>11}  {:>8}  {:>8}  {:>12.4e}  {}",
+            j.id,
+            j.status.as_str(),
+            j.scenario.name,
+            format!("{}/{}", j.progress.done, j.progress.target),
+            j.progress.accepted,
+            j.progress.rejected_total,
+            j.volume,
+            j.eta.as_deref().unwrap_or("-")
+        );
+    }
+    println!(
+        "{} of {} jobs{}",
+        page.items.len(),
+        page.total,
+        args.status
+            .map(|s| format!(" {}", s.as_str()))
+            .unwrap_or_default()
+    );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct StatusArgs {
+    /// The job's id.
+    pub job: String,
+    /// Follow it until it ends: a bar on a terminal, lines elsewhere.
+    #[arg(long)]
+    pub watch: bool,
+    #[command(flatten)]
+    pub server: ServerArg,
+}
+
+/// One line of a job's state.
+fn summary(j: &Job) -> String {
+    let p = &j.progress;
+    let r = &p.rejected;
+    format!(
+        "job {} {}: {}/{} tasks, accepted {}, rejected {} (not converged {}, defect {}, landing {}, path {}, numerical {}), dead {}, in flight {}, volume {:.6e} m^3, gap {}, ETA {}{}",
+        j.id,
+        j.status.as_str(),
+        p.done,
+        p.target,
+        p.accepted,
+        p.rejected_total,
+        r.not_converged,
+        r.defect_too_large,
+        r.landing_miss,
+        r.path_violation,
+        r.numerical_failure,
+        p.dead,
+        p.in_flight,
+        j.volume,
+        j.gap.map(|g| format!("{g:.3}")).unwrap_or_else(|| "-".into()),
+        j.eta.as_deref().unwrap_or("-"),
+        j.message
+            .as_deref()
+            .map(|m| format!("; {m}"))
+            .unwrap_or_default()
+    )
+}
+
+/// Follows job `id` until it ends (a bar on a terminal, lines elsewhere),
+/// then prints its summary; returns it.
+pub async fn watch(client: &ServiceClient, id: &str) -> Result<Job> {
+    let mut job = client.job(id).await?;
+    let progress = Progress::new(job.progress.target, "tasks");
+    while job.status.is_active() {
+        let p = &job.progress;
+        progress.update(
+            p.done,
+            p.target,
+            &format!(
+                "accepted {} rejected {} volume {:.4e} m^3 gap {} ETA {}",
+                p.accepted,
+                p.rejected_total,
+                job.volume,
+                job.gap
+                    .map(|g| format!("{g:.3}"))
+                    .unwrap_or_else(|| "-".into()),
+                job.eta.as_deref().unwrap_or("-")
+            ),
+        );
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        job = client.job(id).await?;
+    }
+    progress.finish();
+    println!("{}", summary(&job));
+    Ok(job)
+}
+
+pub fn status(args: StatusArgs) -> Result<()> {
+    let client = args.server.client()?;
+    let rt = runtime()?;
+    if args.watch {
+        let job = rt.block_on(watch(&client, &args.job))?;
+        if job.status != JobStatus::Done {
+            bail!("job {} ended {}", job.id, job.status.as_str());
+        }
+    } else {
+        println!("{}", summary(&rt.block_on(client.job(&args.job))?));
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct CancelArgs {
+    /// The job's id.
+    pub job: String,
+    #[command(flatten)]
+    pub server: ServerArg,
+}
+
+pub fn cancel(args: CancelArgs) -> Result<()> {
+    let client = args.server.client()?;
+    let answer = runtime()?.block_on(client.cancel(&args.job))?;
+    println!("job {} {}", answer.id, answer.status.as_str());
+    Ok(())
+}
