@@ -6,7 +6,7 @@
 use anyhow::{bail, Context, Result};
 use ignition_shared::protocol::{
     CreateJob, ErrorBody, Hull, Job, JobCancelled, JobCreated, JobPage, JobStatus, Point,
-    PointPage, VolumeHistory,
+    PointPage, ScenarioDocument, ScenarioStored, VolumeHistory,
 };
 use ignition_shared::trajectory::Trajectory;
 use serde::de::DeserializeOwned;
@@ -97,6 +97,11 @@ impl ServiceClient {
             .map(|s| format!("&status={}", s.as_str()))
             .unwrap_or_default();
         self.get(&format!("/v1/jobs?limit={limit}{filter}")).await
+    }
+
+    /// Stores a scenario document (its tables inline, if its own).
+    pub async fn store_scenario(&self, document: &ScenarioDocument) -> Result<ScenarioStored> {
+        self.post("/v1/scenarios", document).await
     }
 
     pub async fn cancel(&self, id: &str) -> Result<JobCancelled> {

@@ -31,6 +31,9 @@ enum Command {
     Work(cmd::service::WorkArgs),
     /// The main job: embedded server and local workers on the reference scenario.
     Demo(cmd::demo::Args),
+    /// Scenario files: check one and its tables.
+    #[command(subcommand)]
+    Scenario(cmd::scenario::Command),
     /// Submit a job to a server.
     Submit(cmd::jobs::SubmitArgs),
     /// List a server's jobs.
@@ -60,6 +63,7 @@ fn main() {
         Command::Serve(a) => cmd::service::serve(a),
         Command::Work(a) => cmd::service::work(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Scenario(c) => cmd::scenario::run(c),
         Command::Submit(a) => cmd::jobs::submit(a),
         Command::Jobs(a) => cmd::jobs::jobs(a),
         Command::Status(a) => cmd::jobs::status(a),

@@ -14,14 +14,15 @@ use ignition_shared::protocol::ConflictReason;
 use ignition_shared::protocol::Trajectory;
 use ignition_shared::protocol::{
     CreateJob, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest, JobStatus,
-    Point, RejectedCounts, SamplerKind, ScenarioInput, ScenarioRef, TaskState, VolumeHistory,
-    VolumeRecord,
+    Point, RejectedCounts, SamplerKind, ScenarioDocument, ScenarioInput, ScenarioRef,
+    ScenarioStored, TaskState, VolumeHistory, VolumeRecord,
 };
 use ignition_shared::reach::report::{
     self, PointProvenance, ReachReport, ReportHull, ReportPoint, ReportVolume,
 };
 use ignition_shared::reach::state::CertifiedHull;
 use ignition_shared::scenario::{Scenario, ScenarioError};
+use ignition_shared::tables::TableError;
 use ignition_shared::wire::{Objective, Outcome, TaskSpec};
 use serde::Deserialize;
 use serde_json::Value;
@@ -121,9 +122,24 @@ fn settings_errors(settings: &Value, max_iterations: u64) -> Vec<FieldError> {
     errors
 }
 
-/// The scenario of a submission and the name it is listed under.
-fn parse_scenario(input: &ScenarioInput) -> Result<(Scenario, String), Vec<FieldError>> {
+/// The scenario of a submission and the name it is listed under;
+/// `stored` is the document of a `{"hash": ...}` scenario, if the store
+/// has it.
+pub fn parse_scenario(
+    input: &ScenarioInput,
+    stored: Option<&ScenarioDocument>,
+) -> Result<(Scenario, String), Vec<FieldError>> {
     let document = match input {
+        ScenarioInput::Stored(s) => match stored {
+            Some(document) => &document.0,
+            None => {
+                return Err(vec![FieldError::new(
+                    "scenario.hash",
+                    &s.hash,
+                    "no stored scenario has this hash (store one with POST /v1/scenarios)",
+                )])
+            }
+        },
         ScenarioInput::Bundled(b) => {
             return match Scenario::bundled(&b.bundled) {
                 Some(s) => Ok((s, b.bundled.clone())),
@@ -171,13 +187,48 @@ fn parse_scenario(input: &ScenarioInput) -> Result<(Scenario, String), Vec<Field
             let field = key.map_or_else(|| "scenario".to_string(), |k| format!("scenario.{k}"));
             Err(vec![FieldError::new(field, "", message)])
         }
+        Err(ScenarioError::Table(TableError::Invalid { table, reason })) => {
+            Err(vec![FieldError::new(
+                format!("scenario.tables.{table}"),
+                "",
+                reason,
+            )])
+        }
         Err(other) => Err(vec![FieldError::new("scenario", "", other.to_string())]),
     }
 }
 
+/// The stored document a submission names by `{"scenario": {"hash": H}}`,
+/// if the body is such a submission and the store has `H`.
+pub async fn stored_scenario(ctx: &ApiContext, body: &[u8]) -> ApiResult<Option<ScenarioDocument>> {
+    let Ok(value) = serde_json::from_slice::<Value>(body) else {
+        return Ok(None);
+    };
+    let Some(hash) = value
+        .get("scenario")
+        .and_then(|s| s.get("hash"))
+        .and_then(Value::as_str)
+    else {
+        return Ok(None);
+    };
+    let document: Option<String> =
+        sqlx::query_scalar("SELECT document FROM scenarios WHERE hash = ?")
+            .bind(hash)
+            .fetch_optional(&ctx.store.reader)
+            .await?;
+    Ok(match document {
+        Some(text) => serde_json::from_str(&text).ok(),
+        None => None,
+    })
+}
+
 /// Every bad field of a submission that did not parse as a [`CreateJob`],
 /// read loosely: serde names only the first.
-fn submission_errors(body: &[u8], max_iterations: u64) -> Vec<FieldError> {
+fn submission_errors(
+    body: &[u8],
+    max_iterations: u64,
+    stored: Option<&ScenarioDocument>,
+) -> Vec<FieldError> {
     #[derive(Deserialize)]
     struct Loose {
         scenario: Option<Value>,
@@ -199,11 +250,11 @@ fn submission_errors(body: &[u8], max_iterations: u64) -> Vec<FieldError> {
     match loose.scenario {
         None => errors.push(FieldError::new("scenario", "", "missing")),
         Some(value) => match serde_json::from_value::<ScenarioInput>(value.clone()) {
-            Ok(input) => errors.extend(parse_scenario(&input).err().unwrap_or_default()),
+            Ok(input) => errors.extend(parse_scenario(&input, stored).err().unwrap_or_default()),
             Err(_) => errors.push(FieldError::new(
                 "scenario",
                 value,
-                "must be a scenario object or {\"bundled\": NAME}",
+                "must be a scenario object, {\"bundled\": NAME} or {\"hash\": HASH}",
             )),
         },
     }
@@ -217,16 +268,17 @@ pub fn read_submission(
     body: &[u8],
     max_iterations: u64,
     default_attempts: u32,
+    stored: Option<&ScenarioDocument>,
 ) -> ApiResult<(Scenario, String, JobSettings)> {
     let submission: CreateJob = match parse_json(body) {
         Ok(s) => s,
         Err(ApiError::Invalid(first)) => {
-            let all = submission_errors(body, max_iterations);
+            let all = submission_errors(body, max_iterations, stored);
             return Err(ApiError::Invalid(if all.is_empty() { first } else { all }));
         }
         Err(e) => return Err(e),
     };
-    let scenario = parse_scenario(&submission.scenario);
+    let scenario = parse_scenario(&submission.scenario, stored);
     let settings = check_settings(&submission.settings, max_iterations, default_attempts);
     match (scenario, settings) {
         (Ok((scenario, name)), Ok(settings)) => Ok((scenario, name, settings)),
@@ -251,10 +303,44 @@ const INSERT_INITIAL_TASK_SQL: &str = concatcp!(
     ", ?, 0)"
 );
 
+/// Validates and stores a scenario (with its tables inline); its hash,
+/// name, and whether it is new.
+pub async fn store_scenario(ctx: &ApiContext, body: &[u8]) -> ApiResult<ScenarioStored> {
+    let document: ScenarioDocument = parse_json(body)?;
+    let (scenario, name) =
+        parse_scenario(&ScenarioInput::Inline(document), None).map_err(ApiError::Invalid)?;
+    let hash = scenario.content_hash();
+    let text = scenario.to_json_value().to_string();
+    let now = now_ms();
+    let inserted = write_tx!(ctx, |tx, _runtimes| {
+        sqlx::query("INSERT OR IGNORE INTO scenarios (hash, name, document, created_at) VALUES (?, ?, ?, ?)")
+            .bind(&hash)
+            .bind(&name)
+            .bind(&text)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+    })?;
+    if inserted > 0 {
+        tracing::info!(scenario = %name, %hash, bytes = text.len(), "scenario stored");
+    }
+    Ok(ScenarioStored {
+        hash,
+        name,
+        created: inserted > 0,
+    })
+}
+
 /// Validates and stores a job with its initial task; returns its id.
 pub async fn create(ctx: &ApiContext, body: &[u8]) -> ApiResult<String> {
-    let (scenario, name, settings) =
-        read_submission(body, ctx.config.max_iterations, ctx.config.max_attempts)?;
+    let stored = stored_scenario(ctx, body).await?;
+    let (scenario, name, settings) = read_submission(
+        body,
+        ctx.config.max_iterations,
+        ctx.config.max_attempts,
+        stored.as_ref(),
+    )?;
     let hash = scenario.content_hash();
     let document = scenario.to_json_value().to_string();
     let id = uuid::Uuid::new_v4().to_string();
@@ -939,7 +1025,8 @@ mod tests {
     #[test]
     fn a_submission_names_every_bad_field() {
         let body = json!({"scenario": {"bundled": "mars"}, "settings": {"iterations": 0, "sampler": "grid"}, "colour": 1});
-        let Err(ApiError::Invalid(errors)) = read_submission(body.to_string().as_bytes(), 1000, 3)
+        let Err(ApiError::Invalid(errors)) =
+            read_submission(body.to_string().as_bytes(), 1000, 3, None)
         else {
             panic!("accepted");
         };

@@ -50,6 +50,53 @@ pub struct TableSource {
     /// Which fitted fin plane's polar serves both planes: 1 (default) or 2.
     #[serde(default = "default_fin_plane")]
     pub fin_plane: u8,
+    /// The four tables' text in the scenario itself (a scenario sent over
+    /// REST carries its vehicle this way); exclusive with `dir`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inline: Option<InlineTables>,
+}
+
+/// The text of the four table files, in a scenario.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InlineTables {
+    pub aero_ref: String,
+    pub body_fit: String,
+    pub control_eff: String,
+    pub control_lims: String,
+}
+
+impl InlineTables {
+    /// (file name, text) of each table, in the order of [`kerbin_csv`].
+    pub fn files(&self) -> [(&'static str, &str); 4] {
+        [
+            ("aero_ref.csv", &self.aero_ref),
+            ("body_fit.csv", &self.body_fit),
+            ("control_eff.csv", &self.control_eff),
+            ("control_lims.csv", &self.control_lims),
+        ]
+    }
+
+    /// The tables from (file name, text) pairs; every one of the four
+    /// names is needed.
+    pub fn from_files(files: &[(String, String)]) -> Result<InlineTables, TableError> {
+        let get = |name: &str| {
+            files
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, t)| t.clone())
+                .ok_or_else(|| TableError::Invalid {
+                    table: name.into(),
+                    reason: "missing".into(),
+                })
+        };
+        Ok(InlineTables {
+            aero_ref: get("aero_ref.csv")?,
+            body_fit: get("body_fit.csv")?,
+            control_eff: get("control_eff.csv")?,
+            control_lims: get("control_lims.csv")?,
+        })
+    }
 }
 
 fn default_fin_plane() -> u8 {
@@ -62,6 +109,7 @@ impl Default for TableSource {
         Self {
             dir: None,
             fin_plane: default_fin_plane(),
+            inline: None,
         }
     }
 }
@@ -86,6 +134,15 @@ impl AeroData {
                 table: "control_eff.csv".into(),
                 reason: format!("fin_plane = {} but must be 1 or 2", source.fin_plane),
             });
+        }
+        if let Some(t) = &source.inline {
+            return Self::parse(
+                &t.aero_ref,
+                &t.body_fit,
+                &t.control_eff,
+                &t.control_lims,
+                source.fin_plane,
+            );
         }
         match &source.dir {
             None => Self::parse(

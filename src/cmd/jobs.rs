@@ -9,7 +9,8 @@ use super::progress::Progress;
 use anyhow::{bail, Context, Result};
 use ignition::client::ServiceClient;
 use ignition_shared::protocol::{
-    CreateJob, Job, JobSettingsRequest, JobStatus, SamplerKind, ScenarioDocument, ScenarioInput,
+    BundledScenario, CreateJob, Job, JobSettingsRequest, JobStatus, SamplerKind, ScenarioDocument,
+    ScenarioInput, StoredScenario,
 };
 use ignition_shared::scenario::{Scenario, BUNDLED};
 use std::path::PathBuf;
@@ -67,8 +68,9 @@ fn runtime() -> Result<tokio::runtime::Runtime> {
 
 #[derive(clap::Args)]
 pub struct SubmitArgs {
-    /// A bundled scenario's name, or a scenario file (TOML) whose tables
-    /// are the embedded ones.
+    /// A bundled scenario's name, or a scenario file (TOML): it is stored on
+    /// the server with its tables (`tables.dir`, or the embedded ones) and
+    /// the job names it by hash.
     #[arg(long, default_value = "kerbin-rtls")]
     pub scenario: String,
     /// Tasks in the job, the initial solve included [server default: 100].
@@ -89,27 +91,36 @@ pub struct SubmitArgs {
 }
 
 pub fn submit(args: SubmitArgs) -> Result<()> {
+    let client = args.server.client()?;
+    let rt = runtime()?;
     let scenario = if BUNDLED.contains(&args.scenario.as_str())
         && !std::path::Path::new(&args.scenario).exists()
     {
-        ScenarioInput::Bundled(ignition_shared::protocol::BundledScenario {
+        ScenarioInput::Bundled(BundledScenario {
             bundled: args.scenario.clone(),
         })
     } else {
-        // Checked here first: a broken file is reported with its lines.
-        let scenario = load_scenario(&args.scenario)?;
-        if let Scenario::Booster(b) = &scenario {
-            if let Some(dir) = &b.tables.dir {
-                bail!(
-                    "{} names its own tables ({dir}); the service takes scenarios with the embedded tables only so far",
-                    args.scenario
-                );
-            }
-        }
+        // Checked here first: a broken file is reported with its lines, a
+        // broken table with its row and column, before anything is sent.
+        let scenario = match load_scenario(&args.scenario)? {
+            Scenario::Booster(b) => Scenario::Booster(b.with_inline_tables()?),
+            lander => lander,
+        };
         let serde_json::Value::Object(doc) = scenario.to_json_value() else {
             bail!("a scenario is a JSON object");
         };
-        ScenarioInput::Inline(ScenarioDocument(doc))
+        let stored = rt.block_on(client.store_scenario(&ScenarioDocument(doc)))?;
+        eprintln!(
+            "scenario {} stored as {}{}",
+            stored.name,
+            stored.hash,
+            if stored.created {
+                ""
+            } else {
+                " (already there)"
+            }
+        );
+        ScenarioInput::Stored(StoredScenario { hash: stored.hash })
     };
     let job = CreateJob {
         scenario,
@@ -120,8 +131,6 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             max_attempts: args.max_attempts,
         },
     };
-    let client = args.server.client()?;
-    let rt = runtime()?;
     let created = rt.block_on(client.submit(&job))?;
     println!("{}", created.id);
     if args.watch {

@@ -7,6 +7,7 @@ pub mod jobs;
 pub mod progress;
 pub mod reach;
 pub mod report;
+pub mod scenario;
 pub mod service;
 pub mod simulate;
 pub mod solve;

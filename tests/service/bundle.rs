@@ -9,59 +9,28 @@ use ignition_shared::bundle::check::{check_bundle, BundleCheck, Verdict};
 use ignition_shared::bundle::{sha256_hex, unpack_tar_gz, Manifest, MANIFEST_FILE};
 use ignition_shared::mission::Mission;
 use ignition_shared::optim::solution::trajectory_to_iterate;
-use ignition_shared::protocol::{
-    BuildInfo, CreateJob, JobCreated, JobSettingsRequest, JobStatus, PointPage, SamplerKind,
-    Trajectory,
-};
+use ignition_shared::protocol::{BuildInfo, CreateJob, JobStatus, PointPage, Trajectory};
 use ignition_shared::reach::report::build_label;
 use ignition_shared::scenario::Scenario;
 use ignition_shared::verify::verify_default;
 use ignition_shared::with_model;
-use ignition_worker::{SolverExecutor, WorkerConfig};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Arc;
-use std::time::Duration;
 
 /// Runs a job of `tasks` tasks on the bundled `scenario` with one
 /// in-process worker (the real solver) until it is done.
 async fn finished_job(app: &TestApp, scenario: &str, tasks: u64, worker_id: &str) -> String {
-    let created: JobCreated = app
-        .api
-        .post_as(
-            "/v1/jobs",
-            &CreateJob::bundled(
-                scenario,
-                JobSettingsRequest {
-                    iterations: Some(tasks),
-                    sampler: Some(SamplerKind::Facet),
-                    seed: Some(1),
-                    ..Default::default()
-                },
-            ),
-            None,
+    let id = app
+        .submit_scenario(
+            CreateJob::bundled(scenario, Default::default()).scenario,
+            tasks,
         )
-        .await
-        .ok();
-    let worker = WorkerConfig {
-        claim_wait_ms: 500,
-        heartbeat_interval_ms: 500,
-        idle_exit_seconds: 2,
-        ..app.worker_config(worker_id)
-    };
-    let run = ignition_worker::run(
-        worker,
-        Arc::new(SolverExecutor::with_threads(1).unwrap()),
-        std::future::pending::<()>(),
-    );
-    tokio::time::timeout(Duration::from_secs(300), run)
-        .await
-        .expect("the worker finishes the job and goes idle")
-        .unwrap();
-    let job = app.api.job(&created.id).await;
+        .await;
+    app.run_worker_until_idle(worker_id).await;
+    let job = app.api.job(&id).await;
     assert_eq!(job.status, JobStatus::Done, "{job:#?}");
-    created.id
+    id
 }
 
 /// `ignition fetch JOB --bundle FILE` as a user runs it.

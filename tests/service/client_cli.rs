@@ -4,9 +4,7 @@
 
 use crate::support::*;
 use ignition_shared::protocol::{JobPage, JobStatus};
-use ignition_worker::{SolverExecutor, WorkerConfig};
 use std::process::Command;
-use std::sync::Arc;
 use std::time::Duration;
 
 /// Runs `ignition ARGS` against `url` off the async threads; (success,
@@ -106,23 +104,7 @@ async fn the_client_commands_submit_follow_cancel_and_fetch() {
         let id = id.clone();
         async move { cli(&url, &["status", &id, "--watch"]).await }
     });
-    let worker = WorkerConfig {
-        claim_wait_ms: 500,
-        heartbeat_interval_ms: 500,
-        idle_exit_seconds: 2,
-        ..app.worker_config("client-cli-worker")
-    };
-    tokio::time::timeout(
-        Duration::from_secs(300),
-        ignition_worker::run(
-            worker,
-            Arc::new(SolverExecutor::with_threads(1).unwrap()),
-            std::future::pending::<()>(),
-        ),
-    )
-    .await
-    .expect("the worker finishes the job")
-    .unwrap();
+    app.run_worker_until_idle("client-cli-worker").await;
     let (ok, out, err) = tokio::time::timeout(Duration::from_secs(30), watching)
         .await
         .expect("status --watch ends with the job")

@@ -11,4 +11,5 @@ mod e2e;
 mod idle_exit;
 mod openapi;
 mod protocol;
+mod vehicle;
 mod workers;

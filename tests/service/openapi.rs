@@ -529,6 +529,34 @@ async fn every_route_answers_as_the_served_document_declares() {
     )
     .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+    let store = "/v1/scenarios";
+    let mut lander = ignition_shared::scenario::Scenario::bundled("lander-3dof")
+        .unwrap()
+        .to_json_value();
+    // Renamed: the bundled one is stored already, by the job above.
+    lander["name"] = json!("lander-copy");
+    let (status, _) = post(&app, &contract, store, store, &lander, None).await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, _) = post(&app, &contract, store, store, &lander, None).await;
+    assert_eq!(status, StatusCode::OK);
+    let mut bad = lander.clone();
+    bad["m_dry_kg"] = json!(-1.0);
+    let (status, _) = post(&app, &contract, store, store, &bad, None).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let (status, answer) = app.api.post_raw(store, "{".into(), None).await;
+    contract.check("post", store, status, &answer);
+    assert_eq!(status, StatusCode::BAD_REQUEST);
+    // The reference booster with its tables inline is over this server's
+    // 16 KiB limit.
+    let ignition_shared::scenario::Scenario::Booster(b) =
+        ignition_shared::scenario::Scenario::bundled("kerbin-rtls").unwrap()
+    else {
+        unreachable!()
+    };
+    let whole = ignition_shared::scenario::Scenario::Booster(b.with_inline_tables().unwrap())
+        .to_json_value();
+    let (status, _) = post(&app, &contract, store, store, &whole, None).await;
+    assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
     let (status, ct, _) = c.get_text("/metrics", None).await;
     assert_eq!(status, StatusCode::OK);
     contract.check_text("get", "/metrics", status, &ct);

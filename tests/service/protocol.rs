@@ -719,6 +719,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/v1/version", "get"),
             ("/v1/openapi.json", "get"),
             ("/v1/jobs/{id}/bundle", "get"),
+            ("/v1/scenarios", "post"),
         ] {
             assert!(
                 paths[path][method].is_object(),
@@ -730,7 +731,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .values()
                 .map(|p| p.as_object().unwrap().len())
                 .sum::<usize>(),
-            20
+            21
         );
         // The fields the old hand-written document missed, and the
         // required ones.

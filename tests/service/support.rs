@@ -9,7 +9,7 @@ use ignition_server::ServerConfig;
 use ignition_shared::protocol::{
     AttemptRequest, ClaimRequest, ClaimResponse, ClaimedTask, CreateJob, ErrorBody,
     HeartbeatResponse, Job, JobCancelled, JobCreated, JobSettingsRequest, ReleaseResponse,
-    ResultRequest, ResultResponse, TaskSpec,
+    ResultRequest, ResultResponse, SamplerKind, ScenarioInput, TaskSpec,
 };
 use ignition_shared::trajectory::{Trajectory, FORMAT};
 use ignition_shared::wire::{Outcome, SolveStats, TaskResult};
@@ -708,5 +708,51 @@ pub fn rejected(outcome: Outcome) -> TaskResult {
         support_value: None,
         stats: SolveStats::default(),
         message: Some("test rejection".into()),
+    }
+}
+
+impl TestApp {
+    /// Runs one in-process worker (the real solver, one thread) until no
+    /// task has come for 2 s: every queued job is then finished.
+    pub async fn run_worker_until_idle(&self, worker_id: &str) {
+        let worker = WorkerConfig {
+            claim_wait_ms: 500,
+            heartbeat_interval_ms: 500,
+            idle_exit_seconds: 2,
+            ..self.worker_config(worker_id)
+        };
+        tokio::time::timeout(
+            Duration::from_secs(300),
+            ignition_worker::run(
+                worker,
+                std::sync::Arc::new(ignition_worker::SolverExecutor::with_threads(1).unwrap()),
+                std::future::pending::<()>(),
+            ),
+        )
+        .await
+        .expect("the worker finishes the queued jobs and goes idle")
+        .unwrap();
+    }
+
+    /// Submits a job of `tasks` tasks on `scenario` (facet sampler, seed 1).
+    pub async fn submit_scenario(&self, scenario: ScenarioInput, tasks: u64) -> String {
+        let created: JobCreated = self
+            .api
+            .post_as(
+                "/v1/jobs",
+                &CreateJob {
+                    scenario,
+                    settings: JobSettingsRequest {
+                        iterations: Some(tasks),
+                        sampler: Some(SamplerKind::Facet),
+                        seed: Some(1),
+                        ..Default::default()
+                    },
+                },
+                None,
+            )
+            .await
+            .ok();
+        created.id
     }
 }

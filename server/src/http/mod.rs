@@ -27,7 +27,7 @@ use ignition_shared::protocol::{
     AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health,
     HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage,
     PointPage, PointsQuery, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument,
-    Trajectory, VolumeHistory,
+    ScenarioStored, Trajectory, VolumeHistory,
 };
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
@@ -278,6 +278,22 @@ pub const ROUTES: &[Route] = &[
             UNKNOWN_JOB,
         ],
         handler: || get(jobs::bundle),
+    },
+    Route {
+        method: "post",
+        path: "/v1/scenarios",
+        summary: "Store a scenario, its vehicle's four tables inline (`tables.inline`); a job names it by the returned hash",
+        auth: false,
+        query: None,
+        request: Some(schema_of::<ScenarioDocument>),
+        replies: &[
+            reply(201, "stored", Body::Json(schema_of::<ScenarioStored>)),
+            reply(200, "stored already (same content)", Body::Json(schema_of::<ScenarioStored>)),
+            MALFORMED,
+            TOO_LARGE,
+            error(422, "invalid scenario: every bad field, or the table, row and column of a broken table"),
+        ],
+        handler: || post(scenarios::create),
     },
     Route {
         method: "get",

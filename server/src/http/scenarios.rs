@@ -1,10 +1,15 @@
-//! Scenario documents by content hash: workers fetch each once and cache it.
+//! Scenario documents by content hash: clients store their own vehicle's
+//! (its tables inline) and name it in jobs; workers fetch each once and
+//! cache it.
 
 use super::error::{ApiError, ApiResult};
-use super::ApiContext;
+use super::{ApiBody, ApiContext};
+use crate::jobs;
 use axum::extract::{Path, State};
 use axum::http::header;
+use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
+use axum::Json;
 
 pub async fn show(State(ctx): State<ApiContext>, Path(hash): Path<String>) -> ApiResult<Response> {
     let document: String = sqlx::query_scalar("SELECT document FROM scenarios WHERE hash = ?")
@@ -21,4 +26,18 @@ pub async fn show(State(ctx): State<ApiContext>, Path(hash): Path<String>) -> Ap
         document,
     )
         .into_response())
+}
+
+/// Stores a scenario document (validated as a file is: every bad field,
+/// and table, row and column of a broken table); 201 when new, 200 when the
+/// same scenario was stored already.
+pub async fn create(State(ctx): State<ApiContext>, ApiBody(body): ApiBody) -> ApiResult<Response> {
+    let stored = jobs::store_scenario(&ctx, &body).await?;
+    let status = if stored.created {
+        StatusCode::CREATED
+    } else {
+        StatusCode::OK
+    };
+    let location = format!("/v1/scenarios/{}", stored.hash);
+    Ok((status, [(header::LOCATION, location)], Json(stored)).into_response())
 }

@@ -196,6 +196,7 @@ pub fn scenario_files(scenario: &Scenario) -> Result<Vec<(String, Vec<u8>)>, Bun
             files.push((format!("{TABLES_DIR}/{name}"), text.into_bytes()));
         }
         // Relative to the scenario file, which `Scenario::load` resolves.
+        b.tables.inline = None;
         b.tables.dir = Some(
             Path::new(TABLES_DIR)
                 .strip_prefix("scenario")

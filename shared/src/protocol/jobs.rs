@@ -35,7 +35,26 @@ impl CreateJob {
 #[serde(untagged)]
 pub enum ScenarioInput {
     Bundled(BundledScenario),
+    Stored(StoredScenario),
     Inline(ScenarioDocument),
+}
+
+/// A scenario stored on the server (`POST /v1/scenarios`), by its hash.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct StoredScenario {
+    pub hash: String,
+}
+
+/// Answer to `POST /v1/scenarios`: where the scenario is stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ScenarioStored {
+    /// Its content hash (the tables included); name it in a job as
+    /// `{"scenario": {"hash": HASH}}`.
+    pub hash: String,
+    pub name: String,
+    /// False when the same scenario was stored already.
+    pub created: bool,
 }
 
 /// A scenario shipped with the server, by name.

@@ -169,6 +169,13 @@ impl BoosterScenario {
     /// `tables.dir`, or the embedded Kerbin tables where it names none.
     pub fn table_texts(&self) -> Result<Vec<(String, String)>, ScenarioError> {
         let embedded = crate::aero_data::kerbin_csv();
+        if let Some(t) = &self.tables.inline {
+            return Ok(t
+                .files()
+                .iter()
+                .map(|(n, t)| (n.to_string(), t.to_string()))
+                .collect());
+        }
         match &self.tables.dir {
             None => Ok(embedded
                 .iter()
@@ -189,6 +196,17 @@ impl BoosterScenario {
                 })
                 .collect(),
         }
+    }
+
+    /// This scenario with its tables carried inline (read from
+    /// `tables.dir`, or the embedded ones), so that it travels whole.
+    pub fn with_inline_tables(&self) -> Result<BoosterScenario, ScenarioError> {
+        let files = self.table_texts()?;
+        let mut copy = self.clone();
+        copy.tables.inline =
+            Some(crate::aero_data::InlineTables::from_files(&files).map_err(ScenarioError::Table)?);
+        copy.tables.dir = None;
+        Ok(copy)
     }
 
     /// Validates and assembles the model.
@@ -261,6 +279,13 @@ impl BoosterScenario {
                     "tables.dir",
                     dir,
                     "must name a directory (omit it for the embedded tables)",
+                );
+            }
+            if self.tables.inline.is_some() {
+                c.fail(
+                    "tables.dir",
+                    dir,
+                    "give the tables once: a directory or tables.inline, not both",
                 );
             }
         }

@@ -237,7 +237,7 @@ impl Scenario {
     fn validate_all(&self) -> Result<(), ScenarioError> {
         self.validate()?;
         if let Self::Booster(b) = self {
-            if b.tables.dir.is_some() {
+            if b.tables.dir.is_some() || b.tables.inline.is_some() {
                 b.load_tables()?;
             }
         }
