@@ -4,6 +4,7 @@
 //! the job's result bundle.
 
 use anyhow::{bail, Context, Result};
+use ignition_shared::config_layer::{ExposeSecret, Secret};
 use ignition_shared::protocol::{
     CreateJob, ErrorBody, Hull, Job, JobCancelled, JobCreated, JobPage, JobStatus, Point,
     PointPage, ScenarioDocument, ScenarioStored, VolumeHistory,
@@ -18,6 +19,8 @@ const POINTS_PAGE: u64 = 500;
 pub struct ServiceClient {
     http: reqwest::Client,
     base: String,
+    /// The API key sent as a bearer token, if the server asks for one.
+    key: Option<Secret>,
 }
 
 impl ServiceClient {
@@ -26,6 +29,20 @@ impl ServiceClient {
         ServiceClient {
             http: reqwest::Client::new(),
             base: base.trim_end_matches('/').to_string(),
+            key: None,
+        }
+    }
+
+    /// The same client, sending `key` with every request.
+    pub fn with_key(mut self, key: Option<Secret>) -> ServiceClient {
+        self.key = key;
+        self
+    }
+
+    fn authorized(&self, request: reqwest::RequestBuilder) -> reqwest::RequestBuilder {
+        match &self.key {
+            Some(k) => request.bearer_auth(k.expose_secret()),
+            None => request,
         }
     }
 
@@ -60,8 +77,7 @@ impl ServiceClient {
     }
 
     async fn send_get(&self, path: &str) -> Result<reqwest::Response> {
-        self.http
-            .get(format!("{}{path}", self.base))
+        self.authorized(self.http.get(format!("{}{path}", self.base)))
             .send()
             .await
             .with_context(|| format!("GET {}{path}", self.base))
@@ -74,8 +90,7 @@ impl ServiceClient {
 
     async fn post<B: Serialize, T: DeserializeOwned>(&self, path: &str, body: &B) -> Result<T> {
         let r = self
-            .http
-            .post(format!("{}{path}", self.base))
+            .authorized(self.http.post(format!("{}{path}", self.base)))
             .json(body)
             .send()
             .await

@@ -31,6 +31,9 @@ enum Command {
     Work(cmd::service::WorkArgs),
     /// The main job: embedded server and local workers on the reference scenario.
     Demo(cmd::demo::Args),
+    /// API keys of a server's database: create, list, revoke.
+    #[command(subcommand)]
+    Keys(cmd::keys::Command),
     /// Scenario files: check one and its tables.
     #[command(subcommand)]
     Scenario(cmd::scenario::Command),
@@ -63,6 +66,7 @@ fn main() {
         Command::Serve(a) => cmd::service::serve(a),
         Command::Work(a) => cmd::service::work(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Keys(c) => cmd::keys::run(c),
         Command::Scenario(c) => cmd::scenario::run(c),
         Command::Submit(a) => cmd::jobs::submit(a),
         Command::Jobs(a) => cmd::jobs::jobs(a),

@@ -4,6 +4,7 @@
 #
 #   export IGNITION_WORKER__SERVER=http://SERVER:8080
 #   export IGNITION_WORKER__TOKEN_FILE=$HOME/.config/ignition/worker-token
+#   export IGNITION_API_KEY_FILE=$HOME/.config/ignition/api-key   # a submit key (auth = "keys")
 #   deploy/slurm/submit-job.sh --scenario kerbin-rtls --iterations 10000 -- --time=02:00:00
 #
 # Options (defaults in brackets):
@@ -57,8 +58,15 @@ fi
 [[ "$sampler" =~ ^[a-z]+$ ]] || die "bad sampler: $sampler"
 body="{\"scenario\": $scenario_json, \"settings\": {\"iterations\": $iterations, \"sampler\": \"$sampler\", \"seed\": $seed}}"
 
+# The client key, if the server asks for one, as a header file: never on
+# a command line.
+auth=()
+if [[ -n "${IGNITION_API_KEY_FILE:-}" ]]; then
+    [[ -r "$IGNITION_API_KEY_FILE" ]] || die "cannot read IGNITION_API_KEY_FILE $IGNITION_API_KEY_FILE"
+    auth=(-H @<(printf 'Authorization: Bearer %s\n' "$(tr -d ' \n' <"$IGNITION_API_KEY_FILE")"))
+fi
 answer="$(curl -sS --fail-with-body --max-time 30 -X POST "$server/v1/jobs" \
-    -H 'content-type: application/json' --data-binary @- <<<"$body")" \
+    -H 'content-type: application/json' "${auth[@]}" --data-binary @- <<<"$body")" \
     || die "the server refused the job: $answer"
 job="$(sed -n 's/.*"id" *: *"\([^"]*\)".*/\1/p' <<<"$answer")"
 [[ -n "$job" ]] || die "no job id in the answer: $answer"

@@ -4,6 +4,7 @@
 //! Every key of the file can be set at every layer; a key that does not
 //! exist is an error at every layer, so a typo never goes unnoticed.
 
+pub use crate::auth::AuthMode;
 pub use ignition_shared::config_layer::{load_layered, ConfigError};
 use ignition_shared::config_layer::{read_secret_file, serialize_secret, ExposeSecret, Secret};
 use ignition_shared::protocol::BuildInfo;
@@ -19,6 +20,10 @@ pub const ENV_PREFIX: &str = "IGNITION_SERVER__";
 pub struct ServerConfig {
     /// Address the HTTP listener binds (port 0 picks a free port).
     pub bind: String,
+    /// How clients authenticate: `keys` (API keys with roles, made with
+    /// `ignition keys create`) or `none` (anyone on loopback reaches every
+    /// job: the local demo; refused on any other address).
+    pub auth: AuthMode,
     /// SQLite database file; created with its schema when missing.
     pub database: PathBuf,
     /// Bearer token workers must present on /v1/tasks routes (redacted in
@@ -60,6 +65,7 @@ impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
+            auth: AuthMode::Keys,
             database: PathBuf::from("ignition.sqlite"),
             worker_token: Secret::default(),
             worker_token_file: PathBuf::new(),
@@ -115,7 +121,17 @@ impl ServerConfig {
             value,
             reason: reason.into(),
         };
-        self.bind_addr()?;
+        let addr = self.bind_addr()?;
+        if self.auth == AuthMode::None && !addr.ip().is_loopback() {
+            return Err(bad(
+                "auth",
+                "none".into(),
+                &format!(
+                    "is for the local demo only: with bind = {} anyone who can reach the server reaches every job; use auth = \"keys\" (ignition keys create), or bind to 127.0.0.1",
+                    self.bind
+                ),
+            ));
+        }
         if self.worker_token.expose_secret().is_empty() {
             return Err(bad(
                 "worker_token",
@@ -247,6 +263,27 @@ mod tests {
             matches!(e, ConfigError::Invalid { ref key, .. } if key == "worker_token_file"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn no_authentication_is_refused_off_loopback() {
+        let mut c = ServerConfig {
+            worker_token: "t".into(),
+            auth: AuthMode::None,
+            ..ServerConfig::default()
+        };
+        c.validate().unwrap();
+        c.bind = "[::1]:0".into();
+        c.validate().unwrap();
+        c.bind = "0.0.0.0:8080".into();
+        let e = c.validate().unwrap_err();
+        assert!(
+            matches!(e, ConfigError::Invalid { ref key, .. } if key == "auth"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("local demo only"), "{e}");
+        c.auth = AuthMode::Keys;
+        c.validate().unwrap();
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! views, cancellation, deletion, and the result views (hull, points,
 //! volume history, trajectories).
 
+use crate::auth::Caller;
 use crate::http::error::{ApiError, ApiResult, FieldError};
 use crate::http::{parse_json, ApiContext};
 use crate::queue::write_tx;
@@ -291,17 +292,33 @@ pub fn read_submission(
 }
 
 const INSERT_JOB_SQL: &str = concatcp!(
-    "INSERT INTO jobs (id, seq, scenario_hash, iterations, sampler, seed, max_attempts, status,
-                       tasks_created, created_at, updated_at)
-     VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, ",
+    "INSERT INTO jobs (id, seq, scenario_hash, owner, iterations, sampler, seed, max_attempts,
+                       status, tasks_created, created_at, updated_at)
+     VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, ?7, ",
     JobStatus::Queued.sql(),
-    ", 1, ?7, ?7)"
+    ", 1, ?8, ?8)"
 );
 const INSERT_INITIAL_TASK_SQL: &str = concatcp!(
     "INSERT INTO tasks (job_id, seq, spec, state, created_at, planned_after) VALUES (?, 0, ?, ",
     TaskState::Queued.sql(),
     ", ?, 0)"
 );
+
+/// 404 unless `caller` may reach job `id`: a non-admin key reaches only
+/// the jobs it made, and another's job looks like no job at all.
+pub async fn ensure_reachable(ctx: &ApiContext, caller: &Caller, id: &str) -> ApiResult<()> {
+    if caller.sees_all() {
+        return Ok(());
+    }
+    let owner: Option<Option<String>> = sqlx::query_scalar("SELECT owner FROM jobs WHERE id = ?")
+        .bind(id)
+        .fetch_optional(&ctx.store.reader)
+        .await?;
+    match owner {
+        Some(owner) if caller.may_reach(owner.as_deref()) => Ok(()),
+        _ => Err(ApiError::NotFound(format!("job {id}"))),
+    }
+}
 
 /// Validates and stores a scenario (with its tables inline); its hash,
 /// name, and whether it is new.
@@ -333,7 +350,7 @@ pub async fn store_scenario(ctx: &ApiContext, body: &[u8]) -> ApiResult<Scenario
 }
 
 /// Validates and stores a job with its initial task; returns its id.
-pub async fn create(ctx: &ApiContext, body: &[u8]) -> ApiResult<String> {
+pub async fn create(ctx: &ApiContext, body: &[u8], owner: Option<&str>) -> ApiResult<String> {
     let stored = stored_scenario(ctx, body).await?;
     let (scenario, name, settings) = read_submission(
         body,
@@ -359,6 +376,7 @@ pub async fn create(ctx: &ApiContext, body: &[u8]) -> ApiResult<String> {
         sqlx::query(INSERT_JOB_SQL)
             .bind(&id)
             .bind(&hash)
+            .bind(owner)
             .bind(settings.iterations as i64)
             .bind(settings.sampler)
             .bind(settings.seed as i64)
@@ -535,25 +553,32 @@ async fn view_in(conn: &mut SqliteConnection, id: &str) -> ApiResult<Job> {
 }
 
 /// One page of jobs, newest first.
+/// A page of jobs, newest first, of `status` (all if `None`) and, with
+/// `owner`, of that key only.
 pub async fn list(
     pool: &SqlitePool,
     offset: u64,
     limit: u64,
     status: Option<JobStatus>,
+    owner: Option<&str>,
 ) -> ApiResult<JobPage> {
     let ids: Vec<String> = sqlx::query_scalar(
-        "SELECT id FROM jobs WHERE (?1 IS NULL OR status = ?1) ORDER BY seq DESC LIMIT ?2 OFFSET ?3",
+        "SELECT id FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?4 IS NULL OR owner = ?4)
+         ORDER BY seq DESC LIMIT ?2 OFFSET ?3",
     )
     .bind(status)
     .bind(limit.min(i64::MAX as u64) as i64)
     .bind(offset.min(i64::MAX as u64) as i64)
+    .bind(owner)
     .fetch_all(pool)
     .await?;
-    let total: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE (?1 IS NULL OR status = ?1)")
-            .bind(status)
-            .fetch_one(pool)
-            .await?;
+    let total: i64 = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM jobs WHERE (?1 IS NULL OR status = ?1) AND (?2 IS NULL OR owner = ?2)",
+    )
+    .bind(status)
+    .bind(owner)
+    .fetch_one(pool)
+    .await?;
     let mut items = Vec::with_capacity(ids.len());
     for id in ids {
         match view(pool, &id).await {

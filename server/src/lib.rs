@@ -2,6 +2,7 @@
 //! and the work protocol remote pull workers use to run expansion tasks.
 //! `ignition serve` runs [`serve`]; tests and embedded setups use [`spawn`].
 
+pub mod auth;
 pub mod config;
 pub mod http;
 pub mod jobs;

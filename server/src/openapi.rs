@@ -2,6 +2,7 @@
 //! built from, schemas derived from the protocol types (utoipa), so the
 //! document describes exactly the bodies the handlers send and take.
 
+use crate::auth::Access;
 use crate::http::{Body, Reply, Route, SchemaOf, ROUTES};
 use std::sync::OnceLock;
 use utoipa::openapi::content::ContentBuilder;
@@ -13,6 +14,7 @@ use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityRequirement, Secur
 use utoipa::openapi::{InfoBuilder, OpenApi, OpenApiBuilder, Paths, RefOr, Required};
 
 const WORKER_TOKEN: &str = "workerToken";
+const API_KEY: &str = "apiKey";
 
 /// The document, built once.
 pub fn document() -> &'static OpenApi {
@@ -31,6 +33,10 @@ fn build() -> OpenApi {
         .schemas_from_iter(schemas)
         .security_scheme(
             WORKER_TOKEN,
+            SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
+        )
+        .security_scheme(
+            API_KEY,
             SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
         )
         .build();
@@ -92,8 +98,32 @@ fn operation(
     for reply in route.replies {
         op = op.response(reply.status.to_string(), response(reply, schemas));
     }
-    if route.auth {
-        op = op.security(SecurityRequirement::new::<_, _, &str>(WORKER_TOKEN, []));
+    let schemes: &[&str] = match route.access {
+        Access::Public => &[],
+        Access::Worker => &[WORKER_TOKEN],
+        Access::Client(_) => &[API_KEY],
+        Access::ClientOrWorker => &[API_KEY, WORKER_TOKEN],
+    };
+    for scheme in schemes {
+        op = op.security(SecurityRequirement::new::<_, _, &str>(*scheme, []));
+    }
+    if route.access != Access::Public {
+        // Every guarded route answers these; the table lists only its own.
+        for (status, why) in [
+            (401, "missing, unknown or revoked key or token"),
+            (403, "the key's role does not allow this route"),
+        ] {
+            if !route.replies.iter().any(|r| r.status == status) {
+                let auth_reply = Reply {
+                    status,
+                    description: why,
+                    body: Body::Json(
+                        crate::http::schema_of::<ignition_shared::protocol::ErrorBody>,
+                    ),
+                };
+                op = op.response(status.to_string(), response(&auth_reply, schemas));
+            }
+        }
     }
     op.build()
 }

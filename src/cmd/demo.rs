@@ -57,6 +57,8 @@ async fn run_async(args: Args) -> Result<()> {
             ("bind".into(), "127.0.0.1:0".into()),
             ("database".into(), database.display().to_string()),
             ("worker_token".into(), token.clone()),
+            // The demo's server listens on loopback only, for this user.
+            ("auth".into(), "none".into()),
         ],
     )?;
     server_cfg.build = ignition::build_info();

@@ -2,12 +2,15 @@
 //! (with `fetch`), so that users of a server need no curl. The server's URL
 //! comes from `--server`, else `IGNITION_SERVER_URL`, else the `server` key
 //! of the client settings file (`IGNITION_CLIENT_CONFIG`, default
-//! `~/.config/ignition/client.toml`), else `http://127.0.0.1:8080`.
+//! `~/.config/ignition/client.toml`), else `http://127.0.0.1:8080`; the API
+//! key from `--key-file` (or `IGNITION_API_KEY_FILE`), else
+//! `IGNITION_API_KEY`, else that file's `key_file`.
 
 use super::load_scenario;
 use super::progress::Progress;
 use anyhow::{bail, Context, Result};
 use ignition::client::ServiceClient;
+use ignition_shared::config_layer::{read_secret_file, Secret};
 use ignition_shared::protocol::{
     BundledScenario, CreateJob, Job, JobSettingsRequest, JobStatus, SamplerKind, ScenarioDocument,
     ScenarioInput, StoredScenario,
@@ -16,13 +19,17 @@ use ignition_shared::scenario::{Scenario, BUNDLED};
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// Where the server is.
+/// Where the server is, and the key to show it.
 #[derive(clap::Args, Clone)]
 pub struct ServerArg {
     /// The server's URL [default: IGNITION_SERVER_URL, the client settings
     /// file, or http://127.0.0.1:8080].
     #[arg(long, env = "IGNITION_SERVER_URL")]
     pub server: Option<String>,
+    /// File holding the API key [default: IGNITION_API_KEY, else the
+    /// `key_file` of the client settings file]. Never on the command line.
+    #[arg(long, env = "IGNITION_API_KEY_FILE")]
+    pub key_file: Option<PathBuf>,
 }
 
 /// The client settings file.
@@ -30,6 +37,7 @@ pub struct ServerArg {
 #[serde(deny_unknown_fields)]
 struct ClientSettings {
     server: Option<String>,
+    key_file: Option<PathBuf>,
 }
 
 const DEFAULT_SERVER: &str = "http://127.0.0.1:8080";
@@ -37,15 +45,30 @@ const DEFAULT_SERVER: &str = "http://127.0.0.1:8080";
 impl ServerArg {
     /// The client of the server these arguments name.
     pub fn client(&self) -> Result<ServiceClient> {
-        if let Some(url) = &self.server {
-            return Ok(ServiceClient::new(url));
-        }
+        let settings = self.settings()?;
+        let url = self
+            .server
+            .clone()
+            .or(settings.server)
+            .unwrap_or_else(|| DEFAULT_SERVER.to_string());
+        let key = match (
+            self.key_file.clone().or(settings.key_file),
+            std::env::var("IGNITION_API_KEY"),
+        ) {
+            (Some(file), _) => read_secret_file("key_file", &file)?,
+            (None, Ok(key)) if !key.trim().is_empty() => Some(Secret::from(key.trim())),
+            _ => None,
+        };
+        Ok(ServiceClient::new(&url).with_key(key))
+    }
+
+    fn settings(&self) -> Result<ClientSettings> {
         let path = match std::env::var_os("IGNITION_CLIENT_CONFIG") {
             Some(p) => Some(PathBuf::from(p)),
             None => std::env::var_os("HOME")
                 .map(|h| PathBuf::from(h).join(".config/ignition/client.toml")),
         };
-        let settings = match path.filter(|p| p.exists()) {
+        Ok(match path.filter(|p| p.exists()) {
             Some(p) => {
                 let text = std::fs::read_to_string(&p)
                     .with_context(|| format!("reading {}", p.display()))?;
@@ -53,10 +76,7 @@ impl ServerArg {
                     .with_context(|| format!("client settings {}", p.display()))?
             }
             None => ClientSettings::default(),
-        };
-        Ok(ServiceClient::new(
-            settings.server.as_deref().unwrap_or(DEFAULT_SERVER),
-        ))
+        })
     }
 }
 

@@ -4,6 +4,7 @@ pub mod demo;
 pub mod fetch;
 pub mod figures;
 pub mod jobs;
+pub mod keys;
 pub mod progress;
 pub mod reach;
 pub mod report;

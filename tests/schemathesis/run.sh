@@ -50,6 +50,9 @@ cat > "$work/server.toml" <<TOML
 bind = "127.0.0.1:$port"
 database = "$work/service.sqlite"
 worker_token = "$TOKEN"
+# Loopback, no client keys: the one header below (the worker token) then
+# reaches every route, so every operation is fuzzed past its auth check.
+auth = "none"
 # Claims answer at once instead of long-polling; jobs stay small.
 max_claim_wait_ms = 50
 max_iterations = 50

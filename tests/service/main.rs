@@ -9,6 +9,7 @@ mod bundle;
 mod client_cli;
 mod e2e;
 mod idle_exit;
+mod keys;
 mod openapi;
 mod protocol;
 mod vehicle;

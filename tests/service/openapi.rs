@@ -557,6 +557,38 @@ async fn every_route_answers_as_the_served_document_declares() {
         .to_json_value();
     let (status, _) = post(&app, &contract, store, store, &whole, None).await;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
+    // Keys (open to anyone with auth = "none", as here).
+    let keys = "/v1/keys";
+    let (status, created) = post(
+        &app,
+        &contract,
+        keys,
+        keys,
+        &json!({"name": "contract", "role": "read"}),
+        None,
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, _) = post(
+        &app,
+        &contract,
+        keys,
+        keys,
+        &json!({"name": "", "role": "read"}),
+        None,
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    let (status, _) = get(&app, &contract, keys, keys).await;
+    assert_eq!(status, StatusCode::OK);
+    let revoke = "/v1/keys/{id}";
+    let path = format!("/v1/keys/{}", created["id"].as_str().unwrap());
+    let (status, answer) = c.delete_json(&path).await;
+    contract.check("delete", revoke, status, &answer);
+    assert_eq!(status, StatusCode::OK);
+    let (status, answer) = c.delete_json("/v1/keys/key_nosuchkey00").await;
+    contract.check("delete", revoke, status, &answer);
+    assert_eq!(status, StatusCode::NOT_FOUND);
     let (status, ct, _) = c.get_text("/metrics", None).await;
     assert_eq!(status, StatusCode::OK);
     contract.check_text("get", "/metrics", status, &ct);

@@ -720,6 +720,9 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/v1/openapi.json", "get"),
             ("/v1/jobs/{id}/bundle", "get"),
             ("/v1/scenarios", "post"),
+            ("/v1/keys", "post"),
+            ("/v1/keys", "get"),
+            ("/v1/keys/{id}", "delete"),
         ] {
             assert!(
                 paths[path][method].is_object(),
@@ -731,7 +734,7 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .values()
                 .map(|p| p.as_object().unwrap().len())
                 .sum::<usize>(),
-            21
+            24
         );
         // The fields the old hand-written document missed, and the
         // required ones.

@@ -80,10 +80,12 @@ impl TestApp {
         configure: impl FnOnce(&mut ServerConfig),
     ) -> TestApp {
         let dir = temp_dir(name);
+        // Without client keys unless a test asks for them (the keys tests).
         let mut config = ServerConfig {
             bind: "127.0.0.1:0".into(),
             database: dir.join("service.sqlite"),
             worker_token: TOKEN.into(),
+            auth: ignition_server::config::AuthMode::None,
             ..ServerConfig::default()
         };
         if launch == Launch::Process {
@@ -464,6 +466,19 @@ impl ApiClient {
         )
     }
 
+    /// DELETE, the body as JSON (`null` if it is none).
+    pub async fn delete_json(&self, path: &str) -> (StatusCode, Value) {
+        let r = self
+            .http
+            .delete(format!("{}{path}", self.url))
+            .send()
+            .await
+            .unwrap();
+        let status = r.status();
+        let text = r.text().await.unwrap();
+        (status, serde_json::from_str(&text).unwrap_or(Value::Null))
+    }
+
     pub async fn delete(&self, path: &str) -> StatusCode {
         self.http
             .delete(format!("{}{path}", self.url))
@@ -715,10 +730,16 @@ impl TestApp {
     /// Runs one in-process worker (the real solver, one thread) until no
     /// task has come for 2 s: every queued job is then finished.
     pub async fn run_worker_until_idle(&self, worker_id: &str) {
+        self.run_worker_until_idle_as(worker_id, TOKEN).await
+    }
+
+    /// [`TestApp::run_worker_until_idle`] with `token` as its credential.
+    pub async fn run_worker_until_idle_as(&self, worker_id: &str, token: &str) {
         let worker = WorkerConfig {
             claim_wait_ms: 500,
             heartbeat_interval_ms: 500,
             idle_exit_seconds: 2,
+            token: token.into(),
             ..self.worker_config(worker_id)
         };
         tokio::time::timeout(

@@ -218,7 +218,7 @@ log "cluster up: 1 node, $cpus CPUs ($((SECONDS - started_at)) s)"
 token="$(head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n')"
 printf '%s\n' "$token" >"$tmp/token"
 chmod 600 "$tmp/token"
-start server env IGNITION_SERVER__WORKER_TOKEN="$token" IGNITION_SERVER__LEASE_SECONDS=20 \
+start server env IGNITION_SERVER__WORKER_TOKEN="$token" IGNITION_SERVER__LEASE_SECONDS=20 IGNITION_SERVER__AUTH=none \
     "$bin" serve --bind 127.0.0.1:0 --database "$tmp/ignition.sqlite"
 listening() { grep -q 'listening on http://' "$tmp/server.out"; }
 wait_for 30 "the server" listening

@@ -17,8 +17,10 @@ pub enum ApiError {
     Invalid(Vec<FieldError>),
     #[error("request body larger than the limit of {limit} bytes")]
     TooLarge { limit: u64 },
-    #[error("missing or wrong bearer token")]
+    #[error("missing, unknown or revoked bearer token")]
     Unauthorized,
+    #[error("{0}")]
+    Forbidden(String),
     #[error("{0} not found")]
     NotFound(String),
     #[error("{reason}")]
@@ -55,6 +57,7 @@ impl ApiError {
             ApiError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict { .. } => StatusCode::CONFLICT,
             ApiError::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
@@ -75,6 +78,7 @@ impl ApiError {
             ApiError::Invalid(_) => "invalid",
             ApiError::TooLarge { .. } => "too_large",
             ApiError::Unauthorized => "unauthorized",
+            ApiError::Forbidden(_) => "forbidden",
             ApiError::NotFound(_) => "not_found",
             ApiError::Conflict { reason, .. } => reason.as_str(),
             ApiError::Unavailable => "unavailable",

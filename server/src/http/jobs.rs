@@ -3,10 +3,12 @@
 
 use super::error::{ApiError, ApiResult};
 use super::{accepts, page_limit, ApiBody, ApiContext, ApiQuery};
+use crate::auth::Caller;
 use crate::jobs;
 use axum::extract::{Path, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
+use axum::Extension;
 use axum::Json;
 use ignition_shared::bundle;
 use ignition_shared::protocol::{
@@ -16,8 +18,12 @@ use ignition_shared::protocol::{
 
 /// Takes the raw body: the submission check reports every bad field, not
 /// only the first one serde meets.
-pub async fn create(State(ctx): State<ApiContext>, ApiBody(body): ApiBody) -> ApiResult<Response> {
-    let id = jobs::create(&ctx, &body).await?;
+pub async fn create(
+    State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
+    ApiBody(body): ApiBody,
+) -> ApiResult<Response> {
+    let id = jobs::create(&ctx, &body, caller.owner()).await?;
     let location = format!("/v1/jobs/{id}");
     Ok((
         StatusCode::CREATED,
@@ -32,40 +38,61 @@ pub async fn create(State(ctx): State<ApiContext>, ApiBody(body): ApiBody) -> Ap
 
 pub async fn list(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     ApiQuery(q): ApiQuery<JobListQuery>,
 ) -> ApiResult<Json<JobPage>> {
     let limit = page_limit(&ctx, q.limit)?;
+    // A non-admin key lists its own jobs only.
+    let owner = (!caller.sees_all()).then(|| caller.owner().unwrap_or_default());
     Ok(Json(
-        jobs::list(&ctx.store.reader, q.offset.unwrap_or(0), limit, q.status).await?,
+        jobs::list(
+            &ctx.store.reader,
+            q.offset.unwrap_or(0),
+            limit,
+            q.status,
+            owner,
+        )
+        .await?,
     ))
 }
 
-pub async fn show(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Json<Job>> {
+pub async fn show(
+    State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Json<Job>> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     Ok(Json(jobs::view(&ctx.store.reader, &id).await?))
 }
 
 pub async fn cancel(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
 ) -> ApiResult<Json<JobCancelled>> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     let status = jobs::cancel(&ctx, &id).await?;
     Ok(Json(JobCancelled { id, status }))
 }
 
 pub async fn remove(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     jobs::delete(&ctx, &id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
 pub async fn hull(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     headers: HeaderMap,
     ApiQuery(q): ApiQuery<HullQuery>,
 ) -> ApiResult<Response> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     let format = q.format.unwrap_or(
         if accepts(&headers, "text/plain") || accepts(&headers, "model/obj") {
             HullFormat::Obj
@@ -87,10 +114,12 @@ pub async fn hull(
 
 pub async fn points(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     headers: HeaderMap,
     ApiQuery(q): ApiQuery<PointsQuery>,
 ) -> ApiResult<Response> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     let limit = page_limit(&ctx, q.limit)?;
     let offset = q.offset.unwrap_or(0);
     let format = q.format.unwrap_or(if accepts(&headers, "text/csv") {
@@ -123,15 +152,19 @@ pub async fn points(
 
 pub async fn volume_history(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
 ) -> ApiResult<Json<VolumeHistory>> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     Ok(Json(jobs::volume_history(&ctx.store.reader, &id).await?))
 }
 
 pub async fn trajectory(
     State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
     Path((id, pid)): Path<(String, String)>,
 ) -> ApiResult<Response> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     let pid: i64 = pid
         .parse()
         .map_err(|_| ApiError::NotFound(format!("point {pid} of job {id}")))?;
@@ -140,7 +173,12 @@ pub async fn trajectory(
 }
 
 /// The result bundle, a gzipped tar named for the job.
-pub async fn bundle(State(ctx): State<ApiContext>, Path(id): Path<String>) -> ApiResult<Response> {
+pub async fn bundle(
+    State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
     let body = jobs::bundle(&ctx, &id).await?;
     Ok((
         [

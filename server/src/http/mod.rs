@@ -5,29 +5,30 @@
 
 pub mod error;
 pub mod jobs;
+pub mod keys;
 pub mod ops;
 pub mod scenarios;
 pub mod tasks;
 
+use crate::auth::{authorize, Access};
 use crate::config::ServerConfig;
 use crate::metrics::Metrics;
 use crate::store::Store;
 use axum::body::Bytes;
-use axum::extract::{DefaultBodyLimit, FromRequest, FromRequestParts, Request, State};
+use axum::extract::{DefaultBodyLimit, FromRequest, FromRequestParts, Request};
 use axum::http::request::Parts;
 use axum::http::{header, StatusCode};
-use axum::middleware::{self, Next};
+use axum::middleware;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post, MethodRouter};
 use axum::Router;
 use error::{ApiError, FieldError};
 use ignition_shared::bundle;
-use ignition_shared::config_layer::ExposeSecret;
 use ignition_shared::protocol::{
-    AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, ErrorBody, Health,
-    HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage,
-    PointPage, PointsQuery, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument,
-    ScenarioStored, Trajectory, VolumeHistory,
+    ApiKey, AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, CreateKey,
+    ErrorBody, Health, HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated,
+    JobListQuery, JobPage, KeyCreated, KeyList, KeyRole, PointPage, PointsQuery, ReleaseResponse,
+    ResultRequest, ResultResponse, ScenarioDocument, ScenarioStored, Trajectory, VolumeHistory,
 };
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
@@ -129,8 +130,8 @@ pub struct Route {
     /// axum path syntax, which is also OpenAPI's: `/v1/jobs/{id}`.
     pub path: &'static str,
     pub summary: &'static str,
-    /// Needs the worker bearer token.
-    pub auth: bool,
+    /// What the caller must present ([`Access`]).
+    pub access: Access,
     pub query: Option<ParamsOf>,
     /// Schema of the JSON body, if it takes one.
     pub request: Option<SchemaOf>,
@@ -143,7 +144,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/jobs",
         summary: "Submit a reachability job: a scenario (inline or bundled) and settings",
-        auth: false,
+        access: Access::Client(KeyRole::Submit),
         query: None,
         request: Some(schema_of::<CreateJob>),
         replies: &[
@@ -158,7 +159,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs",
         summary: "List jobs, newest first",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: Some(params_of::<JobListQuery>),
         request: None,
         replies: &[
@@ -171,7 +172,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}",
         summary: "Status and progress of a job",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
         replies: &[
@@ -184,7 +185,7 @@ pub const ROUTES: &[Route] = &[
         method: "delete",
         path: "/v1/jobs/{id}",
         summary: "Delete a job and everything it produced",
-        auth: false,
+        access: Access::Client(KeyRole::Submit),
         query: None,
         request: None,
         replies: &[reply(204, "deleted", Body::Empty), UNKNOWN_JOB],
@@ -194,7 +195,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/jobs/{id}/cancel",
         summary: "Cancel a queued or running job (its points stay)",
-        auth: false,
+        access: Access::Client(KeyRole::Submit),
         query: None,
         request: None,
         replies: &[
@@ -208,7 +209,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}/hull",
         summary: "Current hull: JSON (default) or Wavefront OBJ (?format=obj or Accept: text/plain)",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: Some(params_of::<HullQuery>),
         request: None,
         replies: &[
@@ -226,7 +227,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}/points",
         summary: "Accepted ignition points: JSON (default) or CSV (?format=csv or Accept: text/csv)",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: Some(params_of::<PointsQuery>),
         request: None,
         replies: &[
@@ -244,7 +245,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}/points/{pid}/trajectory",
         summary: "Certificate of one point (ignition-trajectory/1)",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
         replies: &[
@@ -257,7 +258,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}/volume-history",
         summary: "Hull volume after each accepted point",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
         replies: &[
@@ -270,7 +271,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/jobs/{id}/bundle",
         summary: "Result bundle (gzipped tar): manifest with SHA-256 of every file, scenario and tables, hull, points with provenance, volume history, the certificate of every hull vertex; check it with `ignition verify`",
-        auth: false,
+        access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
         replies: &[
@@ -283,7 +284,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/scenarios",
         summary: "Store a scenario, its vehicle's four tables inline (`tables.inline`); a job names it by the returned hash",
-        auth: false,
+        access: Access::Client(KeyRole::Submit),
         query: None,
         request: Some(schema_of::<ScenarioDocument>),
         replies: &[
@@ -299,7 +300,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/scenarios/{hash}",
         summary: "A stored scenario by content hash (workers fetch and cache it)",
-        auth: false,
+        access: Access::ClientOrWorker,
         query: None,
         request: None,
         replies: &[
@@ -316,7 +317,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/tasks/claim",
         summary: "Lease up to `capacity` tasks (long-polls up to `wait_ms` when none is queued)",
-        auth: true,
+        access: Access::Worker,
         query: None,
         request: Some(schema_of::<ClaimRequest>),
         replies: &[
@@ -340,7 +341,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/tasks/{id}/heartbeat",
         summary: "Extend a lease; answers cancelled = true when the job was cancelled",
-        auth: true,
+        access: Access::Worker,
         query: None,
         request: Some(schema_of::<AttemptRequest>),
         replies: &[
@@ -362,7 +363,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/tasks/{id}/result",
         summary: "Post a result once; a repeat or a stale attempt changes nothing and says so",
-        auth: true,
+        access: Access::Worker,
         query: None,
         request: Some(schema_of::<ResultRequest>),
         replies: &[
@@ -387,7 +388,7 @@ pub const ROUTES: &[Route] = &[
         method: "post",
         path: "/v1/tasks/{id}/release",
         summary: "Give a lease back without using up an attempt",
-        auth: true,
+        access: Access::Worker,
         query: None,
         request: Some(schema_of::<AttemptRequest>),
         replies: &[
@@ -402,10 +403,48 @@ pub const ROUTES: &[Route] = &[
         handler: || post(tasks::release),
     },
     Route {
+        method: "post",
+        path: "/v1/keys",
+        summary: "Create an API key (admin); the answer is the only time its secret is shown",
+        access: Access::Client(KeyRole::Admin),
+        query: None,
+        request: Some(schema_of::<CreateKey>),
+        replies: &[
+            reply(201, "created", Body::Json(schema_of::<KeyCreated>)),
+            MALFORMED,
+            TOO_LARGE,
+            error(422, "invalid name or role"),
+        ],
+        handler: || post(keys::create),
+    },
+    Route {
+        method: "get",
+        path: "/v1/keys",
+        summary: "Every API key, without secrets (admin)",
+        access: Access::Client(KeyRole::Admin),
+        query: None,
+        request: None,
+        replies: &[reply(200, "the keys", Body::Json(schema_of::<KeyList>))],
+        handler: || get(keys::list),
+    },
+    Route {
+        method: "delete",
+        path: "/v1/keys/{id}",
+        summary: "Revoke an API key at once (admin)",
+        access: Access::Client(KeyRole::Admin),
+        query: None,
+        request: None,
+        replies: &[
+            reply(200, "revoked", Body::Json(schema_of::<ApiKey>)),
+            error(404, "unknown key"),
+        ],
+        handler: || delete(keys::revoke),
+    },
+    Route {
         method: "get",
         path: "/healthz",
         summary: "Liveness: the process answers",
-        auth: false,
+        access: Access::Public,
         query: None,
         request: None,
         replies: &[reply(200, "alive", Body::Json(schema_of::<Health>))],
@@ -415,7 +454,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/readyz",
         summary: "Readiness: the database answers",
-        auth: false,
+        access: Access::Public,
         query: None,
         request: None,
         replies: &[
@@ -428,7 +467,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/metrics",
         summary: "Prometheus metrics: queue depth, leases out, rescued leases, task latency, results by outcome",
-        auth: false,
+        access: Access::Public,
         query: None,
         request: None,
         replies: &[reply(
@@ -442,7 +481,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/version",
         summary: "The server's build: version, source commit, work protocol and results model",
-        auth: false,
+        access: Access::Public,
         query: None,
         request: None,
         replies: &[reply(200, "the build", Body::Json(schema_of::<BuildInfo>))],
@@ -452,7 +491,7 @@ pub const ROUTES: &[Route] = &[
         method: "get",
         path: "/v1/openapi.json",
         summary: "This API's OpenAPI 3.1 document",
-        auth: false,
+        access: Access::Public,
         query: None,
         request: None,
         replies: &[reply(200, "the document", Body::AnyJson)],
@@ -460,32 +499,30 @@ pub const ROUTES: &[Route] = &[
     },
 ];
 
-/// The whole API with its body limit, token check, panic guard and fallback.
+/// The whole API with its body limit, per-route authorization, panic
+/// guard and fallback.
 pub fn router(ctx: ApiContext) -> Router {
-    let mut public: BTreeMap<&str, MethodRouter<ApiContext>> = BTreeMap::new();
-    let mut worker: BTreeMap<&str, MethodRouter<ApiContext>> = BTreeMap::new();
+    let mut paths: BTreeMap<&str, MethodRouter<ApiContext>> = BTreeMap::new();
     for route in ROUTES {
-        let map = if route.auth { &mut worker } else { &mut public };
-        let handler = (route.handler)();
-        let merged = match map.remove(route.path) {
+        let mut handler = (route.handler)();
+        if route.access != Access::Public {
+            handler = handler.route_layer(middleware::from_fn_with_state(
+                (ctx.clone(), route.access),
+                authorize,
+            ));
+        }
+        let merged = match paths.remove(route.path) {
             Some(existing) => existing.merge(handler),
             None => handler,
         };
-        map.insert(route.path, merged);
+        paths.insert(route.path, merged);
     }
-    let mut public_router = Router::new();
-    for (path, handler) in public {
-        public_router = public_router.route(path, handler);
+    let mut router = Router::new();
+    for (path, handler) in paths {
+        router = router.route(path, handler);
     }
-    let mut worker_router = Router::new();
-    for (path, handler) in worker {
-        worker_router = worker_router.route(path, handler);
-    }
-    let worker_router =
-        worker_router.route_layer(middleware::from_fn_with_state(ctx.clone(), require_token));
     let limit = usize::try_from(ctx.config.body_limit_bytes).unwrap_or(usize::MAX);
-    public_router
-        .merge(worker_router)
+    router
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(
@@ -501,31 +538,6 @@ async fn not_found(uri: axum::http::Uri) -> ApiError {
 fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
     tracing::error!("a request handler panicked");
     ApiError::Internal(anyhow::anyhow!("handler panicked")).into_response()
-}
-
-/// Compares in time independent of where the strings differ.
-fn same_secret(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
-async fn require_token(State(ctx): State<ApiContext>, request: Request, next: Next) -> Response {
-    let presented = request
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
-    match presented {
-        Some(token)
-            if same_secret(
-                token.as_bytes(),
-                ctx.config.worker_token.expose_secret().as_bytes(),
-            ) =>
-        {
-            next.run(request).await
-        }
-        _ => ApiError::Unauthorized.into_response(),
-    }
 }
 
 /// The raw body: a body over the limit is 413.

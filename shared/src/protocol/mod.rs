@@ -6,6 +6,7 @@
 //! to the server's TEXT columns.
 
 mod jobs;
+mod keys;
 mod ops;
 #[cfg(feature = "sql")]
 mod sql;
@@ -14,6 +15,7 @@ mod tasks;
 mod version;
 
 pub use jobs::*;
+pub use keys::*;
 pub use ops::*;
 pub use state::*;
 pub use tasks::*;

@@ -1,7 +1,7 @@
 //! The state enums as SQLite TEXT values (the `sql` feature): bound and
 //! read by their protocol spelling, so a row maps straight to its enum.
 
-use super::state::{ConflictReason, JobStatus, TaskState};
+use super::state::{ConflictReason, JobStatus, KeyRole, TaskState};
 use crate::reach::sampler::SamplerKind;
 use crate::wire::Outcome;
 use sqlx::encode::IsNull;
@@ -48,6 +48,7 @@ macro_rules! text_column {
 }
 
 text_column!(JobStatus, JobStatus::as_str);
+text_column!(KeyRole, KeyRole::as_str);
 text_column!(TaskState, TaskState::as_str);
 text_column!(ConflictReason, ConflictReason::as_str);
 text_column!(Outcome, |o| o.as_str());

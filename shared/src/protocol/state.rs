@@ -91,6 +91,34 @@ text_enum! {
     }
 }
 
+text_enum! {
+    /// What an API key may do. Client roles nest: `read` sees its own jobs,
+    /// `submit` also creates, cancels and deletes them, `admin` reaches
+    /// every job and the keys. `worker` is a work-protocol credential only.
+    pub enum KeyRole {
+        Read = "read",
+        Submit = "submit",
+        Admin = "admin",
+        Worker = "worker",
+    }
+}
+
+impl KeyRole {
+    /// Whether a key of this role may do what `needed` may.
+    pub fn allows(self, needed: KeyRole) -> bool {
+        let rank = |r: KeyRole| match r {
+            KeyRole::Read => Some(0),
+            KeyRole::Submit => Some(1),
+            KeyRole::Admin => Some(2),
+            KeyRole::Worker => None,
+        };
+        match (rank(self), rank(needed)) {
+            (Some(have), Some(need)) => have >= need,
+            _ => self == needed,
+        }
+    }
+}
+
 impl JobStatus {
     /// The job still plans, leases and takes results.
     pub const fn is_active(self) -> bool {

@@ -1,0 +1,281 @@
+//! Who is calling, and what they may do: API keys with roles, checked per
+//! route at the access level the route table gives it.
+//!
+//! - Client keys (`read`, `submit`, `admin`) reach the job routes; a
+//!   non-admin key sees only the jobs it made (another's job is 404, so
+//!   ids cannot be probed). Worker credentials (the configured
+//!   `worker_token`, or keys of role `worker`, several and revocable one
+//!   at a time) reach only the work protocol and the scenarios it fetches.
+//! - A key is `ign_` + its public id + `_` + a secret of 244 random bits
+//!   (two v4 UUIDs), shown once and stored as its SHA-256. A fast digest
+//!   is enough for a secret of that entropy; slow password hashes exist for
+//!   guessable ones. Every request looks its key up, so a revocation takes
+//!   effect at the next request.
+//! - `auth = "none"` (the local demo) lets every caller reach every job;
+//!   the server refuses it on an address other than loopback.
+
+use crate::http::error::{ApiError, ApiResult};
+use crate::http::ApiContext;
+use crate::store::{now_ms, rfc3339};
+use axum::extract::{Request, State};
+use axum::http::header;
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use ignition_shared::bundle::sha256_hex;
+use ignition_shared::config_layer::ExposeSecret;
+use ignition_shared::protocol::{ApiKey, KeyCreated, KeyRole};
+use serde::{Deserialize, Serialize};
+use sqlx::SqliteConnection;
+
+/// How clients authenticate (`auth` in the settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AuthMode {
+    /// API keys (the default).
+    #[default]
+    Keys,
+    /// No client authentication: loopback only, for the local demo.
+    None,
+}
+
+/// What a route needs of its caller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Access {
+    /// Anyone (health, metrics, version, the API document).
+    Public,
+    /// A worker credential.
+    Worker,
+    /// A client key of at least this role.
+    Client(KeyRole),
+    /// A client key of at least `read`, or a worker credential.
+    ClientOrWorker,
+}
+
+/// The authenticated caller, in the request's extensions.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Caller {
+    /// The key's public id; `None` for `auth = "none"` and the configured
+    /// worker token.
+    pub key_id: Option<String>,
+    /// `None` for `auth = "none"`: every job is reachable.
+    pub role: Option<KeyRole>,
+}
+
+impl Caller {
+    /// Reaches every job: an admin key, or no authentication.
+    pub fn sees_all(&self) -> bool {
+        self.role.is_none_or(|r| r == KeyRole::Admin)
+    }
+
+    /// The owner recorded on the jobs this caller makes.
+    pub fn owner(&self) -> Option<&str> {
+        self.key_id.as_deref()
+    }
+
+    /// Whether this caller may reach a job owned by `owner`.
+    pub fn may_reach(&self, owner: Option<&str>) -> bool {
+        self.sees_all() || (self.key_id.is_some() && owner == self.key_id.as_deref())
+    }
+}
+
+/// Compares in time independent of where the strings differ.
+fn same_secret(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// A stored key that is not revoked.
+#[derive(sqlx::FromRow)]
+struct KeyRow {
+    id: String,
+    role: KeyRole,
+}
+
+async fn lookup(ctx: &ApiContext, token: &str) -> ApiResult<Option<KeyRow>> {
+    if !token.starts_with(KEY_PREFIX) {
+        return Ok(None);
+    }
+    Ok(sqlx::query_as(
+        "SELECT id, role FROM api_keys WHERE secret_sha256 = ? AND revoked_at IS NULL",
+    )
+    .bind(sha256_hex(token.as_bytes()))
+    .fetch_optional(&ctx.store.reader)
+    .await?)
+}
+
+/// Who presents `token` to a route of `access`, or why not.
+async fn caller(ctx: &ApiContext, access: Access, token: Option<&str>) -> ApiResult<Caller> {
+    let worker_token = ctx.config.worker_token.expose_secret();
+    let is_worker_token =
+        |t: &str| !worker_token.is_empty() && same_secret(t.as_bytes(), worker_token.as_bytes());
+    let anonymous = Caller {
+        key_id: None,
+        role: None,
+    };
+    let clients_open = ctx.config.auth == AuthMode::None;
+    match access {
+        Access::Public => return Ok(anonymous),
+        Access::Client(_) | Access::ClientOrWorker if clients_open => return Ok(anonymous),
+        _ => {}
+    }
+    let token = token.ok_or(ApiError::Unauthorized)?;
+    if is_worker_token(token) {
+        return match access {
+            Access::Worker | Access::ClientOrWorker => Ok(Caller {
+                key_id: None,
+                role: Some(KeyRole::Worker),
+            }),
+            _ => Err(ApiError::Forbidden(
+                "the worker token reaches the work protocol only".into(),
+            )),
+        };
+    }
+    let key = lookup(ctx, token).await?.ok_or(ApiError::Unauthorized)?;
+    let allowed = match access {
+        Access::Public => true,
+        Access::Worker => key.role == KeyRole::Worker,
+        Access::Client(needed) => key.role.allows(needed),
+        Access::ClientOrWorker => true,
+    };
+    if !allowed {
+        let needs = match access {
+            Access::Worker => "a worker credential".to_string(),
+            Access::Client(needed) => format!("a client key of role {needed} or above"),
+            _ => unreachable!("allowed above"),
+        };
+        return Err(ApiError::Forbidden(format!(
+            "key {} has role {}; this route needs {needs}",
+            key.id, key.role
+        )));
+    }
+    Ok(Caller {
+        key_id: Some(key.id),
+        role: Some(key.role),
+    })
+}
+
+/// The middleware of every route: finds the caller or answers 401/403.
+pub async fn authorize(
+    State((ctx, access)): State<(ApiContext, Access)>,
+    mut request: Request,
+    next: Next,
+) -> Response {
+    let token = request
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::trim)
+        .map(str::to_string);
+    match caller(&ctx, access, token.as_deref()).await {
+        Ok(c) => {
+            request.extensions_mut().insert(c);
+            next.run(request).await
+        }
+        Err(e) => e.into_response(),
+    }
+}
+
+const KEY_PREFIX: &str = "ign_";
+
+/// A new key: its public id and the whole bearer token.
+fn new_key() -> (String, String) {
+    let id = format!("key_{}", &uuid::Uuid::new_v4().simple().to_string()[..12]);
+    let secret = format!(
+        "{}{}",
+        uuid::Uuid::new_v4().simple(),
+        uuid::Uuid::new_v4().simple()
+    );
+    let key = format!("{KEY_PREFIX}{id}_{secret}");
+    (id, key)
+}
+
+/// Why a key cannot be made.
+pub fn check_name(name: &str) -> Result<(), ApiError> {
+    let n = name.trim().chars().count();
+    if n == 0 || n > 200 {
+        return Err(ApiError::invalid(
+            "name",
+            name,
+            "must be 1 to 200 characters",
+        ));
+    }
+    Ok(())
+}
+
+#[derive(sqlx::FromRow)]
+struct StoredKey {
+    id: String,
+    name: String,
+    role: KeyRole,
+    created_at: i64,
+    revoked_at: Option<i64>,
+}
+
+impl From<StoredKey> for ApiKey {
+    fn from(k: StoredKey) -> ApiKey {
+        ApiKey {
+            id: k.id,
+            name: k.name,
+            role: k.role,
+            created_at: rfc3339(k.created_at),
+            revoked_at: k.revoked_at.map(rfc3339),
+        }
+    }
+}
+
+/// Creates a key of `role` named `name`; the answer holds its secret.
+pub async fn create_key(
+    conn: &mut SqliteConnection,
+    name: &str,
+    role: KeyRole,
+) -> ApiResult<KeyCreated> {
+    check_name(name)?;
+    let (id, key) = new_key();
+    let now = now_ms();
+    sqlx::query(
+        "INSERT INTO api_keys (id, name, role, secret_sha256, created_at) VALUES (?, ?, ?, ?, ?)",
+    )
+    .bind(&id)
+    .bind(name.trim())
+    .bind(role)
+    .bind(sha256_hex(key.as_bytes()))
+    .bind(now)
+    .execute(&mut *conn)
+    .await?;
+    Ok(KeyCreated {
+        key,
+        info: ApiKey {
+            id,
+            name: name.trim().to_string(),
+            role,
+            created_at: rfc3339(now),
+            revoked_at: None,
+        },
+    })
+}
+
+/// Every key, newest first, without secrets.
+pub async fn list_keys(conn: &mut SqliteConnection) -> ApiResult<Vec<ApiKey>> {
+    let rows: Vec<StoredKey> = sqlx::query_as(
+        "SELECT id, name, role, created_at, revoked_at FROM api_keys ORDER BY created_at DESC, id",
+    )
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(rows.into_iter().map(ApiKey::from).collect())
+}
+
+/// Revokes key `id` (a repeat is a no-op); 404 for an unknown id.
+pub async fn revoke_key(conn: &mut SqliteConnection, id: &str) -> ApiResult<ApiKey> {
+    sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+        .bind(now_ms())
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    let row: StoredKey =
+        sqlx::query_as("SELECT id, name, role, created_at, revoked_at FROM api_keys WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&mut *conn)
+            .await?
+            .ok_or_else(|| ApiError::NotFound(format!("key {id}")))?;
+    Ok(row.into())
+}
