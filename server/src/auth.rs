@@ -147,10 +147,38 @@ async fn caller(ctx: &ApiContext, access: Access, token: Option<&str>) -> ApiRes
             key.id, key.role
         )));
     }
+    if key.role != KeyRole::Worker {
+        if let Err(wait) = ctx.rate_limits.check_key(&key.id) {
+            let wait = wait.wait_time_from(governor::clock::Clock::now(
+                &governor::clock::DefaultClock::default(),
+            ));
+            return Err(ApiError::TooMany {
+                message: format!(
+                    "key {} is over its rate limit of {} requests per second (burst {}); retry in {:.1} s",
+                    key.id,
+                    ctx.config.rate_limit_per_second,
+                    ctx.config.rate_limit_burst,
+                    wait.as_secs_f64()
+                ),
+                retry_after_s: wait.as_secs_f64().ceil() as u64,
+            });
+        }
+    }
     Ok(Caller {
         key_id: Some(key.id),
         role: Some(key.role),
     })
+}
+
+/// Requests per second of each client key, by key id (the `governor`
+/// crate's keyed token buckets).
+pub type KeyRateLimiter = governor::DefaultKeyedRateLimiter<String>;
+
+pub fn rate_limiter(config: &crate::config::ServerConfig) -> KeyRateLimiter {
+    let per_second =
+        std::num::NonZeroU32::new(config.rate_limit_per_second.max(1)).expect("at least 1");
+    let burst = std::num::NonZeroU32::new(config.rate_limit_burst.max(1)).expect("at least 1");
+    governor::RateLimiter::keyed(governor::Quota::per_second(per_second).allow_burst(burst))
 }
 
 /// The middleware of every route: finds the caller or answers 401/403.

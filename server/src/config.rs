@@ -52,6 +52,18 @@ pub struct ServerConfig {
     pub reader_connections: u32,
     /// Largest `iterations` a job may ask for.
     pub max_iterations: u64,
+    /// Per client key (admins exempt): queued and running jobs at once.
+    pub quota_running_jobs: u64,
+    /// Per client key (admins exempt): largest `iterations` of one job.
+    pub quota_iterations_per_job: u64,
+    /// Per client key (admins exempt): tasks its queued and running jobs
+    /// have yet to finish, this submission included.
+    pub quota_queued_iterations: u64,
+    /// Per client key: requests per second, sustained (429 beyond, with
+    /// Retry-After).
+    pub rate_limit_per_second: u32,
+    /// Per client key: requests allowed in a burst above the rate.
+    pub rate_limit_burst: u32,
     /// Largest page size of list endpoints.
     pub max_page_size: u64,
     /// This server's build (`GET /v1/version`; workers must match its work
@@ -78,6 +90,11 @@ impl Default for ServerConfig {
             max_claim_wait_ms: 30_000,
             reader_connections: 4,
             max_iterations: 1_000_000,
+            quota_running_jobs: 20,
+            quota_iterations_per_job: 100_000,
+            quota_queued_iterations: 1_000_000,
+            rate_limit_per_second: 50,
+            rate_limit_burst: 100,
             max_page_size: 10_000,
             build: BuildInfo::library(),
         }
@@ -148,6 +165,11 @@ impl ServerConfig {
             ("sweep_interval_ms", self.sweep_interval_ms),
             ("reader_connections", self.reader_connections as u64),
             ("max_iterations", self.max_iterations),
+            ("quota_running_jobs", self.quota_running_jobs),
+            ("quota_iterations_per_job", self.quota_iterations_per_job),
+            ("quota_queued_iterations", self.quota_queued_iterations),
+            ("rate_limit_per_second", self.rate_limit_per_second as u64),
+            ("rate_limit_burst", self.rate_limit_burst as u64),
             ("max_page_size", self.max_page_size),
         ];
         for (key, v) in positive {

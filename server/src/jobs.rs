@@ -11,8 +11,8 @@ use crate::store::{now_ms, rfc3339};
 use axum::body::Bytes;
 use const_format::concatcp;
 use ignition_shared::bundle::{Bundle, BundleInput, ManifestCounts, ManifestJob, ManifestSettings};
-use ignition_shared::protocol::ConflictReason;
 use ignition_shared::protocol::Trajectory;
+use ignition_shared::protocol::{ConflictReason, ACTIVE_JOB_STATUSES};
 use ignition_shared::protocol::{
     CreateJob, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest, JobStatus,
     Point, RejectedCounts, SamplerKind, ScenarioDocument, ScenarioInput, ScenarioRef,
@@ -350,7 +350,64 @@ pub async fn store_scenario(ctx: &ApiContext, body: &[u8]) -> ApiResult<Scenario
 }
 
 /// Validates and stores a job with its initial task; returns its id.
-pub async fn create(ctx: &ApiContext, body: &[u8], owner: Option<&str>) -> ApiResult<String> {
+/// What a key's active jobs hold: how many, and the tasks they have yet
+/// to finish.
+#[derive(sqlx::FromRow)]
+struct ActiveLoad {
+    jobs: i64,
+    remaining: i64,
+}
+
+const ACTIVE_LOAD_SQL: &str = concatcp!(
+    "SELECT COUNT(*) AS jobs, COALESCE(SUM(iterations - tasks_finished), 0) AS remaining
+     FROM jobs WHERE owner = ? AND status IN ",
+    ACTIVE_JOB_STATUSES
+);
+
+/// Seconds a client over a job quota is told to wait: about a task's time
+/// is too short to matter, a job's unknown; a minute keeps a retry loop
+/// polite.
+const QUOTA_RETRY_S: u64 = 60;
+
+/// The per-key quotas of a submission, checked in its transaction: a key
+/// cannot slip two jobs past its limit at once.
+async fn check_quotas(
+    ctx: &ApiContext,
+    tx: &mut SqliteConnection,
+    owner: &str,
+    iterations: u64,
+) -> ApiResult<()> {
+    let c = &ctx.config;
+    let load: ActiveLoad = sqlx::query_as(ACTIVE_LOAD_SQL)
+        .bind(owner)
+        .fetch_one(&mut *tx)
+        .await?;
+    if count(load.jobs) >= c.quota_running_jobs {
+        return Err(ApiError::TooMany {
+            message: format!(
+                "key {owner} has {} queued or running jobs, its quota; submit again when one ends",
+                load.jobs
+            ),
+            retry_after_s: QUOTA_RETRY_S,
+        });
+    }
+    let after = count(load.remaining).saturating_add(iterations);
+    if after > c.quota_queued_iterations {
+        return Err(ApiError::TooMany {
+            message: format!(
+                "key {owner}'s active jobs have {} tasks to run; {iterations} more would pass its quota of {}",
+                load.remaining, c.quota_queued_iterations
+            ),
+            retry_after_s: QUOTA_RETRY_S,
+        });
+    }
+    Ok(())
+}
+
+pub async fn create(ctx: &ApiContext, body: &[u8], caller: &Caller) -> ApiResult<String> {
+    let owner = caller.owner();
+    // Quotas bind client keys; admins and `auth = "none"` are exempt.
+    let quota_owner = owner.filter(|_| !caller.sees_all());
     let stored = stored_scenario(ctx, body).await?;
     let (scenario, name, settings) = read_submission(
         body,
@@ -358,6 +415,16 @@ pub async fn create(ctx: &ApiContext, body: &[u8], owner: Option<&str>) -> ApiRe
         ctx.config.max_attempts,
         stored.as_ref(),
     )?;
+    if quota_owner.is_some() && settings.iterations > ctx.config.quota_iterations_per_job {
+        return Err(ApiError::invalid(
+            "settings.iterations",
+            settings.iterations,
+            format!(
+                "exceeds this key's quota of {} iterations per job",
+                ctx.config.quota_iterations_per_job
+            ),
+        ));
+    }
     let hash = scenario.content_hash();
     let document = scenario.to_json_value().to_string();
     let id = uuid::Uuid::new_v4().to_string();
@@ -366,6 +433,9 @@ pub async fn create(ctx: &ApiContext, body: &[u8], owner: Option<&str>) -> ApiRe
         objective: Objective::MinFuel,
     })?;
     write_tx!(ctx, |tx, _runtimes| {
+        if let Some(owner) = quota_owner {
+            check_quotas(ctx, tx, owner, settings.iterations).await?;
+        }
         sqlx::query("INSERT OR IGNORE INTO scenarios (hash, name, document, created_at) VALUES (?, ?, ?, ?)")
             .bind(&hash)
             .bind(&name)

@@ -109,10 +109,17 @@ fn operation(
     }
     if route.access != Access::Public {
         // Every guarded route answers these; the table lists only its own.
-        for (status, why) in [
+        let mut answers = vec![
             (401, "missing, unknown or revoked key or token"),
             (403, "the key's role does not allow this route"),
-        ] {
+        ];
+        if matches!(route.access, Access::Client(_) | Access::ClientOrWorker) {
+            answers.push((
+                429,
+                "over the key's rate limit (or, for a submission, a quota); see Retry-After",
+            ));
+        }
+        for (status, why) in answers {
             if !route.replies.iter().any(|r| r.status == status) {
                 let auth_reply = Reply {
                     status,

@@ -10,6 +10,7 @@ use ignition_shared::protocol::{JobCreated, JobSettingsRequest, KeyCreated, KeyL
 use reqwest::StatusCode;
 use serde_json::{json, Value};
 use std::process::Command;
+use std::time::Duration;
 
 /// The callers of the matrix.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -477,4 +478,124 @@ async fn every_route_for_every_role_and_owner() {
 
 async fn claim_as(app: &TestApp, claim: &Value, token: &str) -> StatusCode {
     call(app, "post", "/v1/tasks/claim", Some(claim), Some(token)).await
+}
+
+/// A POST with `token`: its status, Retry-After (if any) and body.
+async fn post_as_key(
+    app: &TestApp,
+    path: &str,
+    body: &Value,
+    token: &str,
+) -> (StatusCode, Option<u64>, Value) {
+    let r = reqwest::Client::new()
+        .post(format!("{}{path}", app.url))
+        .bearer_auth(token)
+        .json(body)
+        .send()
+        .await
+        .unwrap();
+    let status = r.status();
+    let retry = r
+        .headers()
+        .get("retry-after")
+        .map(|v| v.to_str().unwrap().parse().unwrap());
+    (status, retry, r.json().await.unwrap_or(Value::Null))
+}
+
+fn lander_job(iterations: u64) -> Value {
+    json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"iterations": iterations}})
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn quotas_and_rate_limits_answer_429_with_retry_after() {
+    let app = TestApp::spawn("quotas", Launch::InProcess, |cfg| {
+        cfg.auth = AuthMode::Keys;
+        cfg.quota_running_jobs = 2;
+        cfg.quota_iterations_per_job = 10;
+        cfg.quota_queued_iterations = 15;
+        cfg.rate_limit_per_second = 2;
+        cfg.rate_limit_burst = 20;
+    })
+    .await;
+    let admin = ignition_keys(&app, &["create", "--name", "ops", "--role", "admin"])
+        .trim()
+        .to_string();
+    let alice = new_key(&app, &admin, "alice", "submit").await.key;
+
+    // One job's size: a field error, nothing created.
+    let (status, _, body) = post_as_key(&app, "/v1/jobs", &lander_job(11), &alice).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["fields"][0]["field"], "settings.iterations");
+    assert!(body["fields"][0]["reason"]
+        .as_str()
+        .unwrap()
+        .contains("quota of 10"));
+    // Queued iterations: 10 + 5 fit, 1 more does not.
+    let (status, _, _) = post_as_key(&app, "/v1/jobs", &lander_job(10), &alice).await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, retry, body) = post_as_key(&app, "/v1/jobs", &lander_job(6), &alice).await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+    assert_eq!(retry, Some(60));
+    assert!(
+        body["message"].as_str().unwrap().contains("quota of 15"),
+        "{body}"
+    );
+    let (status, _, _) = post_as_key(&app, "/v1/jobs", &lander_job(5), &alice).await;
+    assert_eq!(status, StatusCode::CREATED);
+    // Running jobs: two are queued, a third is refused whatever its size.
+    let (status, retry, body) = post_as_key(&app, "/v1/jobs", &lander_job(1), &alice).await;
+    assert_eq!(status, StatusCode::TOO_MANY_REQUESTS, "{body}");
+    assert_eq!(retry, Some(60));
+    assert!(
+        body["message"]
+            .as_str()
+            .unwrap()
+            .contains("2 queued or running jobs"),
+        "{body}"
+    );
+    // Admins are exempt from quotas.
+    let (status, _, _) = post_as_key(&app, "/v1/jobs", &lander_job(11), &admin).await;
+    assert_eq!(status, StatusCode::CREATED);
+    // Cancelling a job frees its share at once.
+    let page = get_json(&app, "/v1/jobs", &alice).await;
+    let first = page["items"][0]["id"].as_str().unwrap().to_string();
+    let (status, _, _) = post_as_key(
+        &app,
+        &format!("/v1/jobs/{first}/cancel"),
+        &json!({}),
+        &alice,
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, _, body) = post_as_key(&app, "/v1/jobs", &lander_job(1), &alice).await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+
+    // Requests per second: a burst of 20, then 429 with Retry-After, per key.
+    let bob = new_key(&app, &admin, "bob", "read").await.key;
+    let mut limited = None;
+    for k in 0..40 {
+        let r = reqwest::Client::new()
+            .get(format!("{}/v1/jobs", app.url))
+            .bearer_auth(&bob)
+            .send()
+            .await
+            .unwrap();
+        if r.status() == StatusCode::TOO_MANY_REQUESTS {
+            let retry: u64 = r.headers()["retry-after"]
+                .to_str()
+                .unwrap()
+                .parse()
+                .unwrap();
+            limited = Some((k, retry));
+            break;
+        }
+        assert_eq!(r.status(), StatusCode::OK);
+    }
+    let (after, retry) = limited.expect("the rate limit never answered 429");
+    assert!((20..=22).contains(&after), "limited after {after} requests");
+    assert!((1..=2).contains(&retry), "Retry-After {retry}");
+    // Another key is not held back by bob's limit; bob is, until the wait.
+    assert_eq!(call(&app, "get", "/v1/jobs", None, Some(&alice)).await, 200);
+    tokio::time::sleep(Duration::from_secs(retry)).await;
+    assert_eq!(call(&app, "get", "/v1/jobs", None, Some(&bob)).await, 200);
 }

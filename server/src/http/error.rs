@@ -21,6 +21,9 @@ pub enum ApiError {
     Unauthorized,
     #[error("{0}")]
     Forbidden(String),
+    /// A rate limit or quota of the caller's key; retry after the delay.
+    #[error("{message}")]
+    TooMany { message: String, retry_after_s: u64 },
     #[error("{0} not found")]
     NotFound(String),
     #[error("{reason}")]
@@ -58,6 +61,7 @@ impl ApiError {
             ApiError::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
+            ApiError::TooMany { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Conflict { .. } => StatusCode::CONFLICT,
             ApiError::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
@@ -79,6 +83,7 @@ impl ApiError {
             ApiError::TooLarge { .. } => "too_large",
             ApiError::Unauthorized => "unauthorized",
             ApiError::Forbidden(_) => "forbidden",
+            ApiError::TooMany { .. } => "too_many_requests",
             ApiError::NotFound(_) => "not_found",
             ApiError::Conflict { reason, .. } => reason.as_str(),
             ApiError::Unavailable => "unavailable",
@@ -115,6 +120,10 @@ impl IntoResponse for ApiError {
             applied: None,
             reason: None,
         };
+        let retry_after = match &self {
+            ApiError::TooMany { retry_after_s, .. } => Some(*retry_after_s),
+            _ => None,
+        };
         match self {
             ApiError::Invalid(fields) => body.fields = Some(fields),
             ApiError::Conflict { reason, message } => {
@@ -125,6 +134,12 @@ impl IntoResponse for ApiError {
             _ => {}
         }
         let mut response = (status, Json(body)).into_response();
+        if let Some(seconds) = retry_after {
+            response.headers_mut().insert(
+                axum::http::header::RETRY_AFTER,
+                axum::http::HeaderValue::from(seconds.max(1)),
+            );
+        }
         if status == StatusCode::UNAUTHORIZED {
             response.headers_mut().insert(
                 "www-authenticate",

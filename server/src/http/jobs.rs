@@ -23,7 +23,7 @@ pub async fn create(
     Extension(caller): Extension<Caller>,
     ApiBody(body): ApiBody,
 ) -> ApiResult<Response> {
-    let id = jobs::create(&ctx, &body, caller.owner()).await?;
+    let id = jobs::create(&ctx, &body, &caller).await?;
     let location = format!("/v1/jobs/{id}");
     Ok((
         StatusCode::CREATED,

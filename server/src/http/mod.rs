@@ -46,6 +46,8 @@ pub struct ContextInner {
     pub store: Store,
     pub config: ServerConfig,
     pub metrics: Metrics,
+    /// Requests per second of each client key (`rate_limit_*`).
+    pub rate_limits: crate::auth::KeyRateLimiter,
 }
 
 impl std::ops::Deref for ApiContext {
@@ -59,6 +61,7 @@ impl ApiContext {
     pub fn new(store: Store, config: ServerConfig) -> Self {
         ApiContext(Arc::new(ContextInner {
             store,
+            rate_limits: crate::auth::rate_limiter(&config),
             config,
             metrics: Metrics::default(),
         }))
