@@ -149,9 +149,9 @@ async fn caller(ctx: &ApiContext, access: Access, token: Option<&str>) -> ApiRes
     }
     if key.role != KeyRole::Worker {
         if let Err(wait) = ctx.rate_limits.check_key(&key.id) {
-            let wait = wait.wait_time_from(governor::clock::Clock::now(
-                &governor::clock::DefaultClock::default(),
-            ));
+            // The limiter's own clock: its instants are the ones `wait` knows.
+            let now = governor::clock::Clock::now(ctx.rate_limits.clock());
+            let wait = wait.wait_time_from(now);
             return Err(ApiError::TooMany {
                 message: format!(
                     "key {} is over its rate limit of {} requests per second (burst {}); retry in {:.1} s",
