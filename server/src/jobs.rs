@@ -543,21 +543,11 @@ async fn view_in(conn: &mut SqliteConnection, id: &str) -> ApiResult<Job> {
         .await?;
     let mut rejected = RejectedCounts::default();
     for OutcomeCount { outcome, n } in outcomes {
-        let slot = match outcome {
-            Some(Outcome::NotConverged) => &mut rejected.not_converged,
-            Some(Outcome::DefectTooLarge) => &mut rejected.defect_too_large,
-            Some(Outcome::LandingMiss) => &mut rejected.landing_miss,
-            Some(Outcome::PathViolation) => &mut rejected.path_violation,
-            Some(Outcome::NumericalFailure) => &mut rejected.numerical_failure,
-            Some(Outcome::Accepted) | None => continue,
-        };
-        *slot += count(n);
+        if let Some(slot) = outcome.and_then(|o| rejected.slot_mut(o)) {
+            *slot += count(n);
+        }
     }
-    let rejected_total = rejected.not_converged
-        + rejected.defect_too_large
-        + rejected.landing_miss
-        + rejected.path_violation
-        + rejected.numerical_failure;
+    let rejected_total = rejected.total();
     let states: Vec<StateCount> = sqlx::query_as(OUTSTANDING_COUNTS_SQL)
         .bind(id)
         .fetch_all(&mut *conn)
@@ -949,12 +939,9 @@ pub async fn bundle(ctx: &ApiContext, id: &str) -> ApiResult<Vec<u8>> {
         .fetch_all(&mut *tx)
         .await?;
     let coords: Vec<[f64; 3]> = rows.iter().map(|r| [r.x, r.y, r.z]).collect();
-    let (certified, coords) = tokio::task::spawn_blocking(move || {
-        let certified = CertifiedHull::of_points(&coords);
-        (certified, coords)
-    })
-    .await
-    .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull of job {id}: {e}")))?;
+    let certified = tokio::task::spawn_blocking(move || CertifiedHull::of_points(&coords))
+        .await
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("hull of job {id}: {e}")))?;
     let shape = HullShape::of(&certified);
     let mut certificates = BTreeMap::new();
     for v in &shape.vertices {
@@ -995,22 +982,16 @@ pub async fn bundle(ctx: &ApiContext, id: &str) -> ApiResult<Vec<u8>> {
         tasks: Vec::new(),
         certificates,
     };
-    drop(coords);
     let p = &job.progress;
     let rejected = &p.rejected;
     let counts = ManifestCounts {
         tasks_finished: p.done,
         accepted: p.accepted,
-        rejected: [
-            (Outcome::NotConverged, rejected.not_converged),
-            (Outcome::DefectTooLarge, rejected.defect_too_large),
-            (Outcome::LandingMiss, rejected.landing_miss),
-            (Outcome::PathViolation, rejected.path_violation),
-            (Outcome::NumericalFailure, rejected.numerical_failure),
-        ]
-        .into_iter()
-        .map(|(o, n)| (o.as_str().to_string(), n))
-        .collect(),
+        rejected: rejected
+            .by_outcome()
+            .into_iter()
+            .map(|(o, n)| (o.as_str().to_string(), n))
+            .collect(),
         dead: p.dead,
         points: 0,
         hull_vertices: 0,

@@ -3,7 +3,7 @@
 //! (`--out DIR`), ready for `ignition verify`.
 
 use anyhow::{bail, Context, Result};
-use ignition_shared::bundle::{read_manifest, read_report, unpack_tar_gz};
+use ignition_shared::bundle::{read_manifest, read_report, unpack_tar_gz_bytes};
 use ignition_shared::reach::report::ReachReport;
 use std::path::{Path, PathBuf};
 
@@ -54,11 +54,7 @@ pub fn run(args: Args) -> Result<()> {
 /// from its files; returns the report they hold.
 pub fn unpack_with_figures(archive: &[u8], out: &Path) -> Result<ReachReport> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let file = out.join(".bundle.tar.gz");
-    std::fs::write(&file, archive).with_context(|| format!("writing {}", file.display()))?;
-    let unpacked = unpack_tar_gz(&file, out);
-    let _ = std::fs::remove_file(&file);
-    unpacked?;
+    unpack_tar_gz_bytes(archive, out)?;
     let manifest = read_manifest(out)?;
     let report = read_report(out, &manifest)?;
     super::reach::write_figures(out, &report)?;

@@ -322,7 +322,17 @@ impl Bundle {
 /// Entries that would land outside `dir` are refused.
 pub fn unpack_tar_gz(archive: &Path, dir: &Path) -> Result<(), BundleError> {
     let file = std::fs::File::open(archive).map_err(io_error(archive))?;
-    let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(file));
+    unpack(file, archive, dir)
+}
+
+/// [`unpack_tar_gz`] of an archive in memory (as fetched from a server).
+pub fn unpack_tar_gz_bytes(archive: &[u8], dir: &Path) -> Result<(), BundleError> {
+    unpack(archive, Path::new("bundle.tar.gz"), dir)
+}
+
+/// Unpacks the gzipped tar read from `source`; `archive` names it in errors.
+fn unpack(source: impl std::io::Read, archive: &Path, dir: &Path) -> Result<(), BundleError> {
+    let mut tar = tar::Archive::new(flate2::read::GzDecoder::new(source));
     let malformed = |message: String| BundleError::Malformed {
         path: archive.display().to_string(),
         message,

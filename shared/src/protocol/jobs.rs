@@ -5,6 +5,7 @@ use super::state::{HullFormat, JobStatus, PointsFormat};
 use crate::reach::hull::HullSummary;
 use crate::reach::report::{PointProvenance, ReportPoint};
 use crate::reach::sampler::SamplerKind;
+use crate::wire::Outcome;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -185,6 +186,33 @@ pub struct RejectedCounts {
     pub landing_miss: u64,
     pub path_violation: u64,
     pub numerical_failure: u64,
+}
+
+impl RejectedCounts {
+    /// The count of a rejecting outcome; `None` for `accepted`.
+    pub fn slot_mut(&mut self, outcome: Outcome) -> Option<&mut u64> {
+        match outcome {
+            Outcome::NotConverged => Some(&mut self.not_converged),
+            Outcome::DefectTooLarge => Some(&mut self.defect_too_large),
+            Outcome::LandingMiss => Some(&mut self.landing_miss),
+            Outcome::PathViolation => Some(&mut self.path_violation),
+            Outcome::NumericalFailure => Some(&mut self.numerical_failure),
+            Outcome::Accepted => None,
+        }
+    }
+
+    /// Each rejecting outcome with its count, in [`Outcome::ALL`] order.
+    pub fn by_outcome(&self) -> Vec<(Outcome, u64)> {
+        let mut copy = self.clone();
+        Outcome::ALL
+            .iter()
+            .filter_map(|&o| copy.slot_mut(o).map(|n| (o, *n)))
+            .collect()
+    }
+
+    pub fn total(&self) -> u64 {
+        self.by_outcome().iter().map(|(_, n)| n).sum()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
