@@ -184,12 +184,17 @@ impl Phase {
 }
 
 async fn job_status(url: &str, job: &str) -> Job {
-    ServiceClient::new(url).job(job).await.expect("job status")
+    ServiceClient::new(url, None)
+        .expect("client")
+        .job(job)
+        .await
+        .expect("job status")
 }
 
 /// Submits a bundled scenario's job; its id.
 async fn submit(url: &str, scenario: &str, settings: JobSettingsRequest) -> String {
-    ServiceClient::new(url)
+    ServiceClient::new(url, None)
+        .expect("client")
         .submit(&CreateJob::bundled(scenario, settings))
         .await
         .expect("job submission")

@@ -12,6 +12,7 @@ use ignition_shared::protocol::{
 use ignition_shared::trajectory::Trajectory;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
+use std::path::Path;
 
 /// Points asked for per page when all of a job's points are read.
 const POINTS_PAGE: u64 = 500;
@@ -24,13 +25,15 @@ pub struct ServiceClient {
 }
 
 impl ServiceClient {
-    /// A client of the server at `base` (`http://host:port`).
-    pub fn new(base: &str) -> ServiceClient {
-        ServiceClient {
-            http: reqwest::Client::new(),
+    /// A client of the server at `base` (`http://host:port` or `https://`),
+    /// verifying an HTTPS server against `ca_file` (PEM) when given, else
+    /// against the system's roots.
+    pub fn new(base: &str, ca_file: Option<&Path>) -> Result<ServiceClient> {
+        Ok(ServiceClient {
+            http: ignition_worker::tls::client_builder("ca_file", ca_file)?.build()?,
             base: base.trim_end_matches('/').to_string(),
             key: None,
-        }
+        })
     }
 
     /// The same client, sending `key` with every request.

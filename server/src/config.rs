@@ -24,6 +24,12 @@ pub struct ServerConfig {
     /// `ignition keys create`) or `none` (anyone on loopback reaches every
     /// job: the local demo; refused on any other address).
     pub auth: AuthMode,
+    /// PEM certificate chain of HTTPS; with `tls_key_file`, the server
+    /// speaks TLS only. Empty (with the key): plain HTTP, for loopback or
+    /// behind a TLS-terminating proxy.
+    pub tls_cert_file: PathBuf,
+    /// PEM private key of `tls_cert_file` (PKCS#8, PKCS#1 or SEC1).
+    pub tls_key_file: PathBuf,
     /// SQLite database file; created with its schema when missing.
     pub database: PathBuf,
     /// Bearer token workers must present on /v1/tasks routes (redacted in
@@ -78,6 +84,8 @@ impl Default for ServerConfig {
         ServerConfig {
             bind: "127.0.0.1:8080".into(),
             auth: AuthMode::Keys,
+            tls_cert_file: PathBuf::new(),
+            tls_key_file: PathBuf::new(),
             database: PathBuf::from("ignition.sqlite"),
             worker_token: Secret::default(),
             worker_token_file: PathBuf::new(),
@@ -130,6 +138,20 @@ impl ServerConfig {
             })
     }
 
+    /// True when a TLS certificate and key are set.
+    pub fn tls_enabled(&self) -> bool {
+        !self.tls_cert_file.as_os_str().is_empty()
+    }
+
+    /// `https` with TLS, else `http`.
+    pub fn scheme(&self) -> &'static str {
+        if self.tls_enabled() {
+            "https"
+        } else {
+            "http"
+        }
+    }
+
     /// Checks the values no type can express.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |key: &str, value: String, reason: &str| ConfigError::Invalid {
@@ -148,6 +170,26 @@ impl ServerConfig {
                     self.bind
                 ),
             ));
+        }
+        match (
+            self.tls_cert_file.as_os_str().is_empty(),
+            self.tls_key_file.as_os_str().is_empty(),
+        ) {
+            (true, false) => {
+                return Err(bad(
+                    "tls_cert_file",
+                    String::new(),
+                    "must be set with tls_key_file: HTTPS needs the certificate and its key",
+                ))
+            }
+            (false, true) => {
+                return Err(bad(
+                    "tls_key_file",
+                    String::new(),
+                    "must be set with tls_cert_file: HTTPS needs the certificate and its key",
+                ))
+            }
+            _ => {}
         }
         if self.worker_token.expose_secret().is_empty() {
             return Err(bad(
@@ -259,6 +301,35 @@ mod tests {
         assert!(
             matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "lease_seconds")
         );
+    }
+
+    #[test]
+    fn tls_needs_the_certificate_and_its_key_together() {
+        let base = ServerConfig {
+            worker_token: "t".into(),
+            ..ServerConfig::default()
+        };
+        assert_eq!(base.scheme(), "http");
+        let only_cert = ServerConfig {
+            tls_cert_file: "server.crt".into(),
+            ..base.clone()
+        };
+        assert!(
+            matches!(only_cert.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "tls_key_file")
+        );
+        let only_key = ServerConfig {
+            tls_key_file: "server.key".into(),
+            ..base.clone()
+        };
+        assert!(
+            matches!(only_key.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "tls_cert_file")
+        );
+        let both = ServerConfig {
+            tls_key_file: "server.key".into(),
+            ..only_cert
+        };
+        both.validate().unwrap();
+        assert_eq!(both.scheme(), "https");
     }
 
     #[test]

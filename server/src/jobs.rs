@@ -322,8 +322,10 @@ pub async fn ensure_reachable(ctx: &ApiContext, caller: &Caller, id: &str) -> Ap
 
 /// Validates and stores a scenario (with its tables inline); its hash,
 /// name, and whether it is new.
-pub async fn store_scenario(ctx: &ApiContext, body: &[u8]) -> ApiResult<ScenarioStored> {
-    let document: ScenarioDocument = parse_json(body)?;
+pub async fn store_scenario(
+    ctx: &ApiContext,
+    document: ScenarioDocument,
+) -> ApiResult<ScenarioStored> {
     let (scenario, name) =
         parse_scenario(&ScenarioInput::Inline(document), None).map_err(ApiError::Invalid)?;
     let hash = scenario.content_hash();

@@ -12,28 +12,38 @@ pub mod queue;
 pub mod runtime;
 pub mod snapshot;
 pub mod store;
+pub mod tls;
 
 pub use config::{ConfigError, ServerConfig};
 pub use http::ApiContext;
 
 use std::future::Future;
 use std::net::SocketAddr;
+use std::sync::Arc;
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 
-/// Opens the database (applying migrations) and binds the listener.
-async fn start(config: ServerConfig) -> anyhow::Result<(TcpListener, ApiContext)> {
+/// The bound listening socket, with the TLS configuration it serves with.
+struct Listener {
+    tcp: TcpListener,
+    tls: Option<Arc<rustls::ServerConfig>>,
+}
+
+/// Opens the database (applying migrations), reads the TLS certificate and
+/// binds the listener.
+async fn start(config: ServerConfig) -> anyhow::Result<(Listener, ApiContext)> {
     config.validate()?;
+    let tls = tls::server_tls(&config)?;
     let store = store::Store::open(&config).await?;
     let addr = config.bind_addr()?;
-    let listener = TcpListener::bind(addr)
+    let tcp = TcpListener::bind(addr)
         .await
         .map_err(|e| anyhow::anyhow!("cannot bind {addr}: {e}"))?;
-    Ok((listener, ApiContext::new(store, config)))
+    Ok((Listener { tcp, tls }, ApiContext::new(store, config)))
 }
 
 async fn run(
-    listener: TcpListener,
+    listener: Listener,
     ctx: ApiContext,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
@@ -41,29 +51,59 @@ async fn run(
     queue::sweep(&ctx).await?;
     let sweeper = tokio::spawn(queue::run_sweeper(ctx.clone()));
     let app = http::router(ctx);
-    let served = axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await;
+    let served = match listener.tls {
+        None => axum::serve(listener.tcp, app)
+            .with_graceful_shutdown(shutdown)
+            .await
+            .map_err(anyhow::Error::from),
+        Some(tls) => {
+            // As axum::serve's graceful shutdown: stop accepting, then wait
+            // for the connections in flight.
+            let handle = axum_server::Handle::new();
+            let stop = handle.clone();
+            tokio::spawn(async move {
+                shutdown.await;
+                stop.graceful_shutdown(None);
+            });
+            let config = axum_server::tls_rustls::RustlsConfig::from_config(tls);
+            async {
+                axum_server::from_tcp_rustls(listener.tcp.into_std()?, config)?
+                    .handle(handle)
+                    .serve(app.into_make_service())
+                    .await
+            }
+            .await
+            .map_err(anyhow::Error::from)
+        }
+    };
     sweeper.abort();
     served?;
     Ok(())
 }
 
-/// Serves until `shutdown` resolves. Prints `listening on http://ADDR` on
-/// stdout once the port is bound, so harnesses can read the address.
+/// Serves until `shutdown` resolves. Prints `listening on http://ADDR` (or
+/// `https://`) on stdout once the port is bound, so harnesses can read the
+/// address.
 pub async fn serve(
     config: ServerConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
     let (listener, ctx) = start(config).await?;
-    let addr = listener.local_addr()?;
-    println!("listening on http://{addr}");
+    let addr = listener.tcp.local_addr()?;
+    println!("listening on {}://{addr}", ctx.config.scheme());
     tracing::info!(
         %addr,
+        tls = ctx.config.tls_enabled(),
         database = %ctx.config.database.display(),
         build = %ctx.config.build.describe(),
         "serving"
     );
+    if !ctx.config.tls_enabled() && !addr.ip().is_loopback() {
+        tracing::warn!(
+            %addr,
+            "plain HTTP off loopback: keys and worker tokens cross the network unencrypted; set tls_cert_file and tls_key_file, or serve behind a TLS proxy"
+        );
+    }
     run(listener, ctx, shutdown).await
 }
 
@@ -74,7 +114,7 @@ pub async fn spawn(
     config: ServerConfig,
 ) -> anyhow::Result<(SocketAddr, JoinHandle<anyhow::Result<()>>)> {
     let (listener, ctx) = start(config).await?;
-    let addr = listener.local_addr()?;
+    let addr = listener.tcp.local_addr()?;
     let handle = tokio::spawn(run(listener, ctx, std::future::pending()));
     Ok((addr, handle))
 }

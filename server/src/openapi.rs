@@ -88,12 +88,13 @@ fn operation(
         op = op.parameters(Some(params()));
     }
     if let Some(schema_of) = route.request {
-        op = op.request_body(Some(
-            RequestBodyBuilder::new()
-                .required(Some(Required::True))
-                .content("application/json", json_content(schema_of, schemas))
-                .build(),
-        ));
+        let mut body = RequestBodyBuilder::new()
+            .required(Some(Required::True))
+            .content("application/json", json_content(schema_of, schemas));
+        if let Some(form_of) = route.form {
+            body = body.content("multipart/form-data", json_content(form_of, schemas));
+        }
+        op = op.request_body(Some(body.build()));
     }
     for reply in route.replies {
         op = op.response(reply.status.to_string(), response(reply, schemas));

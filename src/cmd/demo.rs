@@ -84,7 +84,7 @@ async fn run_async(args: Args) -> Result<()> {
         },
     ));
 
-    let client = ServiceClient::new(&base);
+    let client = ServiceClient::new(&base, None)?;
     let submission = CreateJob {
         scenario: ScenarioInput::Inline(ScenarioDocument(match scenario.to_json_value() {
             serde_json::Value::Object(map) => map,

@@ -4,7 +4,9 @@
 //! of the client settings file (`IGNITION_CLIENT_CONFIG`, default
 //! `~/.config/ignition/client.toml`), else `http://127.0.0.1:8080`; the API
 //! key from `--key-file` (or `IGNITION_API_KEY_FILE`), else
-//! `IGNITION_API_KEY`, else that file's `key_file`.
+//! `IGNITION_API_KEY`, else that file's `key_file`; the private CA of an
+//! https:// server from `--ca-file` (or `IGNITION_CA_FILE`), else that
+//! file's `ca_file`, else the system's roots.
 
 use super::load_scenario;
 use super::progress::Progress;
@@ -30,6 +32,11 @@ pub struct ServerArg {
     /// `key_file` of the client settings file]. Never on the command line.
     #[arg(long, env = "IGNITION_API_KEY_FILE")]
     pub key_file: Option<PathBuf>,
+    /// PEM file of the private CA that signed an https:// server's
+    /// certificate: that CA alone is trusted [default: the `ca_file` of the
+    /// client settings file, else the system's roots].
+    #[arg(long, env = "IGNITION_CA_FILE")]
+    pub ca_file: Option<PathBuf>,
 }
 
 /// The client settings file.
@@ -38,6 +45,7 @@ pub struct ServerArg {
 struct ClientSettings {
     server: Option<String>,
     key_file: Option<PathBuf>,
+    ca_file: Option<PathBuf>,
 }
 
 const DEFAULT_SERVER: &str = "http://127.0.0.1:8080";
@@ -59,7 +67,10 @@ impl ServerArg {
             (None, Ok(key)) if !key.trim().is_empty() => Some(Secret::from(key.trim())),
             _ => None,
         };
-        Ok(ServiceClient::new(&url).with_key(key))
+        let ca_file = self.ca_file.clone().or(settings.ca_file);
+        Ok(ServiceClient::new(&url, ca_file.as_deref())
+            .with_context(|| format!("client of {url}"))?
+            .with_key(key))
     }
 
     fn settings(&self) -> Result<ClientSettings> {

@@ -24,6 +24,12 @@ pub struct ServeArgs {
     /// File holding the worker token (trimmed); replaces --token when given.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// PEM certificate chain: serve HTTPS (with --tls-key).
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// PEM private key of --tls-cert.
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -41,6 +47,10 @@ pub struct WorkArgs {
     /// File holding the token (trimmed); replaces --token when given.
     #[arg(long)]
     pub token_file: Option<PathBuf>,
+    /// PEM file of the private CA that signed an https:// server's
+    /// certificate (that CA alone is trusted; default: the system's roots).
+    #[arg(long)]
+    pub ca_file: Option<PathBuf>,
     /// Tasks solved at once (0: one per core).
     #[arg(long)]
     pub threads: Option<u32>,
@@ -68,6 +78,12 @@ pub fn serve(args: ServeArgs) -> Result<()> {
     if let Some(v) = args.token_file {
         overrides.push(("worker_token_file".to_string(), v.display().to_string()));
     }
+    if let Some(v) = args.tls_cert {
+        overrides.push(("tls_cert_file".to_string(), v.display().to_string()));
+    }
+    if let Some(v) = args.tls_key {
+        overrides.push(("tls_key_file".to_string(), v.display().to_string()));
+    }
     let mut config = ServerConfig::load(args.config.as_deref(), &overrides)?;
     config.build = ignition::build_info();
     runtime()?.block_on(ignition_server::serve(config, shutdown_signal()))
@@ -83,6 +99,9 @@ pub fn work(args: WorkArgs) -> Result<()> {
     }
     if let Some(v) = args.token_file {
         overrides.push(("token_file".to_string(), v.display().to_string()));
+    }
+    if let Some(v) = args.ca_file {
+        overrides.push(("ca_file".to_string(), v.display().to_string()));
     }
     if let Some(v) = args.threads {
         overrides.push(("threads".to_string(), v.to_string()));

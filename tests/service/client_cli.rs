@@ -4,30 +4,7 @@
 
 use crate::support::*;
 use ignition_shared::protocol::{JobPage, JobStatus};
-use std::process::Command;
 use std::time::Duration;
-
-/// Runs `ignition ARGS` against `url` off the async threads; (success,
-/// stdout, stderr).
-async fn cli(url: &str, args: &[&str]) -> (bool, String, String) {
-    let url = url.to_string();
-    let args: Vec<String> = args.iter().map(|a| a.to_string()).collect();
-    tokio::task::spawn_blocking(move || {
-        let out = Command::new(BIN)
-            .args(&args)
-            .env("IGNITION_SERVER_URL", &url)
-            .env("IGNITION_CLIENT_CONFIG", "/nonexistent/client.toml")
-            .output()
-            .unwrap();
-        (
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
-    })
-    .await
-    .unwrap()
-}
 
 async fn job_count(app: &TestApp) -> u64 {
     let page: JobPage = app.api.get_as("/v1/jobs").await.ok();

@@ -12,5 +12,6 @@ mod idle_exit;
 mod keys;
 mod openapi;
 mod protocol;
+mod tls;
 mod vehicle;
 mod workers;

@@ -158,7 +158,10 @@ async fn start(config: &ServerConfig, dir: &Path, launch: Launch) -> (String, Se
             let (addr, handle) = ignition_server::spawn(config.clone())
                 .await
                 .expect("server starts");
-            (format!("http://{addr}"), Server::InProcess(handle))
+            (
+                format!("{}://{addr}", config.scheme()),
+                Server::InProcess(handle),
+            )
         }
         Launch::Process => {
             let path = dir.join("server.toml");
@@ -192,7 +195,7 @@ pub fn free_port() -> u16 {
         .port()
 }
 
-/// Reads the child's stdout up to `listening on http://ADDR`; the rest of
+/// Reads the child's stdout up to `listening on http(s)://ADDR`; the rest of
 /// its output is drained on a thread so the pipe never fills.
 fn read_listening_line(child: &mut Child, timeout: Duration) -> Option<String> {
     let stdout = child.stdout.take().expect("piped stdout");
@@ -358,8 +361,15 @@ pub struct ApiClient {
 
 impl ApiClient {
     pub fn new(url: &str) -> ApiClient {
+        ApiClient::trusting(url, None)
+    }
+
+    /// A client that verifies an https:// server against `ca_file` alone
+    /// (else the system's roots), as workers and the CLI do.
+    pub fn trusting(url: &str, ca_file: Option<&Path>) -> ApiClient {
         ApiClient {
-            http: reqwest::Client::builder()
+            http: ignition_worker::tls::client_builder("ca_file", ca_file)
+                .unwrap()
                 .timeout(Duration::from_secs(30))
                 .build()
                 .unwrap(),
@@ -735,13 +745,24 @@ impl TestApp {
 
     /// [`TestApp::run_worker_until_idle`] with `token` as its credential.
     pub async fn run_worker_until_idle_as(&self, worker_id: &str, token: &str) {
-        let worker = WorkerConfig {
+        self.run_worker_until_idle_with(worker_id, |w| w.token = token.into())
+            .await
+    }
+
+    /// [`TestApp::run_worker_until_idle`] with its settings changed by
+    /// `configure`.
+    pub async fn run_worker_until_idle_with(
+        &self,
+        worker_id: &str,
+        configure: impl FnOnce(&mut WorkerConfig),
+    ) {
+        let mut worker = WorkerConfig {
             claim_wait_ms: 500,
             heartbeat_interval_ms: 500,
             idle_exit_seconds: 2,
-            token: token.into(),
             ..self.worker_config(worker_id)
         };
+        configure(&mut worker);
         tokio::time::timeout(
             Duration::from_secs(300),
             ignition_worker::run(
@@ -776,4 +797,27 @@ impl TestApp {
             .ok();
         created.id
     }
+}
+
+/// Runs `ignition ARGS` against `url` off the async threads; (success,
+/// stdout, stderr).
+pub async fn cli(url: &str, args: &[&str]) -> (bool, String, String) {
+    let url = url.to_string();
+    let args: Vec<String> = args.iter().map(|a| a.to_string()).collect();
+    tokio::task::spawn_blocking(move || {
+        let out = Command::new(BIN)
+            .args(&args)
+            .env("IGNITION_SERVER_URL", &url)
+            .env("IGNITION_CLIENT_CONFIG", "/nonexistent/client.toml")
+            .env_remove("IGNITION_CA_FILE")
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    })
+    .await
+    .unwrap()
 }

@@ -303,3 +303,139 @@ async fn a_broken_table_is_refused_naming_table_row_and_column() {
         assert!(stdout.contains(want), "{want:?} missing:\n{stdout}");
     }
 }
+
+/// POSTs a multipart form of (part name, text) to `/v1/scenarios`; the
+/// status and the JSON answer.
+async fn upload(app: &TestApp, parts: &[(&str, String)]) -> (u16, Value) {
+    let mut form = reqwest::multipart::Form::new();
+    for (name, text) in parts {
+        let file = if *name == "scenario" {
+            "vehicle.toml".to_string()
+        } else {
+            format!("{name}.csv")
+        };
+        form = form.part(
+            name.to_string(),
+            reqwest::multipart::Part::text(text.clone()).file_name(file),
+        );
+    }
+    let r = app
+        .api
+        .http
+        .post(format!("{}/v1/scenarios", app.url))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
+    let app = TestApp::spawn("vehicle-multipart", Launch::InProcess, |c| {
+        c.body_limit_bytes = 1024 * 1024;
+    })
+    .await;
+    let heavy = booster_with(body_fit(1.3, None));
+    let file = Scenario::bundled_text("kerbin-rtls")
+        .unwrap()
+        .replace("[tables]\n", "[tables]\ndir = \"tables\"\n");
+    let parts = |tables: &ignition_shared::aero_data::InlineTables| {
+        let mut parts = vec![("scenario", file.clone())];
+        for (name, text) in tables.files() {
+            parts.push((name.trim_end_matches(".csv"), text.to_string()));
+        }
+        parts
+    };
+    let tables = heavy.tables.inline.clone().unwrap();
+
+    // The file and its four tables, as `curl -F` sends them: the same
+    // scenario as the JSON document, stored once under one hash.
+    let (status, body) = upload(&app, &parts(&tables)).await;
+    assert_eq!(status, 201, "{body}");
+    let hash = Scenario::Booster(heavy.clone()).content_hash();
+    assert_eq!(body["hash"], hash.as_str());
+    let again = app
+        .api
+        .post_as::<ScenarioStored>("/v1/scenarios", &document(&heavy), None)
+        .await;
+    assert_eq!(again.status, 200, "the JSON form finds it stored");
+    assert_eq!(again.ok().hash, hash);
+    let (status, served) = app.api.get(&format!("/v1/scenarios/{hash}")).await;
+    assert_eq!(status, 200);
+    assert_eq!(
+        served["tables"]["inline"]["body_fit"],
+        tables.body_fit.as_str()
+    );
+    assert!(
+        served["tables"]["dir"].is_null(),
+        "the upload replaced the directory"
+    );
+    // A lander file needs no tables.
+    let lander = Scenario::bundled_text("lander-3dof").unwrap().to_string();
+    let (status, body) = upload(&app, &[("scenario", lander)]).await;
+    assert_eq!(status, 201, "{body}");
+    assert_eq!(
+        body["hash"],
+        Scenario::bundled("lander-3dof")
+            .unwrap()
+            .content_hash()
+            .as_str()
+    );
+
+    // Refusals name what is wrong, and store nothing.
+    let broken = booster_with(body_fit(1.0, Some(5)));
+    let broken_hash = Scenario::Booster(broken.clone()).content_hash();
+    let (status, body) = upload(&app, &parts(broken.tables.inline.as_ref().unwrap())).await;
+    assert_eq!(status, 422, "{body}");
+    assert_eq!(body["fields"][0]["field"], "scenario.tables.body_fit.csv");
+    assert!(
+        body["fields"][0]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("row 5, column `drag`: `abc` is not a number"),
+        "{body}"
+    );
+    let (status, _) = app.api.get(&format!("/v1/scenarios/{broken_hash}")).await;
+    assert_eq!(status, 404, "nothing stored");
+
+    let three: Vec<_> = parts(&tables).into_iter().take(4).collect();
+    let (status, body) = upload(&app, &three).await;
+    assert_eq!(status, 422, "{body}");
+    assert_eq!(body["fields"][0]["field"], "tables");
+    assert_eq!(body["fields"][0]["value"], "control_lims");
+
+    let (status, body) = upload(&app, &[("scenario", file.clone())]).await;
+    assert_eq!(status, 422, "{body}");
+    assert_eq!(body["fields"][0]["field"], "scenario.tables.dir");
+
+    let mut extra = parts(&tables);
+    extra.push(("notes", "hello".into()));
+    extra.push(("body_fit", tables.body_fit.clone()));
+    let (status, body) = upload(&app, &extra).await;
+    assert_eq!(status, 422, "{body}");
+    let named: Vec<&str> = body["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["field"].as_str().unwrap())
+        .collect();
+    assert_eq!(named, ["notes", "body_fit"], "{body}");
+
+    let (status, body) = upload(&app, &[("scenario", "name = \"x\n".into())]).await;
+    assert_eq!(status, 422, "{body}");
+    assert_eq!(body["fields"][0]["field"], "scenario");
+    assert!(body["fields"][0]["reason"]
+        .as_str()
+        .unwrap()
+        .starts_with("is not valid TOML"));
+
+    let mut large = parts(&tables);
+    large[2].1 = "x".repeat(1100 * 1024);
+    let (status, body) = upload(&app, &large).await;
+    assert_eq!(status, 413, "{body}");
+
+    let page: JobPage = app.api.get_as("/v1/jobs").await.ok();
+    assert_eq!(page.total, 0);
+}

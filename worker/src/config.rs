@@ -22,6 +22,10 @@ pub struct WorkerConfig {
     /// File holding the token (surrounding whitespace trimmed); when set, it
     /// replaces `token`, so the secret need not be on a command line.
     pub token_file: PathBuf,
+    /// PEM file of the private CA that signed the server's certificate; the
+    /// worker then trusts that CA alone. Empty: the system's roots. Only
+    /// with an https:// server.
+    pub ca_file: PathBuf,
     /// Tasks solved at once; 0 = one per CPU core.
     pub threads: u32,
     /// Name in the server's records; empty = host name and process id.
@@ -55,6 +59,7 @@ impl Default for WorkerConfig {
             server: "http://127.0.0.1:8080".into(),
             token: Secret::default(),
             token_file: PathBuf::new(),
+            ca_file: PathBuf::new(),
             threads: 0,
             worker_id: String::new(),
             backoff_initial_ms: 200,
@@ -95,7 +100,18 @@ impl WorkerConfig {
             reason: reason.into(),
         };
         if !(self.server.starts_with("http://") || self.server.starts_with("https://")) {
-            return Err(bad("server", &self.server, "must be an http:// URL"));
+            return Err(bad(
+                "server",
+                &self.server,
+                "must be an http:// or https:// URL",
+            ));
+        }
+        if !self.ca_file.as_os_str().is_empty() && !self.server.starts_with("https://") {
+            return Err(bad(
+                "ca_file",
+                &self.ca_file.display().to_string(),
+                "is only used to verify an https:// server; server is not one",
+            ));
         }
         if self.token.expose_secret().is_empty() {
             return Err(bad(
@@ -246,6 +262,31 @@ mod tests {
         };
         assert!(c.read_token_file().is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_ca_file_needs_an_https_server() {
+        let c = WorkerConfig {
+            token: "t".into(),
+            ca_file: "ca.pem".into(),
+            ..WorkerConfig::default()
+        };
+        assert!(
+            matches!(c.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "ca_file")
+        );
+        let https = WorkerConfig {
+            server: "https://ignition.example:8443".into(),
+            ..c
+        };
+        https.validate().unwrap();
+        let ftp = WorkerConfig {
+            server: "ftp://ignition.example".into(),
+            ca_file: Default::default(),
+            ..https
+        };
+        assert!(
+            matches!(ftp.validate(), Err(ConfigError::Invalid { ref key, .. }) if key == "server")
+        );
     }
 
     #[test]

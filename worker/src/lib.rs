@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod solver;
+pub mod tls;
 
 pub use config::{ConfigError, WorkerConfig};
 pub use solver::SolverExecutor;
@@ -99,7 +100,7 @@ pub async fn run(
     config.validate()?;
     let threads = config.effective_threads();
     let worker_id = config.effective_worker_id();
-    let client = reqwest::Client::builder()
+    let client = tls::client_builder("ca_file", Some(&config.ca_file))?
         .timeout(Duration::from_millis(
             config.request_timeout_ms + config.claim_wait_ms,
         ))

@@ -138,6 +138,8 @@ pub struct Route {
     pub query: Option<ParamsOf>,
     /// Schema of the JSON body, if it takes one.
     pub request: Option<SchemaOf>,
+    /// Schema of the `multipart/form-data` body it also takes, if any.
+    pub form: Option<SchemaOf>,
     pub replies: &'static [Reply],
     pub handler: fn() -> MethodRouter<ApiContext>,
 }
@@ -150,6 +152,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Submit),
         query: None,
         request: Some(schema_of::<CreateJob>),
+        form: None,
         replies: &[
             reply(201, "job created", Body::Json(schema_of::<JobCreated>)),
             MALFORMED,
@@ -165,6 +168,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: Some(params_of::<JobListQuery>),
         request: None,
+        form: None,
         replies: &[
             reply(200, "a page of jobs", Body::Json(schema_of::<JobPage>)),
             BAD_QUERY,
@@ -178,6 +182,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "the job", Body::Json(schema_of::<Job>)),
             UNKNOWN_JOB,
@@ -191,6 +196,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Submit),
         query: None,
         request: None,
+        form: None,
         replies: &[reply(204, "deleted", Body::Empty), UNKNOWN_JOB],
         handler: || delete(jobs::remove),
     },
@@ -201,6 +207,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Submit),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "cancelled", Body::Json(schema_of::<JobCancelled>)),
             UNKNOWN_JOB,
@@ -215,6 +222,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: Some(params_of::<HullQuery>),
         request: None,
+        form: None,
         replies: &[
             reply(
                 200,
@@ -233,6 +241,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: Some(params_of::<PointsQuery>),
         request: None,
+        form: None,
         replies: &[
             reply(
                 200,
@@ -251,6 +260,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "the trajectory", Body::Json(schema_of::<Trajectory>)),
             error(404, "unknown job or point"),
@@ -264,6 +274,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "the history", Body::Json(schema_of::<VolumeHistory>)),
             UNKNOWN_JOB,
@@ -277,6 +288,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Read),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "the bundle", Body::Binary(bundle::ARCHIVE_MEDIA_TYPE)),
             UNKNOWN_JOB,
@@ -286,10 +298,11 @@ pub const ROUTES: &[Route] = &[
     Route {
         method: "post",
         path: "/v1/scenarios",
-        summary: "Store a scenario, its vehicle's four tables inline (`tables.inline`); a job names it by the returned hash",
+        summary: "Store a scenario with its vehicle's four tables: JSON with the tables inline (`tables.inline`), or a multipart upload of the TOML file and the CSV tables; a job names it by the returned hash",
         access: Access::Client(KeyRole::Submit),
         query: None,
         request: Some(schema_of::<ScenarioDocument>),
+        form: Some(schema_of::<scenarios::ScenarioUpload>),
         replies: &[
             reply(201, "stored", Body::Json(schema_of::<ScenarioStored>)),
             reply(200, "stored already (same content)", Body::Json(schema_of::<ScenarioStored>)),
@@ -306,6 +319,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::ClientOrWorker,
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(
                 200,
@@ -323,6 +337,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Worker,
         query: None,
         request: Some(schema_of::<ClaimRequest>),
+        form: None,
         replies: &[
             reply(
                 200,
@@ -347,6 +362,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Worker,
         query: None,
         request: Some(schema_of::<AttemptRequest>),
+        form: None,
         replies: &[
             reply(
                 200,
@@ -369,6 +385,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Worker,
         query: None,
         request: Some(schema_of::<ResultRequest>),
+        form: None,
         replies: &[
             reply(
                 200,
@@ -394,6 +411,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Worker,
         query: None,
         request: Some(schema_of::<AttemptRequest>),
+        form: None,
         replies: &[
             reply(200, "released", Body::Json(schema_of::<ReleaseResponse>)),
             MALFORMED,
@@ -412,6 +430,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Admin),
         query: None,
         request: Some(schema_of::<CreateKey>),
+        form: None,
         replies: &[
             reply(201, "created", Body::Json(schema_of::<KeyCreated>)),
             MALFORMED,
@@ -427,6 +446,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Admin),
         query: None,
         request: None,
+        form: None,
         replies: &[reply(200, "the keys", Body::Json(schema_of::<KeyList>))],
         handler: || get(keys::list),
     },
@@ -437,6 +457,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Client(KeyRole::Admin),
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "revoked", Body::Json(schema_of::<ApiKey>)),
             error(404, "unknown key"),
@@ -450,6 +471,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Public,
         query: None,
         request: None,
+        form: None,
         replies: &[reply(200, "alive", Body::Json(schema_of::<Health>))],
         handler: || get(ops::healthz),
     },
@@ -460,6 +482,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Public,
         query: None,
         request: None,
+        form: None,
         replies: &[
             reply(200, "ready", Body::Json(schema_of::<Health>)),
             error(503, "database unreachable"),
@@ -473,6 +496,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Public,
         query: None,
         request: None,
+        form: None,
         replies: &[reply(
             200,
             "Prometheus text exposition",
@@ -487,6 +511,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Public,
         query: None,
         request: None,
+        form: None,
         replies: &[reply(200, "the build", Body::Json(schema_of::<BuildInfo>))],
         handler: || get(ops::version),
     },
@@ -497,6 +522,7 @@ pub const ROUTES: &[Route] = &[
         access: Access::Public,
         query: None,
         request: None,
+        form: None,
         replies: &[reply(200, "the document", Body::AnyJson)],
         handler: || get(ops::openapi),
     },
