@@ -18,6 +18,8 @@ cleanup() {
 }
 trap cleanup EXIT
 export IGNITION_SERVER__WORKER_TOKEN=bench-token
+# Loopback and no client keys: the bench measures the bundle, not auth.
+export IGNITION_SERVER__AUTH=none
 "$B" serve --config configs/server.toml --bind 127.0.0.1:0 --database "$D/db.sqlite" > "$D/serve.log" 2>&1 &
 SP=$!
 for _ in $(seq 100); do

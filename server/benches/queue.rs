@@ -11,6 +11,13 @@
 //! alternate, so the ratio is measured side by side; the readers' latencies
 //! are reported as percentiles.
 //!
+//! The server asks for keys, as a shared one does. Jobs are made with an
+//! admin key, and every reader has its own key, so each read pays the key
+//! lookup and the rate limiter. The throughput repeats alternate the two
+//! worker credentials: the configured token (compared in memory) and a
+//! worker key (looked up in the database on every request), and report
+//! their ratio.
+//!
 //! `cargo bench -p ignition-server --bench queue`; sizes from the
 //! environment: IGNITION_BENCH_TASKS (per repeat, default 4000),
 //! IGNITION_BENCH_CLIENTS (default 32), IGNITION_BENCH_REPEATS (default 5).
@@ -29,6 +36,24 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const TOKEN: &str = "bench-token";
+
+/// The bearer secrets of the bench: the admin key that makes jobs, the
+/// worker credential the draining clients present, and one key per reader.
+#[derive(Clone)]
+struct Credentials {
+    admin: Arc<str>,
+    worker: Arc<str>,
+    readers: Arc<[String]>,
+}
+
+impl Credentials {
+    fn with_worker(&self, worker: &str) -> Credentials {
+        Credentials {
+            worker: worker.into(),
+            ..self.clone()
+        }
+    }
+}
 
 fn env_or(name: &str, default: u64) -> u64 {
     std::env::var(name)
@@ -80,11 +105,12 @@ fn small_result() -> TaskResult {
 async fn post<B: Serialize, R: DeserializeOwned>(
     client: &reqwest::Client,
     url: String,
+    token: &str,
     body: &B,
 ) -> R {
     let r = client
         .post(url)
-        .bearer_auth(TOKEN)
+        .bearer_auth(token)
         .json(body)
         .send()
         .await
@@ -93,8 +119,13 @@ async fn post<B: Serialize, R: DeserializeOwned>(
     r.json().await.expect("json answer")
 }
 
-async fn get<R: DeserializeOwned>(client: &reqwest::Client, url: String) -> R {
-    let r = client.get(url).send().await.expect("request");
+async fn get<R: DeserializeOwned>(client: &reqwest::Client, url: String, token: &str) -> R {
+    let r = client
+        .get(url)
+        .bearer_auth(token)
+        .send()
+        .await
+        .expect("request");
     assert!(r.status().is_success(), "{}", r.status());
     r.json().await.expect("json answer")
 }
@@ -127,7 +158,12 @@ fn claim_request(worker: &str, wait_ms: u64) -> ClaimRequest {
 
 /// A new job of `iterations` tasks whose initial solve has been answered
 /// with a point; its id.
-async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> String {
+async fn started_job(
+    http: &reqwest::Client,
+    url: &str,
+    keys: &Credentials,
+    iterations: u64,
+) -> String {
     let settings = JobSettingsRequest {
         iterations: Some(iterations),
         sampler: Some(SamplerKind::Random),
@@ -136,12 +172,14 @@ async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> Stri
     let created: JobCreated = post(
         http,
         format!("{url}/v1/jobs"),
+        &keys.admin,
         &CreateJob::bundled("lander-3dof", settings),
     )
     .await;
     let initial: ClaimResponse = post(
         http,
         format!("{url}/v1/tasks/claim"),
+        &keys.worker,
         &claim_request("seed", 0),
     )
     .await;
@@ -150,6 +188,7 @@ async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> Stri
     let _: ResultResponse = post(
         http,
         format!("{url}/v1/tasks/{}/result", t.task_id),
+        &keys.worker,
         &ResultRequest {
             attempt_token: t.attempt_token.clone(),
             result: accepted_at([0.0; 3]),
@@ -164,6 +203,7 @@ async fn started_job(http: &reqwest::Client, url: &str, iterations: u64) -> Stri
 /// been answered; `result` gives the answer to the k-th task.
 async fn drain(
     url: &str,
+    token: &str,
     tasks: u64,
     clients: u64,
     result: impl Fn(u64) -> TaskResult + Send + Sync + 'static,
@@ -173,9 +213,10 @@ async fn drain(
     let result = Arc::new(result);
     let mut handles = Vec::new();
     for c in 0..clients {
-        let (http, url, remaining, result) = (
+        let (http, url, token, remaining, result) = (
             http.clone(),
             url.to_string(),
+            token.to_string(),
             remaining.clone(),
             result.clone(),
         );
@@ -183,7 +224,7 @@ async fn drain(
             let claim = claim_request(&format!("bench-{c}"), 50);
             while remaining.load(Ordering::Relaxed) > 0 {
                 let claimed: ClaimResponse =
-                    post(&http, format!("{url}/v1/tasks/claim"), &claim).await;
+                    post(&http, format!("{url}/v1/tasks/claim"), &token, &claim).await;
                 for t in claimed.tasks {
                     // A job with more tasks than asked for leaves the rest
                     // leased and unanswered.
@@ -195,6 +236,7 @@ async fn drain(
                     let ack: ResultResponse = post(
                         &http,
                         format!("{url}/v1/tasks/{}/result", t.task_id),
+                        &token,
                         &ResultRequest {
                             attempt_token: t.attempt_token,
                             result: result(k),
@@ -213,13 +255,13 @@ async fn drain(
 }
 
 /// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
-async fn repeat(url: &str, tasks: u64, clients: u64) -> f64 {
+async fn repeat(url: &str, keys: &Credentials, tasks: u64, clients: u64) -> f64 {
     let http = http_client();
-    let job = started_job(&http, url, tasks + 1).await;
+    let job = started_job(&http, url, keys, tasks + 1).await;
     let start = Instant::now();
-    drain(url, tasks, clients, |_| small_result()).await;
+    drain(url, &keys.worker, tasks, clients, |_| small_result()).await;
     let elapsed = start.elapsed().as_secs_f64();
-    let status: Job = get(&http, format!("{url}/v1/jobs/{job}")).await;
+    let status: Job = get(&http, format!("{url}/v1/jobs/{job}"), &keys.admin).await;
     assert_eq!(status.status, JobStatus::Done, "{status:?}");
     assert_eq!(status.progress.done, tasks + 1);
     tasks as f64 / elapsed
@@ -245,31 +287,39 @@ fn point_in_ball(k: u64) -> [f64; 3] {
 
 /// The job the readers poll: `points` certified points. It is done, so no
 /// task of it is left for the throughput repeats' clients to claim.
-async fn large_job(url: &str, points: u64, clients: u64) -> String {
+async fn large_job(url: &str, keys: &Credentials, points: u64, clients: u64) -> String {
     let http = http_client();
-    let job = started_job(&http, url, points).await;
-    drain(url, points - 1, clients, |k| accepted_at(point_in_ball(k))).await;
-    let status: Job = get(&http, format!("{url}/v1/jobs/{job}")).await;
+    let job = started_job(&http, url, keys, points).await;
+    drain(url, &keys.worker, points - 1, clients, |k| {
+        accepted_at(point_in_ball(k))
+    })
+    .await;
+    let status: Job = get(&http, format!("{url}/v1/jobs/{job}"), &keys.admin).await;
     assert_eq!(status.progress.accepted, points, "{status:?}");
     assert_eq!(status.status, JobStatus::Done);
     job
 }
 
 /// The body of a successful GET, undecoded.
-async fn get_body(client: &reqwest::Client, url: String) -> Vec<u8> {
-    let r = client.get(url).send().await.expect("request");
+async fn get_body(client: &reqwest::Client, url: String, token: &str) -> Vec<u8> {
+    let r = client
+        .get(url)
+        .bearer_auth(token)
+        .send()
+        .await
+        .expect("request");
     assert!(r.status().is_success(), "{}", r.status());
     r.bytes().await.expect("body").to_vec()
 }
 
 /// Checks once what the readers then fetch undecoded: the hull of the
 /// job's `points` points, and a full page of points.
-async fn check_reads(url: &str, job: &str, points: u64) {
+async fn check_reads(url: &str, key: &str, job: &str, points: u64) {
     let http = http_client();
-    let hull: Hull = get(&http, format!("{url}/v1/jobs/{job}/hull")).await;
+    let hull: Hull = get(&http, format!("{url}/v1/jobs/{job}/hull"), key).await;
     assert_eq!(hull.points, points);
     assert!(hull.vertices.len() > 4);
-    let page: PointPage = get(&http, format!("{url}/v1/jobs/{job}/points?limit=100")).await;
+    let page: PointPage = get(&http, format!("{url}/v1/jobs/{job}/points?limit=100"), key).await;
     assert_eq!((page.items.len(), page.total), (100, points));
 }
 
@@ -288,14 +338,15 @@ struct ReadLatencies {
 fn spawn_readers(
     url: &str,
     job: &str,
-    readers: u64,
+    keys: &Credentials,
     poll: Duration,
     stop: Arc<AtomicBool>,
     latencies: Arc<Mutex<ReadLatencies>>,
 ) -> Vec<tokio::task::JoinHandle<()>> {
-    (0..readers)
+    (0..keys.readers.len())
         .map(|r| {
             let http = http_client();
+            let key = keys.readers[r].clone();
             let (hull_url, points_url) = (
                 format!("{url}/v1/jobs/{job}/hull"),
                 format!("{url}/v1/jobs/{job}/points?limit=100&offset={}", 100 * r),
@@ -313,7 +364,7 @@ fn spawn_readers(
                     } else {
                         (&points_url, false)
                     };
-                    let body = get_body(&http, url.clone()).await;
+                    let body = get_body(&http, url.clone(), &key).await;
                     let s = start.elapsed().as_secs_f64();
                     assert!(!body.is_empty());
                     let mut l = latencies.lock().unwrap();
@@ -347,6 +398,51 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank - 1]
 }
 
+/// Starts a server on its own runtime, as it would run in its own process;
+/// its URL.
+fn spawn_server(config: ServerConfig) -> String {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        rt.block_on(async {
+            let (addr, handle) = ignition_server::spawn(config).await.unwrap();
+            tx.send(addr).unwrap();
+            let _ = handle.await;
+        });
+    });
+    let addr = rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    format!("http://{addr}")
+}
+
+/// The bench's keys, made in the database before the server starts (as
+/// `ignition keys create` does): an admin key for the jobs, a worker key,
+/// and one admin key per reader (a reader must reach the admin's job).
+fn make_keys(config: &ServerConfig, readers: u64) -> Credentials {
+    use ignition_shared::protocol::KeyRole;
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let store = ignition_server::store::Store::open(config).await.unwrap();
+        let mut writer = store.writer().await;
+        let mut make = async |name: String, role| {
+            ignition_server::auth::create_key(&mut writer.conn, &name, role)
+                .await
+                .unwrap()
+                .key
+        };
+        let admin = make("bench-admin".into(), KeyRole::Admin).await;
+        let worker = make("bench-worker".into(), KeyRole::Worker).await;
+        let mut reader_keys = Vec::new();
+        for r in 0..readers {
+            reader_keys.push(make(format!("bench-reader-{r}"), KeyRole::Admin).await);
+        }
+        Credentials {
+            admin: admin.into(),
+            worker: worker.into(),
+            readers: reader_keys.into(),
+        }
+    })
+}
+
 fn main() {
     let tasks = env_or("IGNITION_BENCH_TASKS", 4000);
     let clients = env_or("IGNITION_BENCH_CLIENTS", 32);
@@ -364,38 +460,68 @@ fn main() {
         max_iterations: 100_000_000,
         ..ServerConfig::default()
     };
-    // The server gets its own runtime, as it would in its own process.
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let rt = tokio::runtime::Runtime::new().unwrap();
-        rt.block_on(async {
-            let (addr, handle) = ignition_server::spawn(config).await.unwrap();
-            tx.send(addr).unwrap();
-            let _ = handle.await;
-        });
-    });
-    let addr = rx.recv_timeout(Duration::from_secs(30)).unwrap();
-    let url = format!("http://{addr}");
+    assert_eq!(config.auth, ignition_server::config::AuthMode::Keys);
+    let keys = make_keys(&config, readers);
+    let url = spawn_server(config.clone());
+    // A second server, on its own database, that looks every key up.
+    let uncached_config = ServerConfig {
+        database: dir.join("uncached.sqlite"),
+        key_cache_ms: 0,
+        ..config
+    };
+    let uncached_keys = make_keys(&uncached_config, 0);
+    let uncached = spawn_server(uncached_config);
     let rt = tokio::runtime::Runtime::new().unwrap();
+    let by_token = keys.with_worker(TOKEN);
 
-    // Warm-up, then the repeats without readers.
-    rt.block_on(repeat(&url, tasks / 4, clients));
+    // Warm-up, then the repeats without readers: the configured worker
+    // token, a worker key, and a worker key looked up on every request,
+    // in an order that turns each repeat so that none always goes first.
+    let runs: [(&str, &Credentials); 3] = [
+        (&url, &by_token),
+        (&url, &keys),
+        (&uncached, &uncached_keys),
+    ];
+    for (server, credentials) in runs {
+        rt.block_on(repeat(server, credentials, tasks / 4, clients));
+    }
     let cpu_start = cpu_seconds();
-    let mut rates: Vec<f64> = (0..repeats)
-        .map(|r| {
-            let rate = rt.block_on(repeat(&url, tasks, clients));
-            println!("repeat {r}: {rate:.0} tasks/s");
-            rate
-        })
-        .collect();
-    // Clients and server share this process: an upper bound of the server's
-    // cost, and a throughput measure that does not depend on how many
-    // cores other processes leave free.
-    let cpu_per_task = (cpu_seconds() - cpu_start) / (tasks * repeats) as f64;
+    let mut measured = [Vec::new(), Vec::new(), Vec::new()];
+    for r in 0..repeats as usize {
+        for k in 0..3 {
+            let which = (k + r) % 3;
+            let (server, credentials) = runs[which];
+            measured[which].push(rt.block_on(repeat(server, credentials, tasks, clients)));
+        }
+        let [token, cached, every] = [0, 1, 2].map(|m| measured[m][r]);
+        println!(
+            "repeat {r}: {token:.0} tasks/s with the worker token, {cached:.0} with a worker key ({:.3}), \
+             {every:.0} looking the key up on every request ({:.3})",
+            cached / token,
+            every / token
+        );
+    }
+    let [mut rates, mut keyed, mut looked_up] = measured;
+    let cpu_per_task = (cpu_seconds() - cpu_start) / (3 * tasks * repeats) as f64;
+    let mut key_ratios: Vec<f64> = rates.iter().zip(&keyed).map(|(a, b)| b / a).collect();
+    let mut lookup_ratios: Vec<f64> = rates.iter().zip(&looked_up).map(|(a, b)| b / a).collect();
     let (median, min, max) = spread(&mut rates);
     println!(
-        "queue throughput (claim + result, {clients} clients, {tasks} tasks x {repeats} repeats, loopback): \
+        "queue throughput (claim + result, {clients} clients, {tasks} tasks x {repeats} repeats, loopback, worker token): \
          median {median:.0} tasks/s, min {min:.0}, max {max:.0}"
+    );
+    let (kmedian, kmin, kmax) = spread(&mut keyed);
+    let (ratio, lo, hi) = spread(&mut key_ratios);
+    println!(
+        "queue throughput with a worker key (key_cache_ms {}): median {kmedian:.0} tasks/s, \
+         min {kmin:.0}, max {kmax:.0}; against the token, side by side: median ratio {ratio:.3} (min {lo:.3}, max {hi:.3})",
+        ServerConfig::default().key_cache_ms
+    );
+    let (umedian, umin, umax) = spread(&mut looked_up);
+    let (ratio, lo, hi) = spread(&mut lookup_ratios);
+    println!(
+        "queue throughput with a worker key looked up on every request (key_cache_ms 0): median {umedian:.0} tasks/s, \
+         min {umin:.0}, max {umax:.0}; against the token: median ratio {ratio:.3} (min {lo:.3}, max {hi:.3})"
     );
     println!(
         "cpu time per task (server and clients together): {:.0} us, i.e. {:.0} tasks per cpu-second",
@@ -405,22 +531,22 @@ fn main() {
 
     if readers > 0 && points > 1 {
         let filled = Instant::now();
-        let job = rt.block_on(large_job(&url, points, clients));
+        let job = rt.block_on(large_job(&url, &keys, points, clients));
         println!(
             "readers' job: {points} points in {:.1} s",
             filled.elapsed().as_secs_f64()
         );
-        rt.block_on(check_reads(&url, &job, points));
+        rt.block_on(check_reads(&url, &keys.readers[0], &job, points));
         let latencies = Arc::new(Mutex::new(ReadLatencies::default()));
         let (mut alone, mut read) = (Vec::new(), Vec::new());
         for r in 0..repeats {
-            let rate = rt.block_on(repeat(&url, tasks, clients));
+            let rate = rt.block_on(repeat(&url, &keys, tasks, clients));
             alone.push(rate);
             let stop = Arc::new(AtomicBool::new(false));
             let with = rt.block_on(async {
                 let polling =
-                    spawn_readers(&url, &job, readers, poll, stop.clone(), latencies.clone());
-                let rate = repeat(&url, tasks, clients).await;
+                    spawn_readers(&url, &job, &keys, poll, stop.clone(), latencies.clone());
+                let rate = repeat(&url, &keys, tasks, clients).await;
                 stop.store(true, Ordering::Relaxed);
                 for p in polling {
                     p.await.unwrap();

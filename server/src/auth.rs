@@ -9,8 +9,16 @@
 //! - A key is `ign_` + its public id + `_` + a secret of 244 random bits
 //!   (two v4 UUIDs), shown once and stored as its SHA-256. A fast digest
 //!   is enough for a secret of that entropy; slow password hashes exist for
-//!   guessable ones. Every request looks its key up, so a revocation takes
-//!   effect at the next request.
+//!   guessable ones.
+//! - A key found in the database is remembered for `key_cache_ms` (default
+//!   1 s): looking it up on every request cost the queue a third of its
+//!   throughput (BENCHMARKS.md, "Keys and TLS"). A revocation over the API
+//!   takes effect at the next request; one written to the database by
+//!   `ignition keys revoke` within `key_cache_ms` (0: at the next request,
+//!   at that cost). Unknown tokens are never remembered, so they cannot
+//!   fill the memory. A `HashMap` behind a mutex is enough for a team's
+//!   handful of keys; a cache crate would add eviction policies nothing
+//!   here needs.
 //! - `auth = "none"` (the local demo) lets every caller reach every job;
 //!   the server refuses it on an address other than loopback.
 
@@ -84,22 +92,70 @@ fn same_secret(a: &[u8], b: &[u8]) -> bool {
 }
 
 /// A stored key that is not revoked.
-#[derive(sqlx::FromRow)]
+#[derive(sqlx::FromRow, Clone)]
 struct KeyRow {
     id: String,
     role: KeyRole,
+}
+
+/// Keys found recently, by the SHA-256 of their secret, with when they
+/// were found (see the module doc).
+pub struct KeyCache {
+    ttl: std::time::Duration,
+    found: std::sync::Mutex<std::collections::HashMap<String, (KeyRow, std::time::Instant)>>,
+}
+
+impl KeyCache {
+    pub fn new(ttl_ms: u64) -> KeyCache {
+        KeyCache {
+            ttl: std::time::Duration::from_millis(ttl_ms),
+            found: Default::default(),
+        }
+    }
+
+    fn get(&self, digest: &str) -> Option<KeyRow> {
+        let found = self.found.lock().expect("key cache lock");
+        found
+            .get(digest)
+            .filter(|(_, at)| at.elapsed() < self.ttl)
+            .map(|(key, _)| key.clone())
+    }
+
+    fn put(&self, digest: String, key: KeyRow) {
+        if self.ttl.is_zero() {
+            return;
+        }
+        let mut found = self.found.lock().expect("key cache lock");
+        let ttl = self.ttl;
+        found.retain(|_, (_, at)| at.elapsed() < ttl);
+        found.insert(digest, (key, std::time::Instant::now()));
+    }
+
+    /// Forgets key `id` (revoked through this server).
+    pub fn forget(&self, id: &str) {
+        let mut found = self.found.lock().expect("key cache lock");
+        found.retain(|_, (key, _)| key.id != id);
+    }
 }
 
 async fn lookup(ctx: &ApiContext, token: &str) -> ApiResult<Option<KeyRow>> {
     if !token.starts_with(KEY_PREFIX) {
         return Ok(None);
     }
-    Ok(sqlx::query_as(
+    let digest = sha256_hex(token.as_bytes());
+    if let Some(key) = ctx.key_cache.get(&digest) {
+        return Ok(Some(key));
+    }
+    let key: Option<KeyRow> = sqlx::query_as(
         "SELECT id, role FROM api_keys WHERE secret_sha256 = ? AND revoked_at IS NULL",
     )
-    .bind(sha256_hex(token.as_bytes()))
+    .bind(&digest)
     .fetch_optional(&ctx.store.reader)
-    .await?)
+    .await?;
+    if let Some(key) = &key {
+        ctx.key_cache.put(digest, key.clone());
+    }
+    Ok(key)
 }
 
 /// Who presents `token` to a route of `access`, or why not.

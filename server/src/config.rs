@@ -65,6 +65,11 @@ pub struct ServerConfig {
     /// Per client key (admins exempt): tasks its queued and running jobs
     /// have yet to finish, this submission included.
     pub quota_queued_iterations: u64,
+    /// How long a key found in the database is trusted without looking it
+    /// up again, ms: a revocation written by `ignition keys revoke` takes
+    /// effect within it (one over the API at once). 0: look up every
+    /// request.
+    pub key_cache_ms: u64,
     /// Per client key: requests per second, sustained (429 beyond, with
     /// Retry-After).
     pub rate_limit_per_second: u32,
@@ -101,6 +106,7 @@ impl Default for ServerConfig {
             quota_running_jobs: 20,
             quota_iterations_per_job: 100_000,
             quota_queued_iterations: 1_000_000,
+            key_cache_ms: 1000,
             rate_limit_per_second: 50,
             rate_limit_burst: 100,
             max_page_size: 10_000,

@@ -17,6 +17,7 @@ pub mod tls;
 pub use config::{ConfigError, ServerConfig};
 pub use http::ApiContext;
 
+use axum::serve::ListenerExt;
 use std::future::Future;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -51,11 +52,18 @@ async fn run(
     queue::sweep(&ctx).await?;
     let sweeper = tokio::spawn(queue::run_sweeper(ctx.clone()));
     let app = http::router(ctx);
+    // Small answers go out at once: without TCP_NODELAY a TLS handshake's
+    // second segment waited ~40 ms for the client's delayed ACK.
     let served = match listener.tls {
-        None => axum::serve(listener.tcp, app)
-            .with_graceful_shutdown(shutdown)
-            .await
-            .map_err(anyhow::Error::from),
+        None => axum::serve(
+            listener.tcp.tap_io(|tcp| {
+                let _ = tcp.set_nodelay(true);
+            }),
+            app,
+        )
+        .with_graceful_shutdown(shutdown)
+        .await
+        .map_err(anyhow::Error::from),
         Some(tls) => {
             // As axum::serve's graceful shutdown: stop accepting, then wait
             // for the connections in flight.
@@ -68,6 +76,7 @@ async fn run(
             let config = axum_server::tls_rustls::RustlsConfig::from_config(tls);
             async {
                 axum_server::from_tcp_rustls(listener.tcp.into_std()?, config)?
+                    .map(|tls| tls.acceptor(axum_server::accept::NoDelayAcceptor::new()))
                     .handle(handle)
                     .serve(app.into_make_service())
                     .await

@@ -1,7 +1,8 @@
 //! API keys, roles and ownership, against the real server with
 //! `auth = "keys"`: every route for every kind of caller answers the
 //! expected 2xx, 401, 403 or 404 (never a 5xx); another user's job is 404;
-//! a revoked key stops working at the next request; worker credentials
+//! a key revoked over the API stops working at the next request, one
+//! revoked by the CLI within the server's key cache time; worker credentials
 //! work the queue and nothing else.
 
 use crate::support::*;
@@ -469,9 +470,24 @@ async fn every_route_for_every_role_and_owner() {
         401
     );
     assert_eq!(claim_as(&app, &claim, &keys.worker).await, 200);
+    // From the CLI, written to the database under the running server: in
+    // effect within the server's key_cache_ms.
     let revoked = ignition_keys(&app, &["revoke", &id_of("rack-1")]);
     assert!(revoked.contains("revoked"), "{revoked}");
-    assert_eq!(claim_as(&app, &claim, &keys.worker).await, 401);
+    let since = std::time::Instant::now();
+    let cache = std::time::Duration::from_millis(app.config.key_cache_ms);
+    loop {
+        match claim_as(&app, &claim, &keys.worker).await {
+            StatusCode::UNAUTHORIZED => break,
+            StatusCode::OK => assert!(
+                since.elapsed() < cache + std::time::Duration::from_millis(500),
+                "the revoked key still works after {:?}",
+                since.elapsed()
+            ),
+            other => panic!("{other}"),
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
     // The configured worker token is not a key and stays valid.
     assert_eq!(claim_as(&app, &claim, TOKEN).await, 200);
 }

@@ -41,6 +41,7 @@ pub async fn revoke(
     Path(id): Path<String>,
 ) -> ApiResult<Json<ApiKey>> {
     let key = write_tx!(ctx, |tx, _runtimes| { auth::revoke_key(tx, &id).await? })?;
+    ctx.key_cache.forget(&key.id);
     tracing::info!(key = %key.id, "key revoked");
     Ok(Json(key))
 }

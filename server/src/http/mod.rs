@@ -48,6 +48,8 @@ pub struct ContextInner {
     pub metrics: Metrics,
     /// Requests per second of each client key (`rate_limit_*`).
     pub rate_limits: crate::auth::KeyRateLimiter,
+    /// Client and worker keys found recently.
+    pub key_cache: crate::auth::KeyCache,
 }
 
 impl std::ops::Deref for ApiContext {
@@ -62,6 +64,7 @@ impl ApiContext {
         ApiContext(Arc::new(ContextInner {
             store,
             rate_limits: crate::auth::rate_limiter(&config),
+            key_cache: crate::auth::KeyCache::new(config.key_cache_ms),
             config,
             metrics: Metrics::default(),
         }))
