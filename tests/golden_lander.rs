@@ -349,7 +349,7 @@ fn reach_lander_matches_the_golden_output() {
 fn demo_lander_matches_the_golden_output() {
     let dir = scratch("demo");
     let mut args = expansion_args("demo", "12");
-    args.extend(["--data", "data"]);
+    args.extend(["--data", "data", "--exit-when-done"]);
     ignition(&args, &dir);
     check_against_golden("demo", &dir.join("out"));
     let verified = ignition(&["verify", "out"], &dir);

@@ -75,6 +75,8 @@ pub struct ServerConfig {
     pub rate_limit_per_second: u32,
     /// Per client key: requests allowed in a burst above the rate.
     pub rate_limit_burst: u32,
+    /// How often a watched job is read for its event streams, ms.
+    pub event_interval_ms: u64,
     /// Largest page size of list endpoints.
     pub max_page_size: u64,
     /// This server's build (`GET /v1/version`; workers must match its work
@@ -109,6 +111,7 @@ impl Default for ServerConfig {
             key_cache_ms: 1000,
             rate_limit_per_second: 50,
             rate_limit_burst: 100,
+            event_interval_ms: 500,
             max_page_size: 10_000,
             build: BuildInfo::library(),
         }
@@ -219,6 +222,7 @@ impl ServerConfig {
             ("rate_limit_per_second", self.rate_limit_per_second as u64),
             ("rate_limit_burst", self.rate_limit_burst as u64),
             ("max_page_size", self.max_page_size),
+            ("event_interval_ms", self.event_interval_ms),
         ];
         for (key, v) in positive {
             if v == 0 {

@@ -11,13 +11,15 @@ use crate::store::{now_ms, rfc3339};
 use axum::body::Bytes;
 use const_format::concatcp;
 use ignition_shared::bundle::{Bundle, BundleInput, ManifestCounts, ManifestJob, ManifestSettings};
-use ignition_shared::protocol::Trajectory;
+use ignition_shared::mission::Mission;
+use ignition_shared::profile::{flight_profile, ProfileError};
 use ignition_shared::protocol::{ConflictReason, ACTIVE_JOB_STATUSES};
 use ignition_shared::protocol::{
     CreateJob, Job, JobLinks, JobPage, JobProgress, JobSettings, JobSettingsRequest, JobStatus,
     Point, RejectedCounts, SamplerKind, ScenarioDocument, ScenarioInput, ScenarioRef,
     ScenarioStored, TaskState, VolumeHistory, VolumeRecord,
 };
+use ignition_shared::protocol::{FlightProfile, Trajectory};
 use ignition_shared::reach::report::{
     self, PointProvenance, ReachReport, ReportHull, ReportPoint, ReportVolume,
 };
@@ -743,7 +745,7 @@ struct StoredPoint {
 /// begun before that is never kept), or else one built here from the
 /// stored points, on the reader pool and off the async threads, and kept
 /// (an active job's writer replaces it after its next result).
-async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
+pub(crate) async fn snapshot(ctx: &ApiContext, id: &str) -> ApiResult<Arc<JobSnapshot>> {
     if let Some(s) = ctx.store.snapshots.get(id) {
         return Ok(s);
     }
@@ -1042,6 +1044,40 @@ pub async fn trajectory(pool: &SqlitePool, id: &str, pid: i64) -> ApiResult<Stri
         .fetch_optional(pool)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("point {pid} of job {id}")))
+}
+
+/// Point `pid`'s certificate flown again with the job's scenario, sampled
+/// for charts ([`ignition_shared::profile`]).
+pub async fn profile(ctx: &ApiContext, id: &str, pid: i64) -> ApiResult<FlightProfile> {
+    let text = trajectory(&ctx.store.reader, id, pid).await?;
+    let document: String = sqlx::query_scalar(
+        "SELECT s.document FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
+    )
+    .bind(id)
+    .fetch_one(&ctx.store.reader)
+    .await?;
+    let id = id.to_string();
+    tokio::task::spawn_blocking(move || {
+        let internal = |what: &str, e: &dyn std::fmt::Display| {
+            ApiError::Internal(anyhow::anyhow!("{what} of job {id} point {pid}: {e}"))
+        };
+        let value: serde_json::Value =
+            serde_json::from_str(&document).map_err(|e| internal("stored scenario", &e))?;
+        let scenario =
+            Scenario::from_json_value(&value).map_err(|e| internal("stored scenario", &e))?;
+        let mission = Mission::new(&scenario).map_err(|e| internal("scenario", &e))?;
+        let certificate: Trajectory =
+            serde_json::from_str(&text).map_err(|e| internal("certificate", &e))?;
+        flight_profile(&mission, &certificate).map_err(|e| match e {
+            ProfileError::Unfit(_) => ApiError::Conflict {
+                reason: ConflictReason::UnusableCertificate,
+                message: format!("point {pid} of job {id}: {e}"),
+            },
+            ProfileError::Verify(e) => internal("re-integration", &e),
+        })
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("profile task: {e}")))?
 }
 
 async fn ensure_job(pool: &SqlitePool, id: &str) -> ApiResult<()> {

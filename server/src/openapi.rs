@@ -172,6 +172,22 @@ fn response(
                 ))
                 .build(),
         ),
+        Body::Events(data) => {
+            // OpenAPI 3.1 has no way to type the events of a stream: the
+            // content is text, and its events' data schemas are listed
+            // under an extension (and kept among the components).
+            let refs: Vec<serde_json::Value> = data
+                .iter()
+                .map(|schema_of| serde_json::to_value(schema_of(schemas)).unwrap_or_default())
+                .collect();
+            let mut content = text_content();
+            content.extensions = Some(
+                utoipa::openapi::extensions::ExtensionsBuilder::new()
+                    .add("x-event-data", serde_json::Value::Array(refs))
+                    .build(),
+            );
+            builder.content("text/event-stream", content)
+        }
         Body::JsonOrText(schema_of, media) => builder
             .content("application/json", json_content(schema_of, schemas))
             .content(media, text_content()),

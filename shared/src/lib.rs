@@ -11,6 +11,7 @@ pub mod lander;
 pub mod mission;
 pub mod model;
 pub mod optim;
+pub mod profile;
 pub mod protocol;
 pub mod reach;
 pub mod scalar;

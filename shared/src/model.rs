@@ -227,6 +227,8 @@ pub trait Model: Sync + Send {
     fn mass_index(&self) -> usize;
     /// Indices of the position in the state (the ignition point is r(1/2)).
     fn position_indices(&self) -> [usize; 3];
+    /// Indices of the velocity in the state.
+    fn velocity_indices(&self) -> [usize; 3];
     /// Bounds on (tau_a, tau_p), s.
     fn dilation_bounds(&self) -> [(f64, f64); 2];
     /// Names of the CTCS constraints, in augmented-state order.

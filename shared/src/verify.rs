@@ -254,16 +254,20 @@ pub fn verify<M: Model>(
     ))
 }
 
+/// The integrator tolerance of a verification at relative tolerance `rtol`.
+pub fn tolerance(rtol: f64) -> Tolerance {
+    Tolerance {
+        rtol,
+        atol: rtol,
+        max_steps: 1_000_000,
+    }
+}
+
 /// Default verification: 50 samples per segment (2,000 on 41 nodes), tight tolerance.
 pub fn verify_default<M: Model>(
     model: &M,
     it: &Iterate,
     rtol: f64,
 ) -> Result<(Verification, Vec<Sample>), VerifyError> {
-    let tol = Tolerance {
-        rtol,
-        atol: rtol,
-        max_steps: 1_000_000,
-    };
-    verify(model, it, 50, tol)
+    verify(model, it, 50, tolerance(rtol))
 }

@@ -1,7 +1,9 @@
 //! `ignition demo`: the main job on an embedded default. Starts the job
 //! server on a SQLite file in the data directory and local pull workers in
 //! this process, submits the scenario over the REST API exactly as a remote
-//! client would, shows progress, and writes the reachability outputs.
+//! client would, shows progress, and writes the reachability outputs. It
+//! prints the dashboard's address and, once the job is done, keeps serving
+//! it until Ctrl-C (or exits at once with `--exit-when-done`).
 
 use super::load_scenario;
 use anyhow::{bail, Context, Result};
@@ -36,6 +38,13 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// Port of the server and its dashboard on 127.0.0.1 (0: any free one).
+    #[arg(long, default_value_t = 0)]
+    pub port: u16,
+    /// Exit when the job is done and its outputs are written, instead of
+    /// serving the dashboard until Ctrl-C.
+    #[arg(long)]
+    pub exit_when_done: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -54,7 +63,7 @@ async fn run_async(args: Args) -> Result<()> {
     let mut server_cfg = ServerConfig::load(
         None,
         &[
-            ("bind".into(), "127.0.0.1:0".into()),
+            ("bind".into(), format!("127.0.0.1:{}", args.port)),
             ("database".into(), database.display().to_string()),
             ("worker_token".into(), token.clone()),
             // The demo's server listens on loopback only, for this user.
@@ -108,11 +117,16 @@ async fn run_async(args: Args) -> Result<()> {
         scenario.name(),
         args.sampler
     );
+    println!("dashboard: {base}/#/jobs/{id}");
 
     let job = super::jobs::watch(&client, &id).await?;
     write_outputs(&client, &id, &args.out, &job).await?;
     let _ = stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(60), worker).await;
+    if !args.exit_when_done {
+        println!("serving the dashboard at {base}/#/jobs/{id} until Ctrl-C");
+        ignition_worker::shutdown_signal().await;
+    }
     server.abort();
     if job.status != JobStatus::Done {
         bail!("job ended {}", job.status);

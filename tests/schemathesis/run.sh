@@ -77,7 +77,11 @@ echo "server on $url"
 
 echo "== fuzz every operation"
 status=0
+# The event stream of a job that runs stays open until the job ends (no
+# worker runs here), past any request timeout: its route is tested by the
+# service tests (events::*) instead.
 "$VENV/bin/schemathesis" run "$url/v1/openapi.json" \
+    --exclude-path '/v1/jobs/{id}/events' \
     --checks not_a_server_error,response_schema_conformance \
     --header "Authorization: Bearer $TOKEN" \
     --max-examples "$MAX_EXAMPLES" \

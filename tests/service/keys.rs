@@ -198,8 +198,10 @@ async fn every_route_for_every_role_and_owner() {
         format!("/v1/jobs/{job}/hull"),
         format!("/v1/jobs/{job}/points"),
         format!("/v1/jobs/{job}/points/0/trajectory"),
+        format!("/v1/jobs/{job}/points/0/profile"),
         format!("/v1/jobs/{job}/volume-history"),
         format!("/v1/jobs/{job}/bundle"),
+        format!("/v1/jobs/{job}/events"),
     ];
     for path in &job_paths {
         for who in EVERYONE {

@@ -8,6 +8,7 @@ mod support;
 mod bundle;
 mod client_cli;
 mod e2e;
+mod events;
 mod idle_exit;
 mod keys;
 mod openapi;

@@ -494,6 +494,41 @@ async fn every_route_answers_as_the_served_document_declares() {
     )
     .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+    let profile = "/v1/jobs/{id}/points/{pid}/profile";
+    let (status, _) = get(
+        &app,
+        &contract,
+        profile,
+        &format!("{job_path}/points/1/profile"),
+    )
+    .await;
+    // This test's certificates are stand-ins of another shape (the events
+    // tests fly real ones).
+    assert_eq!(status, StatusCode::CONFLICT);
+    let (status, _) = get(
+        &app,
+        &contract,
+        profile,
+        &format!("{job_path}/points/99/profile"),
+    )
+    .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    let events = "/v1/jobs/{id}/events";
+    // The job runs on: read the head of its stream only.
+    let stream = c
+        .http
+        .get(format!("{}{job_path}/events", c.url))
+        .send()
+        .await
+        .unwrap();
+    let ct = stream.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .to_string();
+    contract.check_text("get", events, stream.status(), &ct);
+    drop(stream);
+    let (status, _) = get(&app, &contract, events, "/v1/jobs/nope/events").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
     let history = "/v1/jobs/{id}/volume-history";
     let (status, _) = get(
         &app,

@@ -723,6 +723,8 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
             ("/v1/keys", "post"),
             ("/v1/keys", "get"),
             ("/v1/keys/{id}", "delete"),
+            ("/v1/jobs/{id}/points/{pid}/profile", "get"),
+            ("/v1/jobs/{id}/events", "get"),
         ] {
             assert!(
                 paths[path][method].is_object(),
@@ -734,8 +736,24 @@ async fn ops_endpoints_and_openapi_cover_every_route() {
                 .values()
                 .map(|p| p.as_object().unwrap().len())
                 .sum::<usize>(),
-            24
+            26
         );
+        let events = &paths["/v1/jobs/{id}/events"]["get"]["responses"]["200"]["content"]
+            ["text/event-stream"];
+        assert_eq!(
+            events["x-event-data"],
+            json!([
+                {"$ref": "#/components/schemas/Job"},
+                {"$ref": "#/components/schemas/HullEvent"}
+            ]),
+            "the events' data are documented"
+        );
+        for schema in ["HullEvent", "FlightProfile", "ProfileChannel"] {
+            assert!(
+                doc["components"]["schemas"][schema].is_object(),
+                "{schema} missing"
+            );
+        }
         // The fields the old hand-written document missed, and the
         // required ones.
         let schemas = &doc["components"]["schemas"];

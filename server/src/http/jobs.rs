@@ -11,6 +11,7 @@ use axum::response::{IntoResponse, Response};
 use axum::Extension;
 use axum::Json;
 use ignition_shared::bundle;
+use ignition_shared::protocol::FlightProfile;
 use ignition_shared::protocol::{
     HullFormat, HullQuery, Job, JobCancelled, JobCreated, JobListQuery, JobPage, PointPage,
     PointsFormat, PointsQuery, SelfLink, VolumeHistory,
@@ -170,6 +171,29 @@ pub async fn trajectory(
         .map_err(|_| ApiError::NotFound(format!("point {pid} of job {id}")))?;
     let text = jobs::trajectory(&ctx.store.reader, &id, pid).await?;
     Ok(([(header::CONTENT_TYPE, "application/json")], text).into_response())
+}
+
+/// The flight profile of one point's certificate.
+pub async fn profile(
+    State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
+    Path((id, pid)): Path<(String, String)>,
+) -> ApiResult<Json<FlightProfile>> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
+    let pid: i64 = pid
+        .parse()
+        .map_err(|_| ApiError::NotFound(format!("point {pid} of job {id}")))?;
+    Ok(Json(jobs::profile(&ctx, &id, pid).await?))
+}
+
+/// The job's live updates, as server-sent events.
+pub async fn events(
+    State(ctx): State<ApiContext>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    jobs::ensure_reachable(&ctx, &caller, &id).await?;
+    Ok(crate::events::stream(&ctx, &id).await?.into_response())
 }
 
 /// The result bundle, a gzipped tar named for the job.

@@ -3,6 +3,7 @@
 //! OpenAPI document (whose schemas the types derive), so the two cannot
 //! drift apart.
 
+pub mod dashboard;
 pub mod error;
 pub mod jobs;
 pub mod keys;
@@ -26,9 +27,10 @@ use error::{ApiError, FieldError};
 use ignition_shared::bundle;
 use ignition_shared::protocol::{
     ApiKey, AttemptRequest, BuildInfo, ClaimRequest, ClaimResponse, CreateJob, CreateKey,
-    ErrorBody, Health, HeartbeatResponse, Hull, HullQuery, Job, JobCancelled, JobCreated,
-    JobListQuery, JobPage, KeyCreated, KeyList, KeyRole, PointPage, PointsQuery, ReleaseResponse,
-    ResultRequest, ResultResponse, ScenarioDocument, ScenarioStored, Trajectory, VolumeHistory,
+    ErrorBody, FlightProfile, Health, HeartbeatResponse, Hull, HullEvent, HullQuery, Job,
+    JobCancelled, JobCreated, JobListQuery, JobPage, KeyCreated, KeyList, KeyRole, PointPage,
+    PointsQuery, ReleaseResponse, ResultRequest, ResultResponse, ScenarioDocument, ScenarioStored,
+    Trajectory, VolumeHistory,
 };
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
@@ -50,6 +52,8 @@ pub struct ContextInner {
     pub rate_limits: crate::auth::KeyRateLimiter,
     /// Client and worker keys found recently.
     pub key_cache: crate::auth::KeyCache,
+    /// The live feeds of watched jobs (event streams).
+    pub feeds: crate::events::JobFeeds,
 }
 
 impl std::ops::Deref for ApiContext {
@@ -65,6 +69,7 @@ impl ApiContext {
             store,
             rate_limits: crate::auth::rate_limiter(&config),
             key_cache: crate::auth::KeyCache::new(config.key_cache_ms),
+            feeds: Default::default(),
             config,
             metrics: Metrics::default(),
         }))
@@ -102,6 +107,8 @@ pub enum Body {
     AnyJson,
     /// Bytes of a media type (an archive).
     Binary(&'static str),
+    /// A `text/event-stream`; the schemas of its events' data.
+    Events(&'static [SchemaOf]),
 }
 
 /// One documented answer of a route.
@@ -269,6 +276,35 @@ pub const ROUTES: &[Route] = &[
             error(404, "unknown job or point"),
         ],
         handler: || get(jobs::trajectory),
+    },
+    Route {
+        method: "get",
+        path: "/v1/jobs/{id}/points/{pid}/profile",
+        summary: "The certificate of one point flown again from the scenario's initial state, sampled for charts: position, speed and every path quantity against its limit",
+        access: Access::Client(KeyRole::Read),
+        query: None,
+        request: None,
+        form: None,
+        replies: &[
+            reply(200, "the flight", Body::Json(schema_of::<FlightProfile>)),
+            error(404, "unknown job or point"),
+            error(409, "the stored certificate does not fit the job's scenario (reason `unusable_certificate`)"),
+        ],
+        handler: || get(jobs::profile),
+    },
+    Route {
+        method: "get",
+        path: "/v1/jobs/{id}/events",
+        summary: "Live updates as server-sent events: `job` (data: the Job, as GET /v1/jobs/{id}; on connect and on every change), `hull` (data: a HullEvent with the vertices new to this stream; on connect and when the hull changes), `end` (data: the final Job; the stream then closes), `gone` (the job was deleted). Event ids count finished tasks; a reconnecting client gets the current state",
+        access: Access::Client(KeyRole::Read),
+        query: None,
+        request: None,
+        form: None,
+        replies: &[
+            reply(200, "the event stream", Body::Events(&[schema_of::<Job>, schema_of::<HullEvent>])),
+            UNKNOWN_JOB,
+        ],
+        handler: || get(jobs::events),
     },
     Route {
         method: "get",
@@ -549,7 +585,11 @@ pub fn router(ctx: ApiContext) -> Router {
         };
         paths.insert(route.path, merged);
     }
-    let mut router = Router::new();
+    // The dashboard's page and files: public, and not part of the API
+    // (so not in its document).
+    let mut router = Router::new()
+        .route("/", get(dashboard::index))
+        .route("/assets/{*path}", get(dashboard::asset));
     for (path, handler) in paths {
         router = router.route(path, handler);
     }

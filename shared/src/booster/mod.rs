@@ -494,6 +494,10 @@ impl Model for Booster {
         [ix::R, ix::R + 1, ix::R + 2]
     }
 
+    fn velocity_indices(&self) -> [usize; 3] {
+        [ix::V, ix::V + 1, ix::V + 2]
+    }
+
     fn dilation_bounds(&self) -> [(f64, f64); 2] {
         self.dilation_bounds_s
     }

@@ -412,3 +412,52 @@ pub struct VolumeRecord {
     #[schema(format = DateTime)]
     pub at: String,
 }
+
+/// A certificate flown again: its controls re-integrated from the
+/// scenario's initial state, sampled densely, with the path quantities the
+/// model reports against their limits (`GET
+/// /v1/jobs/{id}/points/{pid}/profile`, the dashboard's charts).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct FlightProfile {
+    /// `booster` or `lander3dof`.
+    pub model: String,
+    /// Time of each sample, s.
+    pub t: Vec<f64>,
+    /// Phase of each sample: `aero` or `powered`.
+    pub phase: Vec<String>,
+    /// Position of each sample: north, west, up, m.
+    pub position: Vec<[f64; 3]>,
+    /// Speed of each sample, m/s.
+    pub speed: Vec<f64>,
+    /// Each path quantity along the flight.
+    pub channels: Vec<ProfileChannel>,
+    /// Where the re-integrated flight ends, m from the pad.
+    pub landing_miss_m: f64,
+}
+
+/// One path quantity along a flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ProfileChannel {
+    pub name: String,
+    pub unit: String,
+    pub limit: f64,
+    /// `upper` (must stay below the limit) or `lower`.
+    pub bound: String,
+    /// At each sample; null where the quantity is not defined there (the
+    /// throttle in the aerodynamic phase, say).
+    #[schema(value_type = Vec<Option<f64>>)]
+    pub values: Vec<Option<f64>>,
+}
+
+/// Data of a `hull` event of a job's event stream: the hull now, with the
+/// vertices this stream has not sent before (all of them on its first).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct HullEvent {
+    /// Accepted points.
+    pub points: u64,
+    pub volume: f64,
+    /// Vertices of the hull now.
+    pub vertices: u64,
+    /// Vertices new to this stream.
+    pub added: Vec<HullVertex>,
+}

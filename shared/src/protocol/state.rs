@@ -169,6 +169,9 @@ text_enum! {
         /// The worker's build may not work for this server (work protocol
         /// or results model differ, or it sent none).
         IncompatibleWorker = "incompatible_worker",
+        /// A stored certificate does not fit its job's scenario (a worker
+        /// stored one of another shape), so it cannot be flown again.
+        UnusableCertificate = "unusable_certificate",
     }
 }
 

@@ -1,0 +1,478 @@
+// The 3-D view of a job's hull: translucent faces, vertices coloured by
+// order of discovery, the initial point and the pad marked, metric axes
+// (North, West, Up), orbit controls, and picking of vertices.
+//
+// Scene coordinates are the pad frame itself (x north, y west, z up, m);
+// the camera's up is +z.
+
+import * as THREE from 'three';
+import { OrbitControls } from '/assets/vendor/OrbitControls.js';
+import { viridis, niceRange, niceTicks, tickLabel, bounds3, el, viridisGradient } from './util.js';
+
+const BACKGROUND = 0xf4f6f9;
+const FACE = 0x5b8db8;
+const EDGE = 0x2c5d86;
+const INITIAL = 0xd9480f;
+const PAD = 0x3b4452;
+const GRID = 0xc9d1dc;
+const AXIS = 0x4a5563;
+const TEXT = '#2b3442';
+
+/** A text label that keeps its size on screen (height in px, about). */
+function textSprite(text, { px = 13, color = TEXT, weight = 400, align = 'center' } = {}) {
+  const scale = 2; // texture pixels per CSS pixel
+  const font = `${weight} ${px * scale}px system-ui, -apple-system, "Segoe UI", Roboto, sans-serif`;
+  const canvas = document.createElement('canvas');
+  const ctx = canvas.getContext('2d');
+  ctx.font = font;
+  const w = Math.ceil(ctx.measureText(text).width) + 8 * scale;
+  const h = Math.ceil(px * 1.5 * scale);
+  canvas.width = w;
+  canvas.height = h;
+  ctx.font = font;
+  ctx.fillStyle = color;
+  ctx.textBaseline = 'middle';
+  ctx.textAlign = 'center';
+  ctx.fillText(text, w / 2, h / 2);
+  const texture = new THREE.CanvasTexture(canvas);
+  texture.colorSpace = THREE.SRGBColorSpace;
+  texture.minFilter = THREE.LinearFilter;
+  const material = new THREE.SpriteMaterial({ map: texture, depthTest: false, depthWrite: false, sizeAttenuation: false, transparent: true });
+  const sprite = new THREE.Sprite(material);
+  sprite.userData.px = { w: w / scale, h: h / scale };
+  sprite.renderOrder = 10;
+  if (align === 'left') sprite.center.set(0, 0.5);
+  else if (align === 'right') sprite.center.set(1, 0.5);
+  return sprite;
+}
+
+/** A ring drawn on screen around a point (selection marker). */
+function ringSprite(color = '#111820') {
+  const s = 64;
+  const canvas = document.createElement('canvas');
+  canvas.width = canvas.height = s;
+  const ctx = canvas.getContext('2d');
+  ctx.strokeStyle = color;
+  ctx.lineWidth = 5;
+  ctx.beginPath();
+  ctx.arc(s / 2, s / 2, s / 2 - 5, 0, Math.PI * 2);
+  ctx.stroke();
+  const texture = new THREE.CanvasTexture(canvas);
+  texture.colorSpace = THREE.SRGBColorSpace;
+  const sprite = new THREE.Sprite(new THREE.SpriteMaterial({ map: texture, depthTest: false, sizeAttenuation: false, transparent: true }));
+  sprite.userData.px = { w: 22, h: 22 };
+  sprite.renderOrder = 11;
+  return sprite;
+}
+
+// One WebGL context for the page's lifetime: job pages come and go, the
+// renderer (and its canvas) moves between them.
+let theRenderer = null;
+function sharedRenderer() {
+  if (!theRenderer) {
+    theRenderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    theRenderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    theRenderer.setClearColor(BACKGROUND, 1);
+    theRenderer.domElement.className = 'hull-canvas';
+    theRenderer.domElement.setAttribute('aria-label', '3-D view of the hull');
+  }
+  return theRenderer;
+}
+
+function disposeTree(obj) {
+  obj.traverse((o) => {
+    o.geometry?.dispose();
+    const mats = Array.isArray(o.material) ? o.material : o.material ? [o.material] : [];
+    for (const m of mats) { m.map?.dispose(); m.dispose(); }
+  });
+}
+
+export class HullView {
+  /**
+   * @param {HTMLElement} container the #hull3d element
+   * @param {{onSelect?: (pid:number) => void}} opts
+   */
+  constructor(container, { onSelect } = {}) {
+    this.container = container;
+    this.onSelect = onSelect;
+    this.vertices = [];       // [{pid, point}]
+    this.facets = [];
+    this.maxPid = 0;
+    this.selectedPid = null;
+    this.initialPoint = null;
+    this.box = null;          // {min, max} of the axes
+    this.userMoved = false;
+    this.drawnWithFaces = false;
+    this.disposed = false;
+
+    const renderer = sharedRenderer();
+    this.renderer = renderer;
+    container.append(renderer.domElement);
+
+    this.scene = new THREE.Scene();
+    this.scene.background = new THREE.Color(BACKGROUND);
+    this.camera = new THREE.PerspectiveCamera(35, 1, 1, 1e7);
+    this.camera.up.set(0, 0, 1);
+    this.camera.position.set(-3000, -3000, 2000);
+    this.scene.add(this.camera);
+    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8a94a3, 1.6));
+    const sun = new THREE.DirectionalLight(0xffffff, 1.6);
+    sun.position.set(0.4, 0.8, 1);
+    this.camera.add(sun); // lit from the viewer's side, whatever the orbit
+
+    this.axes = new THREE.Group();
+    this.hull = new THREE.Group();
+    this.markers = new THREE.Group();
+    this.scene.add(this.axes, this.hull, this.markers);
+
+    this.controls = new OrbitControls(this.camera, renderer.domElement);
+    this.controls.enableDamping = false;
+    this.controls.screenSpacePanning = true;
+    this.controls.addEventListener('change', () => this.render());
+    this.controls.addEventListener('start', () => { this.userMoved = true; });
+
+    this.raycaster = new THREE.Raycaster();
+    this.pointer = new THREE.Vector2();
+    this.tip = el('div', { class: 'hull-tip', hidden: true });
+    this.legend = el('div', { class: 'hull-legend' });
+    const reset = el('button', { type: 'button', class: 'hull-reset small', title: 'Frame the hull again' }, 'reset view');
+    reset.addEventListener('click', () => { this.userMoved = false; this.frame(); this.render(); });
+    container.append(this.tip, this.legend, reset);
+    this.buildLegend();
+
+    this.onPointerDown = (e) => { this.down = { x: e.clientX, y: e.clientY }; };
+    this.onPointerUp = (e) => {
+      if (!this.down || e.button !== 0) return;
+      const moved = Math.hypot(e.clientX - this.down.x, e.clientY - this.down.y);
+      this.down = null;
+      if (moved > 4) return;
+      const pid = this.pick(e);
+      if (pid !== null) this.onSelect?.(pid);
+    };
+    this.onPointerMove = (e) => {
+      if (e.buttons) { this.tip.hidden = true; return; }
+      const pid = this.pick(e);
+      renderer.domElement.style.cursor = pid === null ? '' : 'pointer';
+      if (pid === null) { this.tip.hidden = true; return; }
+      const v = this.vertices.find((q) => q.pid === pid);
+      const r = container.getBoundingClientRect();
+      this.tip.textContent = `pid ${pid}  N ${v.point[0].toFixed(0)}  W ${v.point[1].toFixed(0)}  U ${v.point[2].toFixed(0)} m`;
+      this.tip.style.left = `${e.clientX - r.left + 12}px`;
+      this.tip.style.top = `${e.clientY - r.top + 12}px`;
+      this.tip.hidden = false;
+    };
+    this.onPointerLeave = () => { this.tip.hidden = true; };
+    const c = renderer.domElement;
+    c.addEventListener('pointerdown', this.onPointerDown);
+    c.addEventListener('pointerup', this.onPointerUp);
+    c.addEventListener('pointermove', this.onPointerMove);
+    c.addEventListener('pointerleave', this.onPointerLeave);
+
+    this.resizeObserver = new ResizeObserver(() => this.resize());
+    this.resizeObserver.observe(container);
+    this.resize(false);
+  }
+
+  buildLegend() {
+    this.legend.replaceChildren(
+      el('div', { class: 'legend-title' }, 'order of discovery'),
+      el('div', { class: 'legend-bar', style: `background: ${viridisGradient()}` }),
+      el('div', { class: 'legend-ends' },
+        el('span', {}, 'pid 0'), el('span', { class: 'legend-max' }, `pid ${this.maxPid}`)),
+      el('div', { class: 'legend-keys' },
+        el('span', {}, el('i', { class: 'key-initial' }), 'initial point (pid 0)'),
+        el('span', {}, el('i', { class: 'key-pad' }), 'pad'),
+        el('span', {}, el('i', { class: 'key-selected' }), 'selected')),
+    );
+  }
+
+  resize(render = true) {
+    if (this.disposed) return;
+    const w = Math.max(50, this.container.clientWidth);
+    const h = Math.max(50, this.container.clientHeight);
+    this.renderer.setSize(w, h, true);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+    this.updateSpriteScales();
+    if (render) this.render();
+  }
+
+  /** Sprites keep a constant pixel size: scale from the viewport height. */
+  updateSpriteScales() {
+    const h = Math.max(50, this.container.clientHeight);
+    const k = 2 * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2) / h;
+    this.scene.traverse((o) => {
+      if (o.isSprite && o.userData.px) o.scale.set(o.userData.px.w * k, o.userData.px.h * k, 1);
+    });
+  }
+
+  render() {
+    if (this.disposed) return;
+    this.renderer.render(this.scene, this.camera);
+    if (this.facets.length && this.hull.children.length) this.drawnWithFaces = true;
+  }
+
+  /** The point of pid 0 when it is not a hull vertex (it is marked anyway). */
+  setInitialPoint(point) {
+    this.initialPoint = point;
+    this.rebuildMarkers();
+    this.render();
+  }
+
+  /** Draws a hull answer (GET /v1/jobs/{id}/hull). */
+  setHull(hull) {
+    this.vertices = hull.vertices || [];
+    this.facets = hull.facets || [];
+    this.maxPid = Math.max(0, (hull.points || 1) - 1, ...this.vertices.map((v) => v.pid));
+    this.legend.querySelector('.legend-max').textContent = `pid ${this.maxPid}`;
+
+    const pts = this.vertices.map((v) => v.point);
+    if (this.initialPoint) pts.push(this.initialPoint);
+    const box = this.axesBox(pts);
+    const grew = !this.box || box.min.some((v, k) => v !== this.box.min[k]) || box.max.some((v, k) => v !== this.box.max[k]);
+    if (grew) {
+      this.box = box;
+      this.rebuildAxes();
+    }
+    this.rebuildHull();
+    this.rebuildMarkers();
+    if (grew && !this.userMoved) this.frame();
+    this.updateSpriteScales();
+    this.render();
+  }
+
+  /** The axes' box: the points and the pad, out to round values. */
+  axesBox(pts) {
+    const all = pts.concat([[0, 0, 0]]);
+    const b = bounds3(all);
+    const size = Math.max(1, ...[0, 1, 2].map((k) => b.max[k] - b.min[k]));
+    const min = [], max = [], step = [];
+    for (let k = 0; k < 3; k++) {
+      let lo = b.min[k], hi = b.max[k];
+      if (hi - lo < size * 0.05) { lo -= size * 0.025; hi += size * 0.025; }
+      const [a, z, s] = niceRange(lo, hi, k === 2 ? 4 : 5);
+      min.push(a); max.push(z); step.push(s);
+    }
+    return { min, max, step, size };
+  }
+
+  rebuildAxes() {
+    disposeTree(this.axes);
+    this.axes.clear();
+    const { min, max } = this.box;
+    const size = Math.max(...[0, 1, 2].map((k) => max[k] - min[k]));
+    this.size = size;
+    const ticks = [0, 1, 2].map((k) => niceTicks(min[k], max[k], k === 2 ? 4 : 5));
+    const z0 = min[2];
+
+    // Ground grid at the bottom of the box, on the tick values.
+    const grid = [];
+    for (const x of ticks[0].ticks) grid.push(x, min[1], z0, x, max[1], z0);
+    for (const y of ticks[1].ticks) grid.push(min[0], y, z0, max[0], y, z0);
+    this.axes.add(lines(grid, GRID, 0.9));
+
+    // The box's edges, faint, for depth.
+    const [x0, y0] = min, [x1, y1, z1] = max;
+    const box = [
+      x0, y0, z1, x1, y0, z1, x1, y0, z1, x1, y1, z1, x1, y1, z1, x0, y1, z1, x0, y1, z1, x0, y0, z1,
+      x0, y0, z0, x0, y0, z1, x1, y0, z0, x1, y0, z1, x1, y1, z0, x1, y1, z1,
+      x0, y0, z0, x1, y0, z0, x1, y0, z0, x1, y1, z0, x1, y1, z0, x0, y1, z0, x0, y1, z0, x0, y0, z0,
+    ];
+    this.axes.add(lines(box, GRID, 0.55));
+
+    // The three labelled axes: North along the near south edge, West along
+    // the near east edge, Up at the back-left corner.
+    const t = size * 0.018;
+    const axis = [
+      x0, y0, z0, x1, y0, z0,
+      x0, y0, z0, x0, y1, z0,
+      x0, y1, z0, x0, y1, z1,
+    ];
+    for (const x of ticks[0].ticks) axis.push(x, y0, z0, x, y0 - t, z0);
+    for (const y of ticks[1].ticks) axis.push(x0, y, z0, x0 - t, y, z0);
+    for (const z of ticks[2].ticks) axis.push(x0, y1, z, x0 - t, y1 + t, z);
+    this.axes.add(lines(axis, AXIS, 1));
+
+    const off = size * 0.06;
+    const label = (text, x, y, z, opts) => {
+      const s = textSprite(text, opts);
+      s.position.set(x, y, z);
+      this.axes.add(s);
+    };
+    for (const x of ticks[0].ticks) label(tickLabel(x, ticks[0].step), x, y0 - off, z0);
+    // West's end labels would sit on North's first and Up's lowest ones.
+    for (const y of ticks[1].ticks) if (y > y0 + 1e-9 * size && y < y1 - 1e-9 * size) label(tickLabel(y, ticks[1].step), x0 - off, y, z0);
+    for (const z of ticks[2].ticks) label(tickLabel(z, ticks[2].step), x0 - off * 0.8, y1 + off * 0.8, z);
+    const title = { px: 14, weight: 600 };
+    label('North [m]', (x0 + x1) / 2, y0 - off * 2.3, z0, title);
+    label('West [m]', x0 - off * 2.3, (y0 + y1) / 2, z0, title);
+    label('Up [m]', x0, y1 + off * 0.8, z1 + off * 0.9, title);
+  }
+
+  rebuildHull() {
+    disposeTree(this.hull);
+    this.hull.clear();
+    const byPid = new Map(this.vertices.map((v) => [v.pid, v.point]));
+    if (this.facets.length) {
+      const pos = new Float32Array(this.facets.length * 9);
+      let i = 0;
+      for (const f of this.facets) {
+        for (const pid of f) {
+          const p = byPid.get(pid) || [0, 0, 0];
+          pos[i++] = p[0]; pos[i++] = p[1]; pos[i++] = p[2];
+        }
+      }
+      const geom = new THREE.BufferGeometry();
+      geom.setAttribute('position', new THREE.BufferAttribute(pos, 3));
+      geom.computeVertexNormals();
+      const back = new THREE.Mesh(geom, new THREE.MeshLambertMaterial({
+        color: FACE, transparent: true, opacity: 0.16, side: THREE.BackSide, depthWrite: false,
+      }));
+      const front = new THREE.Mesh(geom, new THREE.MeshLambertMaterial({
+        color: FACE, transparent: true, opacity: 0.26, side: THREE.FrontSide, depthWrite: false,
+      }));
+      back.renderOrder = 1;
+      front.renderOrder = 3;
+      const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geom, 1),
+        new THREE.LineBasicMaterial({ color: EDGE, transparent: true, opacity: 0.2, depthWrite: false }));
+      edges.renderOrder = 4;
+      this.hull.add(back, front, edges);
+    }
+
+    // Vertices: one instanced sphere each, coloured by pid.
+    const n = this.vertices.length;
+    this.spheres = null;
+    this.pids = this.vertices.map((v) => v.pid);
+    if (!n) return;
+    const r = (this.size || 1000) * 0.008;
+    this.sphereRadius = r;
+    const sphere = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 14, 10), new THREE.MeshLambertMaterial({ color: 0xffffff }), n);
+    const m = new THREE.Matrix4();
+    const color = new THREE.Color();
+    const denom = Math.max(1, this.maxPid);
+    this.vertices.forEach((v, k) => {
+      m.makeScale(r, r, r).setPosition(v.point[0], v.point[1], v.point[2]);
+      sphere.setMatrixAt(k, m);
+      const [cr, cg, cb] = viridis(v.pid / denom);
+      sphere.setColorAt(k, color.setRGB(cr, cg, cb, THREE.SRGBColorSpace));
+    });
+    sphere.instanceMatrix.needsUpdate = true;
+    if (sphere.instanceColor) sphere.instanceColor.needsUpdate = true;
+    sphere.computeBoundingSphere();
+    sphere.renderOrder = 2;
+    this.spheres = sphere;
+    this.hull.add(sphere);
+  }
+
+  rebuildMarkers() {
+    disposeTree(this.markers);
+    this.markers.clear();
+    const size = this.size || 1000;
+    // The pad: a disc on the ground with its name.
+    const pad = new THREE.Mesh(new THREE.CircleGeometry(size * 0.025, 40),
+      new THREE.MeshBasicMaterial({ color: PAD, side: THREE.DoubleSide, transparent: true, opacity: 0.85 }));
+    pad.position.set(0, 0, 0.001 * size);
+    const ring = new THREE.Mesh(new THREE.RingGeometry(size * 0.032, size * 0.036, 40),
+      new THREE.MeshBasicMaterial({ color: PAD, side: THREE.DoubleSide }));
+    ring.position.copy(pad.position);
+    const padLabel = textSprite('pad', { px: 12, weight: 600 });
+    padLabel.position.set(0, 0, size * 0.05);
+    this.markers.add(pad, ring, padLabel);
+
+    // The initial point: an orange octahedron.
+    const v0 = this.vertices.find((v) => v.pid === 0);
+    const p0 = v0 ? v0.point : this.initialPoint;
+    if (p0) {
+      const s = (this.sphereRadius || size * 0.008) * 2.4;
+      const oct = new THREE.Mesh(new THREE.OctahedronGeometry(s), new THREE.MeshLambertMaterial({ color: INITIAL }));
+      oct.position.set(p0[0], p0[1], p0[2]);
+      const wire = new THREE.LineSegments(new THREE.EdgesGeometry(new THREE.OctahedronGeometry(s * 1.02)),
+        new THREE.LineBasicMaterial({ color: 0x7a2806 }));
+      wire.position.copy(oct.position);
+      const label = textSprite('initial', { px: 12, color: '#a63a0b', weight: 600, align: 'left' });
+      label.position.set(p0[0], p0[1], p0[2] + s * 1.8);
+      this.markers.add(oct, wire, label);
+    }
+
+    // The selected vertex: a ring on screen.
+    if (this.selectedPid !== null) {
+      const v = this.vertices.find((q) => q.pid === this.selectedPid);
+      if (v) {
+        const ring2 = ringSprite();
+        ring2.position.set(v.point[0], v.point[1], v.point[2]);
+        const label = textSprite(`pid ${v.pid}`, { px: 12, weight: 600, align: 'left' });
+        label.position.set(v.point[0], v.point[1], v.point[2]);
+        label.center.set(-0.35, -0.4);
+        this.markers.add(ring2, label);
+      }
+    }
+    this.updateSpriteScales();
+  }
+
+  select(pid) {
+    this.selectedPid = pid;
+    this.rebuildMarkers();
+    this.render();
+  }
+
+  /** Puts the whole axes box in view from the south-east, above. */
+  frame() {
+    if (!this.box) return;
+    const { min, max } = this.box;
+    const c = new THREE.Vector3((min[0] + max[0]) / 2, (min[1] + max[1]) / 2, (min[2] + max[2]) / 2);
+    const radius = 0.5 * Math.hypot(max[0] - min[0], max[1] - min[1], max[2] - min[2]);
+    const fov = THREE.MathUtils.degToRad(this.camera.fov);
+    const fovH = 2 * Math.atan(Math.tan(fov / 2) * this.camera.aspect);
+    const dist = (radius * 0.98) / Math.tan(Math.min(fov, fovH) / 2);
+    const dir = new THREE.Vector3(-1, -1.2, 0.75).normalize();
+    this.camera.position.copy(c).addScaledVector(dir, dist);
+    this.camera.near = Math.max(0.01, dist / 1000);
+    this.camera.far = dist * 20;
+    this.camera.updateProjectionMatrix();
+    this.controls.target.copy(c);
+    this.controls.minDistance = radius * 0.05;
+    this.controls.maxDistance = dist * 8;
+    this.controls.update();
+  }
+
+  /** The pid of the vertex under the pointer: raycast, else nearest within 8 px. */
+  pick(e) {
+    if (!this.spheres || !this.vertices.length) return null;
+    const rect = this.renderer.domElement.getBoundingClientRect();
+    this.pointer.set(((e.clientX - rect.left) / rect.width) * 2 - 1, -((e.clientY - rect.top) / rect.height) * 2 + 1);
+    this.raycaster.setFromCamera(this.pointer, this.camera);
+    const hits = this.raycaster.intersectObject(this.spheres, false);
+    if (hits.length && hits[0].instanceId !== undefined) return this.pids[hits[0].instanceId];
+    let best = null, bestD = 8;
+    const v = new THREE.Vector3();
+    for (const q of this.vertices) {
+      v.set(q.point[0], q.point[1], q.point[2]).project(this.camera);
+      if (v.z > 1) continue;
+      const px = (v.x + 1) / 2 * rect.width, py = (1 - v.y) / 2 * rect.height;
+      const d = Math.hypot(px - (e.clientX - rect.left), py - (e.clientY - rect.top));
+      if (d < bestD) { bestD = d; best = q.pid; }
+    }
+    return best;
+  }
+
+  dispose() {
+    if (this.disposed) return;
+    this.disposed = true;
+    this.resizeObserver.disconnect();
+    this.controls.dispose();
+    disposeTree(this.scene);
+    const c = this.renderer.domElement;
+    c.removeEventListener('pointerdown', this.onPointerDown);
+    c.removeEventListener('pointerup', this.onPointerUp);
+    c.removeEventListener('pointermove', this.onPointerMove);
+    c.removeEventListener('pointerleave', this.onPointerLeave);
+    c.style.cursor = '';
+    c.remove();
+  }
+}
+
+function lines(coords, color, opacity) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute(coords, 3));
+  return new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color, transparent: opacity < 1, opacity }));
+}
