@@ -11,6 +11,10 @@
 //! alternate, so the ratio is measured side by side; the readers' latencies
 //! are reported as percentiles.
 //!
+//! Then the same with `IGNITION_BENCH_STREAMS` (default 100) event streams
+//! (`/v1/jobs/{id}/events`, as dashboards open them) following the job being
+//! drained, against none, side by side.
+//!
 //! The server asks for keys, as a shared one does. Jobs are made with an
 //! admin key, and every reader has its own key, so each read pays the key
 //! lookup and the rate limiter. The throughput repeats alternate the two
@@ -256,15 +260,53 @@ async fn drain(
 
 /// One repeat: a fresh job of `tasks` expansion tasks, drained by `clients`.
 async fn repeat(url: &str, keys: &Credentials, tasks: u64, clients: u64) -> f64 {
+    repeat_watched(url, keys, tasks, clients, 0).await.0
+}
+
+/// [`repeat`] with `streams` event streams following the job (their keys
+/// the readers', in turn): tasks/s, and the events the streams received.
+async fn repeat_watched(
+    url: &str,
+    keys: &Credentials,
+    tasks: u64,
+    clients: u64,
+    streams: usize,
+) -> (f64, u64) {
     let http = http_client();
     let job = started_job(&http, url, keys, tasks + 1).await;
+    let followers: Vec<_> = (0..streams)
+        .map(|k| {
+            let (http, url) = (http.clone(), format!("{url}/v1/jobs/{job}/events"));
+            let key = keys.readers[k % keys.readers.len()].clone();
+            tokio::spawn(async move { follow(&http, &url, &key).await })
+        })
+        .collect();
     let start = Instant::now();
     drain(url, &keys.worker, tasks, clients, |_| small_result()).await;
     let elapsed = start.elapsed().as_secs_f64();
+    let mut events = 0;
+    for f in followers {
+        events += f.await.unwrap();
+    }
     let status: Job = get(&http, format!("{url}/v1/jobs/{job}"), &keys.admin).await;
     assert_eq!(status.status, JobStatus::Done, "{status:?}");
     assert_eq!(status.progress.done, tasks + 1);
-    tasks as f64 / elapsed
+    (tasks as f64 / elapsed, events)
+}
+
+/// Reads a job's event stream to its `end`; the events it held.
+async fn follow(http: &reqwest::Client, url: &str, key: &str) -> u64 {
+    let mut r = http.get(url).bearer_auth(key).send().await.expect("stream");
+    assert!(r.status().is_success(), "{}", r.status());
+    let (mut events, mut ended, mut tail) = (0, false, String::new());
+    while let Some(chunk) = r.chunk().await.expect("stream chunk") {
+        tail.push_str(&String::from_utf8_lossy(&chunk));
+        events += tail.matches("\n\n").count() as u64;
+        ended |= tail.contains("event: end");
+        tail = tail.rsplit("\n\n").next().unwrap_or_default().to_string();
+    }
+    assert!(ended, "the stream closed before its end event");
+    events
 }
 
 /// A point uniform in the ball of radius 1000 m, drawn by xorshift from a
@@ -449,6 +491,7 @@ fn main() {
     let repeats = env_or("IGNITION_BENCH_REPEATS", 5);
     let points = env_or("IGNITION_BENCH_POINTS", 10_000);
     let readers = env_or("IGNITION_BENCH_READERS", 20);
+    let streams = env_or("IGNITION_BENCH_STREAMS", 100) as usize;
     let poll = Duration::from_millis(env_or("IGNITION_BENCH_POLL_MS", 250));
     let dir = std::env::temp_dir().join(format!("ignition-queue-bench-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -580,6 +623,29 @@ fn main() {
                 1e3 * values[values.len() - 1]
             );
         }
+    }
+    if streams > 0 && readers > 0 {
+        let (mut alone, mut watched, mut received) = (Vec::new(), Vec::new(), 0);
+        for r in 0..repeats {
+            let rate = rt.block_on(repeat(&url, &keys, tasks, clients));
+            let (with, events) = rt.block_on(repeat_watched(&url, &keys, tasks, clients, streams));
+            received += events;
+            println!(
+                "repeat {r}: {rate:.0} tasks/s alone, {with:.0} with {streams} event streams ({:.3}; {events} events)",
+                with / rate
+            );
+            alone.push(rate);
+            watched.push(with);
+        }
+        let mut ratios: Vec<f64> = alone.iter().zip(&watched).map(|(a, b)| b / a).collect();
+        let (ratio, lo, hi) = spread(&mut ratios);
+        let (with, wmin, wmax) = spread(&mut watched);
+        println!(
+            "queue throughput with {streams} event streams following the job: median {with:.0} tasks/s \
+             (min {wmin:.0}, max {wmax:.0}); against none, side by side: median ratio {ratio:.3} (min {lo:.3}, max {hi:.3}); \
+             {:.0} events per stream per repeat",
+            received as f64 / (streams as f64 * repeats as f64)
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

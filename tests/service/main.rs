@@ -5,6 +5,7 @@
 
 mod support;
 
+mod browser;
 mod bundle;
 mod client_cli;
 mod e2e;

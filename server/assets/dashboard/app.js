@@ -68,6 +68,7 @@ document.addEventListener('ignition:key', showKeyButton);
 window.addEventListener('storage', showKeyButton);
 new MutationObserver(showKeyButton).observe($('#key-panel'), { attributes: true, attributeFilter: ['hidden'] });
 
+performance.mark('ignition:app');
 showKeyButton();
 serverInfo();
 route();

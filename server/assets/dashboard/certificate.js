@@ -106,7 +106,8 @@ export class CertificatePanel {
   draw(vertex, f, source) {
     this.clearCharts();
     const model = f.model || '';
-    this.title.textContent = `point ${vertex.pid}${model ? ` · ${model}` : ''} · ${f.t.length} samples · from the ${source}`;
+    const miss = Number.isFinite(f.landing_miss_m) ? ` · lands ${f.landing_miss_m < 0.01 ? f.landing_miss_m.toExponential(1) : f.landing_miss_m.toFixed(2)} m from the pad` : '';
+    this.title.textContent = `point ${vertex.pid}${model ? ` · ${model}` : ''} · ${f.t.length} samples · from the ${source}${miss}`;
     const k0 = f.phase ? f.phase.indexOf('powered') : -1;
     const tPhase = k0 > 0 ? f.t[k0] : null;
     const n = f.position.map((p) => p[0]);
@@ -156,6 +157,7 @@ export class CertificatePanel {
  */
 export function groupChannels(channels) {
   const groups = [];
+  const unitOf = (c) => (c.unit === '-' || c.unit === '1' ? '' : c.unit || '');
   const byBase = new Map();
   for (const c of channels) {
     const values = (c.values || []).map((v) => (v === null || v === undefined || !Number.isFinite(v) ? null : v));
@@ -164,18 +166,18 @@ export function groupChannels(channels) {
     if (m) {
       const base = m[1];
       const g = byBase.get(base);
-      if (g && g.unit === (c.unit || '')) {
+      if (g && g.unit === unitOf(c)) {
         const same = g.series[0].values.length === values.length && g.series[0].values.every((v, i) => v === values[i]);
         if (!same) g.series.push({ label: c.name, values });
         g.limits.push(...limit);
         continue;
       }
-      const ng = { key: base, title: channelTitle(base), unit: c.unit || '', series: [{ label: base, values }], limits: limit };
+      const ng = { key: base, title: channelTitle(base), unit: unitOf(c), series: [{ label: base, values }], limits: limit };
       byBase.set(base, ng);
       groups.push(ng);
       continue;
     }
-    groups.push({ key: c.name, title: channelTitle(c.name), unit: c.unit || '', series: [{ label: c.name, values }], limits: limit });
+    groups.push({ key: c.name, title: channelTitle(c.name), unit: unitOf(c), series: [{ label: c.name, values }], limits: limit });
   }
   return groups;
 }

@@ -16,53 +16,44 @@ const INITIAL = 0xd9480f;
 const PAD = 0x3b4452;
 const GRID = 0xc9d1dc;
 const AXIS = 0x4a5563;
-const TEXT = '#2b3442';
 
-/** A text label that keeps its size on screen (height in px, about). */
-function textSprite(text, { px = 13, color = TEXT, weight = 400, align = 'center' } = {}) {
-  const scale = 2; // texture pixels per CSS pixel
-  const font = `${weight} ${px * scale}px system-ui, -apple-system, "Segoe UI", Roboto, sans-serif`;
-  const canvas = document.createElement('canvas');
-  const ctx = canvas.getContext('2d');
-  ctx.font = font;
-  const w = Math.ceil(ctx.measureText(text).width) + 8 * scale;
-  const h = Math.ceil(px * 1.5 * scale);
-  canvas.width = w;
-  canvas.height = h;
-  ctx.font = font;
-  ctx.fillStyle = color;
-  ctx.textBaseline = 'middle';
-  ctx.textAlign = 'center';
-  ctx.fillText(text, w / 2, h / 2);
-  const texture = new THREE.CanvasTexture(canvas);
-  texture.colorSpace = THREE.SRGBColorSpace;
-  texture.minFilter = THREE.LinearFilter;
-  const material = new THREE.SpriteMaterial({ map: texture, depthTest: false, depthWrite: false, sizeAttenuation: false, transparent: true });
-  const sprite = new THREE.Sprite(material);
-  sprite.userData.px = { w: w / scale, h: h / scale };
-  sprite.renderOrder = 10;
-  if (align === 'left') sprite.center.set(0, 0.5);
-  else if (align === 'right') sprite.center.set(1, 0.5);
-  return sprite;
-}
+/**
+ * Labels are HTML elements over the canvas, placed at their projected
+ * points after each render: crisp at any zoom, no textures to upload.
+ */
+class LabelLayer {
+  constructor(container) {
+    this.node = el('div', { class: 'hull-labels', 'aria-hidden': 'true' });
+    container.append(this.node);
+    this.groups = new Map();
+    this.v = new THREE.Vector3();
+  }
 
-/** A ring drawn on screen around a point (selection marker). */
-function ringSprite(color = '#111820') {
-  const s = 64;
-  const canvas = document.createElement('canvas');
-  canvas.width = canvas.height = s;
-  const ctx = canvas.getContext('2d');
-  ctx.strokeStyle = color;
-  ctx.lineWidth = 5;
-  ctx.beginPath();
-  ctx.arc(s / 2, s / 2, s / 2 - 5, 0, Math.PI * 2);
-  ctx.stroke();
-  const texture = new THREE.CanvasTexture(canvas);
-  texture.colorSpace = THREE.SRGBColorSpace;
-  const sprite = new THREE.Sprite(new THREE.SpriteMaterial({ map: texture, depthTest: false, sizeAttenuation: false, transparent: true }));
-  sprite.userData.px = { w: 22, h: 22 };
-  sprite.renderOrder = 11;
-  return sprite;
+  /** Adds a label to `group`; `align`: center, left (text starts at the point) or right. */
+  add(group, text, [x, y, z], { cls = '', align = 'center' } = {}) {
+    const node = el('span', { class: `hl ${cls} hl-${align}` }, text);
+    this.node.append(node);
+    if (!this.groups.has(group)) this.groups.set(group, []);
+    this.groups.get(group).push({ node, pos: new THREE.Vector3(x, y, z) });
+    return node;
+  }
+
+  clear(group) {
+    for (const l of this.groups.get(group) || []) l.node.remove();
+    this.groups.delete(group);
+  }
+
+  place(camera, w, h) {
+    const v = this.v;
+    for (const labels of this.groups.values()) {
+      for (const l of labels) {
+        v.copy(l.pos).project(camera);
+        const visible = v.z > -1 && v.z < 1 && Math.abs(v.x) < 1.2 && Math.abs(v.y) < 1.2;
+        l.node.style.visibility = visible ? '' : 'hidden';
+        if (visible) l.node.style.transform = `translate(${((v.x + 1) / 2 * w).toFixed(1)}px, ${((1 - v.y) / 2 * h).toFixed(1)}px)`;
+      }
+    }
+  }
 }
 
 // One WebGL context for the page's lifetime: job pages come and go, the
@@ -70,7 +61,15 @@ function ringSprite(color = '#111820') {
 let theRenderer = null;
 function sharedRenderer() {
   if (!theRenderer) {
-    theRenderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    // index.html may have made the context early (see there), to overlap
+    // its cost (a few hundred ms with software GL) with loading the modules.
+    const early = window.__ignitionGL;
+    delete window.__ignitionGL;
+    const opts = { antialias: true, preserveDrawingBuffer: true };
+    if (early?.gl && !early.gl.isContextLost()) Object.assign(opts, { canvas: early.canvas, context: early.gl });
+    performance.mark('r:start' + (opts.context ? '-early' : ''));
+    theRenderer = new THREE.WebGLRenderer(opts);
+    performance.mark('r:made');
     theRenderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     theRenderer.setClearColor(BACKGROUND, 1);
     theRenderer.domElement.className = 'hull-canvas';
@@ -83,7 +82,7 @@ function disposeTree(obj) {
   obj.traverse((o) => {
     o.geometry?.dispose();
     const mats = Array.isArray(o.material) ? o.material : o.material ? [o.material] : [];
-    for (const m of mats) { m.map?.dispose(); m.dispose(); }
+    for (const m of mats) if (m !== lineMaterial) { m.map?.dispose(); m.dispose(); }
   });
 }
 
@@ -125,6 +124,7 @@ export class HullView {
     this.markers = new THREE.Group();
     this.scene.add(this.axes, this.hull, this.markers);
 
+    performance.mark('v:scene');
     this.controls = new OrbitControls(this.camera, renderer.domElement);
     this.controls.enableDamping = false;
     this.controls.screenSpacePanning = true;
@@ -137,7 +137,9 @@ export class HullView {
     this.legend = el('div', { class: 'hull-legend' });
     const reset = el('button', { type: 'button', class: 'hull-reset small', title: 'Frame the hull again' }, 'reset view');
     reset.addEventListener('click', () => { this.userMoved = false; this.frame(); this.render(); });
-    container.append(this.tip, this.legend, reset);
+    this.labels = new LabelLayer(container);
+    this.empty = el('div', { class: 'hull-empty', hidden: true }, 'No accepted points yet.');
+    container.append(this.tip, this.legend, reset, this.empty);
     this.buildLegend();
 
     this.onPointerDown = (e) => { this.down = { x: e.clientX, y: e.clientY }; };
@@ -168,9 +170,44 @@ export class HullView {
     c.addEventListener('pointermove', this.onPointerMove);
     c.addEventListener('pointerleave', this.onPointerLeave);
 
+    performance.mark('v:ctl');
+    this.ready = this.warmUp();
     this.resizeObserver = new ResizeObserver(() => this.resize());
     this.resizeObserver.observe(container);
     this.resize(false);
+  }
+
+  /**
+   * Compiles the scene's three shader programs (faces, instanced markers,
+   * lines) before there is anything to draw, in parallel where the
+   * browser can (KHR_parallel_shader_compile): with software GL the
+   * first render's compiles are most of its cost.
+   */
+  warmUp() {
+    const proto = new THREE.Group();
+    const tri = new THREE.BufferGeometry();
+    tri.setAttribute('position', new THREE.Float32BufferAttribute([0, 0, 0, 1, 0, 0, 0, 1, 0], 3));
+    tri.computeVertexNormals();
+    proto.add(new THREE.Mesh(tri, new THREE.MeshLambertMaterial({
+      color: FACE, transparent: true, opacity: 0.2, side: THREE.FrontSide, depthWrite: false,
+    })));
+    const inst = new THREE.InstancedMesh(tri, new THREE.MeshLambertMaterial({ color: 0xffffff }), 1);
+    inst.setColorAt(0, new THREE.Color(1, 1, 1));
+    proto.add(inst);
+    proto.add(lines([0, 0, 0, 1, 1, 1], GRID, 1));
+    this.proto = proto; // kept: its materials hold the programs until the hull's take them
+    this.scene.add(proto);
+    const done = () => { this.scene.remove(proto); };
+    try {
+      // Without the extension, compile() only queues the compiles (three
+      // checks them lazily, on first use): they still run meanwhile.
+      if (this.renderer.extensions.has('KHR_parallel_shader_compile')) {
+        return this.renderer.compileAsync(this.scene, this.camera).then(done, done);
+      }
+      this.renderer.compile(this.scene, this.camera);
+    } catch { /* drawn anyway */ }
+    done();
+    return Promise.resolve();
   }
 
   buildLegend() {
@@ -193,22 +230,16 @@ export class HullView {
     this.renderer.setSize(w, h, true);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
-    this.updateSpriteScales();
+    this.width = w;
+    this.height = h;
     if (render) this.render();
-  }
-
-  /** Sprites keep a constant pixel size: scale from the viewport height. */
-  updateSpriteScales() {
-    const h = Math.max(50, this.container.clientHeight);
-    const k = 2 * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2) / h;
-    this.scene.traverse((o) => {
-      if (o.isSprite && o.userData.px) o.scale.set(o.userData.px.w * k, o.userData.px.h * k, 1);
-    });
   }
 
   render() {
     if (this.disposed) return;
+    window.__hv = this;
     this.renderer.render(this.scene, this.camera);
+    this.labels.place(this.camera, this.width, this.height);
     if (this.facets.length && this.hull.children.length) this.drawnWithFaces = true;
   }
 
@@ -225,6 +256,8 @@ export class HullView {
     this.facets = hull.facets || [];
     this.maxPid = Math.max(0, (hull.points || 1) - 1, ...this.vertices.map((v) => v.pid));
     this.legend.querySelector('.legend-max').textContent = `pid ${this.maxPid}`;
+    this.empty.hidden = this.vertices.length > 0;
+    this.empty.textContent = this.vertices.length ? '' : 'No accepted points yet.';
 
     const pts = this.vertices.map((v) => v.point);
     if (this.initialPoint) pts.push(this.initialPoint);
@@ -236,9 +269,10 @@ export class HullView {
     }
     this.rebuildHull();
     this.rebuildMarkers();
+    performance.mark('h:built');
     if (grew && !this.userMoved) this.frame();
-    this.updateSpriteScales();
     this.render();
+    performance.mark('h:rendered');
   }
 
   /** The axes' box: the points and the pad, out to round values. */
@@ -294,16 +328,13 @@ export class HullView {
     this.axes.add(lines(axis, AXIS, 1));
 
     const off = size * 0.06;
-    const label = (text, x, y, z, opts) => {
-      const s = textSprite(text, opts);
-      s.position.set(x, y, z);
-      this.axes.add(s);
-    };
+    this.labels.clear('axes');
+    const label = (text, x, y, z, opts = {}) => this.labels.add('axes', text, [x, y, z], opts);
     for (const x of ticks[0].ticks) label(tickLabel(x, ticks[0].step), x, y0 - off, z0);
     // West's end labels would sit on North's first and Up's lowest ones.
     for (const y of ticks[1].ticks) if (y > y0 + 1e-9 * size && y < y1 - 1e-9 * size) label(tickLabel(y, ticks[1].step), x0 - off, y, z0);
     for (const z of ticks[2].ticks) label(tickLabel(z, ticks[2].step), x0 - off * 0.8, y1 + off * 0.8, z);
-    const title = { px: 14, weight: 600 };
+    const title = { cls: 'hl-title' };
     label('North [m]', (x0 + x1) / 2, y0 - off * 2.3, z0, title);
     label('West [m]', x0 - off * 2.3, (y0 + y1) / 2, z0, title);
     label('Up [m]', x0, y1 + off * 0.8, z1 + off * 0.9, title);
@@ -325,16 +356,25 @@ export class HullView {
       const geom = new THREE.BufferGeometry();
       geom.setAttribute('position', new THREE.BufferAttribute(pos, 3));
       geom.computeVertexNormals();
-      const back = new THREE.Mesh(geom, new THREE.MeshLambertMaterial({
-        color: FACE, transparent: true, opacity: 0.16, side: THREE.BackSide, depthWrite: false,
-      }));
-      const front = new THREE.Mesh(geom, new THREE.MeshLambertMaterial({
-        color: FACE, transparent: true, opacity: 0.26, side: THREE.FrontSide, depthWrite: false,
-      }));
+      // The inside, as its own front faces (winding reversed): the same
+      // shader program as the outside, drawn first.
+      const rev = new Float32Array(pos.length);
+      for (let t = 0; t < pos.length; t += 9) {
+        rev.set(pos.subarray(t, t + 3), t);
+        rev.set(pos.subarray(t + 6, t + 9), t + 3);
+        rev.set(pos.subarray(t + 3, t + 6), t + 6);
+      }
+      const inner = new THREE.BufferGeometry();
+      inner.setAttribute('position', new THREE.BufferAttribute(rev, 3));
+      inner.computeVertexNormals();
+      const faceMaterial = (opacity) => new THREE.MeshLambertMaterial({
+        color: FACE, transparent: true, opacity, side: THREE.FrontSide, depthWrite: false,
+      });
+      const back = new THREE.Mesh(inner, faceMaterial(0.16));
+      const front = new THREE.Mesh(geom, faceMaterial(0.26));
       back.renderOrder = 1;
       front.renderOrder = 3;
-      const edges = new THREE.LineSegments(new THREE.EdgesGeometry(geom, 1),
-        new THREE.LineBasicMaterial({ color: EDGE, transparent: true, opacity: 0.2, depthWrite: false }));
+      const edges = lineObject(new THREE.EdgesGeometry(geom, 1), EDGE, 0.22);
       edges.renderOrder = 4;
       this.hull.add(back, front, edges);
     }
@@ -367,46 +407,46 @@ export class HullView {
   rebuildMarkers() {
     disposeTree(this.markers);
     this.markers.clear();
+    this.labels.clear('markers');
     const size = this.size || 1000;
-    // The pad: a disc on the ground with its name.
-    const pad = new THREE.Mesh(new THREE.CircleGeometry(size * 0.025, 40),
-      new THREE.MeshBasicMaterial({ color: PAD, side: THREE.DoubleSide, transparent: true, opacity: 0.85 }));
-    pad.position.set(0, 0, 0.001 * size);
-    const ring = new THREE.Mesh(new THREE.RingGeometry(size * 0.032, size * 0.036, 40),
-      new THREE.MeshBasicMaterial({ color: PAD, side: THREE.DoubleSide }));
-    ring.position.copy(pad.position);
-    const padLabel = textSprite('pad', { px: 12, weight: 600 });
-    padLabel.position.set(0, 0, size * 0.05);
-    this.markers.add(pad, ring, padLabel);
+    // The pad: two rings and a cross on the ground, with its name.
+    const pad = [];
+    const circle = (r) => {
+      for (let k = 0; k < 48; k++) {
+        const a = (k / 48) * 2 * Math.PI, b = ((k + 1) / 48) * 2 * Math.PI;
+        pad.push(r * Math.cos(a), r * Math.sin(a), 0, r * Math.cos(b), r * Math.sin(b), 0);
+      }
+    };
+    circle(size * 0.02);
+    circle(size * 0.034);
+    const c = size * 0.02;
+    pad.push(-c, 0, 0, c, 0, 0, 0, -c, 0, 0, c, 0);
+    this.labels.add('markers', 'pad', [0, 0, size * 0.05], { cls: 'hl-pad' });
+    this.markers.add(lines(pad, PAD, 1));
 
-    // The initial point: an orange octahedron.
+    // The initial point: an orange octahedron (instanced like the spheres,
+    // so that it shares their shader program).
     const v0 = this.vertices.find((v) => v.pid === 0);
     const p0 = v0 ? v0.point : this.initialPoint;
     if (p0) {
       const s = (this.sphereRadius || size * 0.008) * 2.4;
-      const oct = new THREE.Mesh(new THREE.OctahedronGeometry(s), new THREE.MeshLambertMaterial({ color: INITIAL }));
-      oct.position.set(p0[0], p0[1], p0[2]);
-      const wire = new THREE.LineSegments(new THREE.EdgesGeometry(new THREE.OctahedronGeometry(s * 1.02)),
-        new THREE.LineBasicMaterial({ color: 0x7a2806 }));
-      wire.position.copy(oct.position);
-      const label = textSprite('initial', { px: 12, color: '#a63a0b', weight: 600, align: 'left' });
-      label.position.set(p0[0], p0[1], p0[2] + s * 1.8);
-      this.markers.add(oct, wire, label);
+      const oct = new THREE.InstancedMesh(new THREE.OctahedronGeometry(s), new THREE.MeshLambertMaterial({ color: 0xffffff }), 1);
+      oct.setMatrixAt(0, new THREE.Matrix4().makeTranslation(p0[0], p0[1], p0[2]));
+      oct.setColorAt(0, new THREE.Color(INITIAL));
+      const wire = lineObject(new THREE.EdgesGeometry(new THREE.OctahedronGeometry(s * 1.02)), 0x7a2806, 1);
+      wire.position.set(p0[0], p0[1], p0[2]);
+      this.labels.add('markers', 'initial', [p0[0], p0[1], p0[2]], { cls: 'hl-initial', align: 'left' });
+      this.markers.add(oct, wire);
     }
 
     // The selected vertex: a ring on screen.
     if (this.selectedPid !== null) {
       const v = this.vertices.find((q) => q.pid === this.selectedPid);
       if (v) {
-        const ring2 = ringSprite();
-        ring2.position.set(v.point[0], v.point[1], v.point[2]);
-        const label = textSprite(`pid ${v.pid}`, { px: 12, weight: 600, align: 'left' });
-        label.position.set(v.point[0], v.point[1], v.point[2]);
-        label.center.set(-0.35, -0.4);
-        this.markers.add(ring2, label);
+        this.labels.add('markers', '', v.point, { cls: 'hl-ring' });
+        this.labels.add('markers', `pid ${v.pid}`, v.point, { cls: 'hl-selected', align: 'left' });
       }
     }
-    this.updateSpriteScales();
   }
 
   select(pid) {
@@ -468,11 +508,26 @@ export class HullView {
     c.removeEventListener('pointerleave', this.onPointerLeave);
     c.style.cursor = '';
     c.remove();
+    this.labels.node.remove();
   }
 }
 
+/** Line segments in one colour, faded toward the background by `opacity`. */
 function lines(coords, color, opacity) {
   const g = new THREE.BufferGeometry();
   g.setAttribute('position', new THREE.Float32BufferAttribute(coords, 3));
-  return new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color, transparent: opacity < 1, opacity }));
+  return lineObject(g, color, opacity);
+}
+
+// Every line shares one material (and so one shader program): the
+// colour is per vertex, already blended with the background.
+let lineMaterial = null;
+function lineObject(geometry, color, opacity) {
+  const c = new THREE.Color(color).lerp(new THREE.Color(BACKGROUND), 1 - opacity);
+  const n = geometry.getAttribute('position').count;
+  const colors = new Float32Array(n * 3);
+  for (let i = 0; i < n; i++) colors.set([c.r, c.g, c.b], i * 3);
+  geometry.setAttribute('color', new THREE.BufferAttribute(colors, 3));
+  if (!lineMaterial) lineMaterial = new THREE.LineBasicMaterial({ vertexColors: true });
+  return new THREE.LineSegments(geometry, lineMaterial);
 }

@@ -44,6 +44,7 @@ export function jobPage(view, id) {
   const hullReady = (async () => {
     try {
       if (!HullView) HullView = (await import('./hull3d.js')).HullView;
+      performance.mark('ignition:three-loaded');
       if (abort.signal.aborted) return;
       hullView = new HullView(hullEl, { onSelect: (pid) => select(pid, 'view') });
       performance.mark('ignition:webgl');
@@ -52,10 +53,11 @@ export function jobPage(view, id) {
     }
   })();
 
-  const volume = new VolumeChart($('#volume-chart', page));
+  // Made once the page is interactive: uPlot's layout is not on the critical path.
+  let volume = null;
   const scaleToggle = $('#volume-scale', page);
   scaleToggle.addEventListener('change', () => {
-    volume.setLog(scaleToggle.checked);
+    volume?.setLog(scaleToggle.checked);
     scaleToggle.dataset.scale = scaleToggle.checked ? 'log' : 'linear';
   });
 
@@ -101,26 +103,31 @@ export function jobPage(view, id) {
     $('#job-cancel', page).hidden = FINISHED.has(job.status);
 
     // The volume history grows with each accepted point.
-    if (state.historyLoaded && prev && (p.accepted || 0) > (prev.progress?.accepted || 0)) {
+    if (volume && state.historyLoaded && prev && (p.accepted || 0) > (prev.progress?.accepted || 0)) {
       volume.append(p.done, job.volume);
     }
   }
 
   // ------------------------------------------------------------ hull
-  function showHull(hull) {
+  function showHull(hull, draw3d = true) {
     if (state.hull && hull.points < state.hull.points) return; // an older answer
     state.hull = hull;
     state.vertices = (hull.vertices || []).slice().sort((a, b) => a.pid - b.pid);
     const v0 = state.vertices.find((v) => v.pid === 0);
     if (v0) state.initial = v0.point;
     $('#hull-info', page).textContent = `${hull.points} points · ${state.vertices.length} vertices · ${(hull.facets || []).length} facets · ${sci(hull.volume)} m³`;
-    if (hullView) {
-      hullView.setHull(hull);
-      if (hullView.drawnWithFaces) document.body.dataset.hullDrawn = 'true';
-    }
     fillVertices();
     drawProjections();
+    if (draw3d) drawHull3d();
     if (!state.initial && hull.points > 0) loadInitial();
+  }
+
+  function drawHull3d() {
+    if (!hullView || !state.hull) return;
+    performance.mark('ignition:sethull');
+    hullView.setHull(state.hull);
+    performance.mark('ignition:sethull-done');
+    if (hullView.drawnWithFaces) document.body.dataset.hullDrawn = 'true';
   }
 
   let initialAsked = false;
@@ -216,6 +223,10 @@ export function jobPage(view, id) {
   const scheduleHull = throttle(() => refreshHull(), 1000);
 
   async function loadHistory() {
+    if (!volume) {
+      volume = new VolumeChart($('#volume-chart', page));
+      volume.setLog(scaleToggle.checked);
+    }
     try {
       const h = await api(`${base}/volume-history`, { signal: abort.signal });
       if (abort.signal.aborted) return;
@@ -242,13 +253,17 @@ export function jobPage(view, id) {
       const [job, hull] = await Promise.all([
         api(base, { signal: abort.signal }),
         api(`${base}/hull`, { signal: abort.signal }),
-        hullReady,
       ]);
       if (abort.signal.aborted) return;
       performance.mark('ignition:data');
       showJob(job);
       state.finishedAtLoad = FINISHED.has(job.status);
-      showHull(hull);
+      showHull(hull, false); // the table and the projections first
+      await hullReady;
+      // The shaders compile meanwhile (where the browser can); do not wait long.
+      if (hullView) await Promise.race([hullView.ready, new Promise((r) => setTimeout(r, 400))]);
+      if (abort.signal.aborted) return;
+      drawHull3d();
       performance.mark('ignition:drawn');
       state.interactive = true;
       document.body.dataset.interactiveMs = String(Math.round(performance.now()));
@@ -368,7 +383,7 @@ export function jobPage(view, id) {
     abort.abort();
     feed?.stop();
     scheduleHull.cancel();
-    volume.destroy();
+    volume?.destroy();
     cert.destroy();
     hullView?.dispose();
     document.title = 'Ignition';
