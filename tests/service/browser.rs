@@ -347,6 +347,74 @@ async fn the_dashboard_follows_a_job_in_a_real_browser() {
     assert!(fastest <= 1000.0, "interactive after {loads:?} ms");
     let problems = console_problems(&c).await;
     assert!(problems.is_empty(), "console: {problems:#?}");
+
+    // A server that asks for keys: the page asks once, and the key holds
+    // for the browser session; the key sees its own job.
+    let keyed = TestApp::spawn("browser-keys", Launch::InProcess, |c| {
+        c.auth = ignition_server::config::AuthMode::Keys
+    })
+    .await;
+    let key =
+        crate::keys::ignition_keys(&keyed, &["create", "--name", "alice", "--role", "submit"])
+            .trim()
+            .to_string();
+    let created: ignition_shared::protocol::JobCreated = keyed
+        .api
+        .post_as(
+            "/v1/jobs",
+            &ignition_shared::protocol::CreateJob::bundled("lander-3dof", settings(2)),
+            Some(&key),
+        )
+        .await
+        .ok();
+    c.goto(&format!("{}/#/jobs", keyed.url)).await.unwrap();
+    let input = c
+        .wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css("#key-panel:not([hidden]) #api-key"))
+        .await
+        .expect("the page asks for a key");
+    input.send_keys(&key).await.unwrap();
+    c.find(Locator::Css("#key-form [type=submit]"))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css(&format!(
+            "#jobs tr[data-job-id='{}']",
+            created.id
+        )))
+        .await
+        .expect("the key's job in the list");
+    // Kept for the session: a new load asks no more.
+    c.refresh().await.unwrap();
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css(&format!(
+            "#jobs tr[data-job-id='{}']",
+            created.id
+        )))
+        .await
+        .expect("the job again, with the kept key");
+    let asked = c
+        .execute(
+            "return !document.querySelector('#key-panel').hidden;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(asked, json!(false), "the key was asked for again");
+    screenshot(&c, "keys").await;
+    let problems: Vec<String> = console_problems(&c)
+        .await
+        .into_iter()
+        // The first request without a key is the 401 that asks for one.
+        .filter(|m| !m.contains("status of 401"))
+        .collect();
+    assert!(problems.is_empty(), "console: {problems:#?}");
     c.close().await.unwrap();
     drop(driver.child);
 }

@@ -102,7 +102,7 @@ async fn get_json(app: &TestApp, path: &str, token: &str) -> Value {
         .unwrap()
 }
 
-fn ignition_keys(app: &TestApp, args: &[&str]) -> String {
+pub(crate) fn ignition_keys(app: &TestApp, args: &[&str]) -> String {
     let out = Command::new(BIN)
         .arg("keys")
         .args(args)

@@ -70,6 +70,15 @@ export class CertificatePanel {
       if (!profileMissing) {
         try {
           flight = await api(`${base}/profile`);
+          if (!flight.channels?.length) {
+            // The model reports no path quantities: chart what the
+            // certificate's nodes give (mass, thrust) beside the flight.
+            try {
+              const nodes = fromTrajectory(await api(`${base}/trajectory`));
+              flight.extraChannels = { t: nodes.t, tPhase: phaseTime(nodes), channels: nodes.channels };
+              note = 'This model reports no path constraints; mass and controls are shown at the certificate\'s nodes.';
+            } catch { /* the flight alone */ }
+          }
         } catch (e) {
           if (!(e instanceof ApiError)) throw e;
           profileError = e;
@@ -108,8 +117,7 @@ export class CertificatePanel {
     const model = f.model || '';
     const miss = Number.isFinite(f.landing_miss_m) ? ` · lands ${f.landing_miss_m < 0.01 ? f.landing_miss_m.toExponential(1) : f.landing_miss_m.toFixed(2)} m from the pad` : '';
     this.title.textContent = `point ${vertex.pid}${model ? ` · ${model}` : ''} · ${f.t.length} samples · from the ${source}${miss}`;
-    const k0 = f.phase ? f.phase.indexOf('powered') : -1;
-    const tPhase = k0 > 0 ? f.t[k0] : null;
+    const tPhase = phaseTime(f);
     const n = f.position.map((p) => p[0]);
     const w = f.position.map((p) => p[1]);
     const up = f.position.map((p) => p[2]);
@@ -143,12 +151,25 @@ export class CertificatePanel {
         t: f.t, unit: g.unit, tPhase, sync, series: g.series, limits: g.limits,
       }));
     }
+    const extra = f.extraChannels;
+    for (const g of extra ? groupChannels(extra.channels) : []) {
+      const plot = figure(`channel-${g.key}`, g.title, `${g.unit ? `[${g.unit}] ` : ''}at the nodes`);
+      this.charts.push(timeChart(plot, {
+        t: extra.t, unit: g.unit, tPhase: extra.tPhase, sync, series: g.series, limits: g.limits,
+      }));
+    }
   }
 
   destroy() {
     this.token++;
     this.clearCharts();
   }
+}
+
+/** Time of the first powered sample (the ignition), or null. */
+function phaseTime(f) {
+  const k0 = f.phase ? f.phase.indexOf('powered') : -1;
+  return k0 > 0 ? f.t[k0] : null;
 }
 
 /**

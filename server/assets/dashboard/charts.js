@@ -247,6 +247,7 @@ export function pathChart(container, spec) {
         const r = uPlot.pxRatio;
         const ctx = u.ctx;
         ctx.save();
+        ctx.textAlign = 'left';
         const dot = (x, y, color, size, label) => {
           const px = u.valToPos(x, 'x', true), py = u.valToPos(y, 'y', true);
           ctx.fillStyle = color;

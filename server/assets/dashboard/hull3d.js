@@ -61,15 +61,8 @@ class LabelLayer {
 let theRenderer = null;
 function sharedRenderer() {
   if (!theRenderer) {
-    // index.html may have made the context early (see there), to overlap
-    // its cost (a few hundred ms with software GL) with loading the modules.
-    const early = window.__ignitionGL;
-    delete window.__ignitionGL;
     const opts = { antialias: true, preserveDrawingBuffer: true };
-    if (early?.gl && !early.gl.isContextLost()) Object.assign(opts, { canvas: early.canvas, context: early.gl });
-    performance.mark('r:start' + (opts.context ? '-early' : ''));
     theRenderer = new THREE.WebGLRenderer(opts);
-    performance.mark('r:made');
     theRenderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     theRenderer.setClearColor(BACKGROUND, 1);
     theRenderer.domElement.className = 'hull-canvas';
@@ -93,6 +86,7 @@ export class HullView {
    */
   constructor(container, { onSelect } = {}) {
     this.container = container;
+    container.hullView = this; // for a console or a test to look at
     this.onSelect = onSelect;
     this.vertices = [];       // [{pid, point}]
     this.facets = [];
@@ -124,7 +118,6 @@ export class HullView {
     this.markers = new THREE.Group();
     this.scene.add(this.axes, this.hull, this.markers);
 
-    performance.mark('v:scene');
     this.controls = new OrbitControls(this.camera, renderer.domElement);
     this.controls.enableDamping = false;
     this.controls.screenSpacePanning = true;
@@ -170,7 +163,6 @@ export class HullView {
     c.addEventListener('pointermove', this.onPointerMove);
     c.addEventListener('pointerleave', this.onPointerLeave);
 
-    performance.mark('v:ctl');
     this.ready = this.warmUp();
     this.resizeObserver = new ResizeObserver(() => this.resize());
     this.resizeObserver.observe(container);
@@ -237,7 +229,6 @@ export class HullView {
 
   render() {
     if (this.disposed) return;
-    window.__hv = this;
     this.renderer.render(this.scene, this.camera);
     this.labels.place(this.camera, this.width, this.height);
     if (this.facets.length && this.hull.children.length) this.drawnWithFaces = true;
@@ -269,10 +260,8 @@ export class HullView {
     }
     this.rebuildHull();
     this.rebuildMarkers();
-    performance.mark('h:built');
     if (grew && !this.userMoved) this.frame();
     this.render();
-    performance.mark('h:rendered');
   }
 
   /** The axes' box: the points and the pad, out to round values. */
@@ -374,7 +363,7 @@ export class HullView {
       const front = new THREE.Mesh(geom, faceMaterial(0.26));
       back.renderOrder = 1;
       front.renderOrder = 3;
-      const edges = lineObject(new THREE.EdgesGeometry(geom, 1), EDGE, 0.22);
+      const edges = lineObject(new THREE.EdgesGeometry(geom, 1), EDGE, 0.45);
       edges.renderOrder = 4;
       this.hull.add(back, front, edges);
     }

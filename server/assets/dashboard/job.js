@@ -44,7 +44,6 @@ export function jobPage(view, id) {
   const hullReady = (async () => {
     try {
       if (!HullView) HullView = (await import('./hull3d.js')).HullView;
-      performance.mark('ignition:three-loaded');
       if (abort.signal.aborted) return;
       hullView = new HullView(hullEl, { onSelect: (pid) => select(pid, 'view') });
       performance.mark('ignition:webgl');
@@ -124,9 +123,7 @@ export function jobPage(view, id) {
 
   function drawHull3d() {
     if (!hullView || !state.hull) return;
-    performance.mark('ignition:sethull');
     hullView.setHull(state.hull);
-    performance.mark('ignition:sethull-done');
     if (hullView.drawnWithFaces) document.body.dataset.hullDrawn = 'true';
   }
 
