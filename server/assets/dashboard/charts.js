@@ -176,13 +176,19 @@ function phasePlugin(tBoundary) {
         ctx.lineTo(x, top + height);
         ctx.stroke();
         ctx.setLineDash([]);
-        ctx.fillStyle = '#6b7484';
         ctx.font = `${10 * r}px system-ui, sans-serif`;
         ctx.textBaseline = 'top';
-        ctx.textAlign = 'right';
-        ctx.fillText('aero', x - 4 * r, top + 3 * r);
-        ctx.textAlign = 'left';
-        ctx.fillText('powered', x + 4 * r, top + 3 * r);
+        const label = (text, align) => {
+          const w = ctx.measureText(text).width;
+          const x0 = align === 'right' ? x - 4 * r - w : x + 4 * r;
+          ctx.fillStyle = 'rgba(255, 255, 255, 0.85)';
+          ctx.fillRect(x0 - 2 * r, top + 2 * r, w + 4 * r, 12 * r);
+          ctx.fillStyle = '#6b7484';
+          ctx.textAlign = 'left';
+          ctx.fillText(text, x0, top + 3 * r);
+        };
+        label('aero', 'right');
+        label('powered', 'left');
         ctx.restore();
       }],
     },
@@ -200,7 +206,7 @@ export function timeChart(container, spec) {
   const series = [{ label: 't [s]', value: (u, v) => (v === null ? '—' : v.toFixed(2)) }];
   const data = [t];
   const palette = [COLORS.line, COLORS.line2, '#2f9e44', '#e67700'];
-  const fmt = (v) => (v === null || v === undefined ? '—' : Math.abs(v) >= 1e5 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : String(Number(v.toPrecision(4))));
+  const fmt = (v) => (v === null || v === undefined ? '—' : Math.abs(v) >= 1e5 || (Math.abs(v) < 1e-3 && v !== 0) ? v.toExponential(3) : String(Number(v.toPrecision(5))));
   spec.series.forEach((s, i) => {
     series.push({
       label: s.label,

@@ -7,7 +7,7 @@
 
 import * as THREE from 'three';
 import { OrbitControls } from '/assets/vendor/OrbitControls.js';
-import { viridis, niceRange, niceTicks, tickLabel, bounds3, el, viridisGradient } from './util.js';
+import { viridis, niceRange, niceTicks, tickLabel, bounds3, el, viridisGradient, includesOrigin } from './util.js';
 
 const BACKGROUND = 0xf4f6f9;
 const FACE = 0x5b8db8;
@@ -253,7 +253,8 @@ export class HullView {
     const pts = this.vertices.map((v) => v.point);
     if (this.initialPoint) pts.push(this.initialPoint);
     const box = this.axesBox(pts);
-    const grew = !this.box || box.min.some((v, k) => v !== this.box.min[k]) || box.max.some((v, k) => v !== this.box.max[k]);
+    const grew = !this.box || box.withPad !== this.box.withPad
+      || box.min.some((v, k) => v !== this.box.min[k]) || box.max.some((v, k) => v !== this.box.max[k]);
     if (grew) {
       this.box = box;
       this.rebuildAxes();
@@ -266,17 +267,19 @@ export class HullView {
 
   /** The axes' box: the points and the pad, out to round values. */
   axesBox(pts) {
-    const all = pts.concat([[0, 0, 0]]);
-    const b = bounds3(all);
+    const withPad = includesOrigin(pts);
+    const b = bounds3(withPad ? pts.concat([[0, 0, 0]]) : pts);
     const size = Math.max(1, ...[0, 1, 2].map((k) => b.max[k] - b.min[k]));
-    const min = [], max = [], step = [];
+    const min = [], max = [], count = [];
     for (let k = 0; k < 3; k++) {
       let lo = b.min[k], hi = b.max[k];
       if (hi - lo < size * 0.05) { lo -= size * 0.025; hi += size * 0.025; }
-      const [a, z, s] = niceRange(lo, hi, k === 2 ? 4 : 5);
-      min.push(a); max.push(z); step.push(s);
+      // Fewer ticks on a short axis, so that its labels do not collide.
+      const n = Math.min(k === 2 ? 5 : 6, Math.max(2, Math.round(6 * (hi - lo) / size)));
+      const [a, z] = niceRange(lo, hi, n);
+      min.push(a); max.push(z); count.push(n);
     }
-    return { min, max, step, size };
+    return { min, max, count, size, withPad };
   }
 
   rebuildAxes() {
@@ -285,7 +288,7 @@ export class HullView {
     const { min, max } = this.box;
     const size = Math.max(...[0, 1, 2].map((k) => max[k] - min[k]));
     this.size = size;
-    const ticks = [0, 1, 2].map((k) => niceTicks(min[k], max[k], k === 2 ? 4 : 5));
+    const ticks = [0, 1, 2].map((k) => niceTicks(min[k], max[k], this.box.count[k]));
     const z0 = min[2];
 
     // Ground grid at the bottom of the box, on the tick values.
@@ -320,9 +323,11 @@ export class HullView {
     this.labels.clear('axes');
     const label = (text, x, y, z, opts = {}) => this.labels.add('axes', text, [x, y, z], opts);
     for (const x of ticks[0].ticks) label(tickLabel(x, ticks[0].step), x, y0 - off, z0);
-    // West's end labels would sit on North's first and Up's lowest ones.
-    for (const y of ticks[1].ticks) if (y > y0 + 1e-9 * size && y < y1 - 1e-9 * size) label(tickLabel(y, ticks[1].step), x0 - off, y, z0);
-    for (const z of ticks[2].ticks) label(tickLabel(z, ticks[2].step), x0 - off * 0.8, y1 + off * 0.8, z);
+    // Corners: West's first label would sit on North's first, Up's lowest
+    // on West's last.
+    const eps = 1e-9 * size;
+    for (const y of ticks[1].ticks) if (y > y0 + eps) label(tickLabel(y, ticks[1].step), x0 - off, y, z0);
+    for (const z of ticks[2].ticks) if (z > z0 + eps) label(tickLabel(z, ticks[2].step), x0 - off * 0.8, y1 + off * 0.8, z);
     const title = { cls: 'hl-title' };
     label('North [m]', (x0 + x1) / 2, y0 - off * 2.3, z0, title);
     label('West [m]', x0 - off * 2.3, (y0 + y1) / 2, z0, title);
@@ -412,6 +417,13 @@ export class HullView {
     pad.push(-c, 0, 0, c, 0, 0, 0, -c, 0, 0, c, 0);
     this.labels.add('markers', 'pad', [0, 0, size * 0.05], { cls: 'hl-pad' });
     this.markers.add(lines(pad, PAD, 1));
+    if (this.box && !this.box.withPad) {
+      // The pad is far below or beside the hull: a pole from it up to the
+      // box's floor shows where it is.
+      const z0 = this.box.min[2];
+      this.markers.add(lines([0, 0, 0, 0, 0, z0], PAD, 0.5));
+      this.labels.add('markers', `pad (0, 0, 0) · ${(Math.hypot(...this.boxGap()) / 1000).toFixed(1)} km`, [0, 0, z0], { cls: 'hl-pad-far', align: 'left' });
+    }
 
     // The initial point: an orange octahedron (instanced like the spheres,
     // so that it shares their shader program).
@@ -438,6 +450,12 @@ export class HullView {
     }
   }
 
+  /** From the pad to the nearest point of the axes box, m per axis. */
+  boxGap() {
+    const { min, max } = this.box;
+    return [0, 1, 2].map((k) => (min[k] > 0 ? min[k] : max[k] < 0 ? -max[k] : 0));
+  }
+
   select(pid) {
     this.selectedPid = pid;
     this.rebuildMarkers();
@@ -452,12 +470,31 @@ export class HullView {
     const radius = 0.5 * Math.hypot(max[0] - min[0], max[1] - min[1], max[2] - min[2]);
     const fov = THREE.MathUtils.degToRad(this.camera.fov);
     const fovH = 2 * Math.atan(Math.tan(fov / 2) * this.camera.aspect);
-    const dist = (radius * 0.98) / Math.tan(Math.min(fov, fovH) / 2);
+    let dist = radius / Math.tan(Math.min(fov, fovH) / 2);
     const dir = new THREE.Vector3(-1, -1.2, 0.75).normalize();
-    this.camera.position.copy(c).addScaledVector(dir, dist);
-    this.camera.near = Math.max(0.01, dist / 1000);
-    this.camera.far = dist * 20;
-    this.camera.updateProjectionMatrix();
+    const corners = [];
+    for (const x of [min[0], max[0]]) for (const y of [min[1], max[1]]) for (const z of [min[2], max[2]]) corners.push(new THREE.Vector3(x, y, z));
+    const v = new THREE.Vector3();
+    const place = () => {
+      this.camera.position.copy(c).addScaledVector(dir, dist);
+      this.camera.near = Math.max(0.01, dist / 1000);
+      this.camera.far = dist * 20;
+      this.camera.lookAt(c);
+      this.camera.updateProjectionMatrix();
+      this.camera.updateMatrixWorld();
+    };
+    // The box's corners, and the labels around it, inside ~85% of the view.
+    for (let i = 0; i < 6; i++) {
+      place();
+      let m = 0;
+      for (const p of corners) {
+        v.copy(p).project(this.camera);
+        m = Math.max(m, Math.abs(v.x), Math.abs(v.y));
+      }
+      if (Math.abs(m - 0.82) < 0.02) break;
+      dist *= 0.35 + 0.65 * (m / 0.82);
+    }
+    place();
     this.controls.target.copy(c);
     this.controls.minDistance = radius * 0.05;
     this.controls.maxDistance = dist * 8;

@@ -25,7 +25,6 @@ export function jobPage(view, id) {
     vertices: [],
     selected: null,
     initial: null,
-    lastAccepted: -1,
     historyLoaded: false,
     interactive: false,
   };
@@ -108,7 +107,7 @@ export function jobPage(view, id) {
   }
 
   // ------------------------------------------------------------ hull
-  function showHull(hull, draw3d = true) {
+  function showHull(hull, draw3d = true, projections = true) {
     if (state.hull && hull.points < state.hull.points) return; // an older answer
     state.hull = hull;
     state.vertices = (hull.vertices || []).slice().sort((a, b) => a.pid - b.pid);
@@ -116,7 +115,7 @@ export function jobPage(view, id) {
     if (v0) state.initial = v0.point;
     $('#hull-info', page).textContent = `${hull.points} points · ${state.vertices.length} vertices · ${(hull.facets || []).length} facets · ${sci(hull.volume)} m³`;
     fillVertices();
-    drawProjections();
+    if (projections) drawProjections();
     if (draw3d) drawHull3d();
     if (!state.initial && hull.points > 0) loadInitial();
   }
@@ -255,7 +254,7 @@ export function jobPage(view, id) {
       performance.mark('ignition:data');
       showJob(job);
       state.finishedAtLoad = FINISHED.has(job.status);
-      showHull(hull, false); // the table and the projections first
+      showHull(hull, false, false); // the table first; the projections after
       await hullReady;
       // The shaders compile meanwhile (where the browser can); do not wait long.
       if (hullView) await Promise.race([hullView.ready, new Promise((r) => setTimeout(r, 400))]);
@@ -265,6 +264,7 @@ export function jobPage(view, id) {
       state.interactive = true;
       document.body.dataset.interactiveMs = String(Math.round(performance.now()));
       if (hullView?.drawnWithFaces) document.body.dataset.hullDrawn = 'true';
+      setTimeout(() => { if (!abort.signal.aborted) drawProjections(); }, 0);
     } catch (e) {
       if (e?.name === 'AbortError') return;
       if (e.status === 404) {

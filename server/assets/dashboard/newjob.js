@@ -83,6 +83,7 @@ export function newJobPage(view) {
       return SETTINGS.includes(key) ? byName(key) : null;
     }
     if (stage === 'upload') {
+      if (f === 'tables') return byName('tables');
       for (const t of TABLES) if (f === t || f.includes(`.${t}`) || f.startsWith(`${t}.`) || f.includes(`${t}.csv`)) return byName(t);
       if (f === 'scenario' || f.startsWith('scenario')) return byName('scenario');
       return null;

@@ -2,7 +2,7 @@
 // outline (2-D convex hull of the projected vertices), the vertices
 // coloured by pid, the initial point and the pad.
 
-import { svg, clear, hull2d, niceRange, niceTicks, tickLabel, viridisCss } from './util.js';
+import { svg, clear, hull2d, niceTicks, tickLabel, viridisCss, includesOrigin } from './util.js';
 
 export const PLANES = [
   { id: 'proj-nw', title: 'top view: north – west', axes: [0, 1], labels: ['North [m]', 'West [m]'] },
@@ -26,8 +26,10 @@ export function drawProjection(node, plane, data) {
   node.setAttribute('role', 'img');
   node.setAttribute('aria-label', `${plane.title} of the hull`);
   const pts = data.vertices.map((v) => [v.point[a], v.point[b], v.pid]);
-  const all = pts.map((p) => [p[0], p[1]]).concat([[0, 0]]);
+  const all = pts.map((p) => [p[0], p[1]]);
   if (data.initial) all.push([data.initial[a], data.initial[b]]);
+  const withPad = includesOrigin(all, [0, 1]);
+  if (withPad || !all.length) all.push([0, 0]);
   let x0 = Math.min(...all.map((p) => p[0])), x1 = Math.max(...all.map((p) => p[0]));
   let y0 = Math.min(...all.map((p) => p[1])), y1 = Math.max(...all.map((p) => p[1]));
   // Equal scale on both axes: widen the narrower range around its centre.
@@ -66,13 +68,28 @@ export function drawProjection(node, plane, data) {
     }));
   }
 
-  // The pad: a cross in a circle at the origin.
-  const px = X(0), py = Y(0);
-  node.append(svg('g', { class: 'pad' },
-    svg('circle', { cx: px, cy: py, r: 5 }),
-    svg('line', { x1: px - 3, x2: px + 3, y1: py, y2: py }),
-    svg('line', { x1: px, x2: px, y1: py - 3, y2: py + 3 }),
-    svg('title', {}, 'pad (origin)')));
+  // The pad: a cross in a circle at the origin; where it is out of the
+  // frame, an arrow at the frame's edge pointing to it.
+  if (withPad || !pts.length) {
+    const px = X(0), py = Y(0);
+    node.append(svg('g', { class: 'pad' },
+      svg('circle', { cx: px, cy: py, r: 5 }),
+      svg('line', { x1: px - 3, x2: px + 3, y1: py, y2: py }),
+      svg('line', { x1: px, x2: px, y1: py - 3, y2: py + 3 }),
+      svg('title', {}, 'pad (origin)')));
+  } else {
+    const cxp = M.left + pw / 2, cyp = M.top + ph / 2;
+    const dx = X(0) - cxp, dy = Y(0) - cyp;
+    const t = Math.min((pw / 2 - 8) / Math.abs(dx || 1e-9), (ph / 2 - 8) / Math.abs(dy || 1e-9));
+    const ex = cxp + dx * t, ey = cyp + dy * t;
+    const ang = Math.atan2(dy, dx) * 180 / Math.PI;
+    const dist = Math.hypot(cx, cy); // from the frame's centre
+    node.append(svg('g', { class: 'pad pad-far', transform: `translate(${ex.toFixed(1)} ${ey.toFixed(1)})` },
+      svg('path', { d: 'M6 0 L-4 -4 L-4 4 Z', transform: `rotate(${ang.toFixed(1)})` }),
+      svg('text', { x: dx > 0 ? -8 : 8, y: dy > 0 ? -6 : 12, 'text-anchor': dx > 0 ? 'end' : 'start', class: 'tick' },
+        `pad ${(dist / 1000).toFixed(1)} km`),
+      svg('title', {}, 'the pad (origin) is out of this frame, this way')));
+  }
 
   const dots = svg('g', { class: 'dots' });
   const denom = Math.max(1, data.maxPid);

@@ -173,6 +173,24 @@ export function bounds3(points) {
   return { min, max };
 }
 
+/**
+ * Whether a view of `points` should stretch to take the origin (the pad)
+ * in: only where it is no farther from their box than the box is large,
+ * so that a hull high above the pad is not drawn as a speck.
+ */
+export function includesOrigin(points, axes = [0, 1, 2]) {
+  if (!points.length) return true;
+  let size = 0, d2 = 0;
+  for (const k of axes) {
+    let lo = Infinity, hi = -Infinity;
+    for (const p of points) { if (p[k] < lo) lo = p[k]; if (p[k] > hi) hi = p[k]; }
+    size = Math.max(size, hi - lo);
+    const gap = lo > 0 ? lo : hi < 0 ? -hi : 0;
+    d2 += gap * gap;
+  }
+  return Math.sqrt(d2) <= Math.max(size, 1e-9);
+}
+
 /** Starts `fn` at most once per `ms`; calls during the wait run once after it. */
 export function throttle(fn, ms) {
   let last = 0, timer = null, pending = false;

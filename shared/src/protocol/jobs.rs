@@ -133,7 +133,8 @@ pub struct Job {
     pub progress: JobProgress,
     /// Volume of the hull of the accepted points, m^3.
     pub volume: f64,
-    /// The sampler's estimate of the volume still missing, m^3.
+    /// The sampler's convergence measure: its largest facet gap over the
+    /// hull's diameter (dimensionless); null while it is unbounded.
     #[schema(required = true)]
     pub gap: Option<f64>,
     #[schema(format = DateTime)]
