@@ -103,6 +103,9 @@ struct KeyRow {
 pub struct KeyCache {
     ttl: std::time::Duration,
     found: std::sync::Mutex<std::collections::HashMap<String, (KeyRow, std::time::Instant)>>,
+    /// Revocations through this server so far: a lookup that began before
+    /// one does not keep what it read.
+    revocations: std::sync::atomic::AtomicU64,
 }
 
 impl KeyCache {
@@ -110,6 +113,7 @@ impl KeyCache {
         KeyCache {
             ttl: std::time::Duration::from_millis(ttl_ms),
             found: Default::default(),
+            revocations: Default::default(),
         }
     }
 
@@ -121,11 +125,20 @@ impl KeyCache {
             .map(|(key, _)| key.clone())
     }
 
-    fn put(&self, digest: String, key: KeyRow) {
+    fn revocations(&self) -> u64 {
+        self.revocations.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// Keeps `key`, read when [`Self::revocations`] was `seen`, unless a
+    /// revocation came since.
+    fn put(&self, digest: String, key: KeyRow, seen: u64) {
         if self.ttl.is_zero() {
             return;
         }
         let mut found = self.found.lock().expect("key cache lock");
+        if self.revocations() != seen {
+            return;
+        }
         let ttl = self.ttl;
         found.retain(|_, (_, at)| at.elapsed() < ttl);
         found.insert(digest, (key, std::time::Instant::now()));
@@ -134,6 +147,8 @@ impl KeyCache {
     /// Forgets key `id` (revoked through this server).
     pub fn forget(&self, id: &str) {
         let mut found = self.found.lock().expect("key cache lock");
+        self.revocations
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         found.retain(|_, (key, _)| key.id != id);
     }
 }
@@ -146,6 +161,7 @@ async fn lookup(ctx: &ApiContext, token: &str) -> ApiResult<Option<KeyRow>> {
     if let Some(key) = ctx.key_cache.get(&digest) {
         return Ok(Some(key));
     }
+    let seen = ctx.key_cache.revocations();
     let key: Option<KeyRow> = sqlx::query_as(
         "SELECT id, role FROM api_keys WHERE secret_sha256 = ? AND revoked_at IS NULL",
     )
@@ -153,7 +169,7 @@ async fn lookup(ctx: &ApiContext, token: &str) -> ApiResult<Option<KeyRow>> {
     .fetch_optional(&ctx.store.reader)
     .await?;
     if let Some(key) = &key {
-        ctx.key_cache.put(digest, key.clone());
+        ctx.key_cache.put(digest, key.clone(), seen);
     }
     Ok(key)
 }

@@ -43,9 +43,28 @@ impl FeedState {
 }
 
 /// The feeds of the jobs being watched.
-#[derive(Default)]
 pub struct JobFeeds {
     feeds: Mutex<HashMap<String, watch::Sender<Arc<FeedState>>>>,
+    /// Set when the server begins to shut down: every stream then ends (its
+    /// client reconnects to the next server), so that a graceful shutdown,
+    /// which waits for open connections, is not held up by dashboards.
+    closing: watch::Sender<bool>,
+}
+
+impl Default for JobFeeds {
+    fn default() -> Self {
+        JobFeeds {
+            feeds: Mutex::default(),
+            closing: watch::Sender::new(false),
+        }
+    }
+}
+
+impl JobFeeds {
+    /// Ends every stream, now and from now on.
+    pub fn close(&self) {
+        self.closing.send_replace(true);
+    }
 }
 
 /// The row fields whose change means the view changed.
@@ -116,10 +135,20 @@ async fn run_feed(
 ) {
     let mut tick = tokio::time::interval(Duration::from_millis(ctx.config.event_interval_ms));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut ticks = 0u64;
     loop {
         tick.tick().await;
-        if tx.receiver_count() == 0 {
-            break;
+        ticks += 1;
+        {
+            // Under the lock a subscriber also takes: none can join a feed
+            // that is about to go.
+            let mut feeds = ctx.feeds.feeds.lock().expect("feeds lock");
+            if tx.receiver_count() == 0 {
+                if feeds.get(&id).is_some_and(|f| f.same_channel(&tx)) {
+                    feeds.remove(&id);
+                }
+                return;
+            }
         }
         let now = match fingerprint(&ctx, &id).await {
             Ok(now) => now,
@@ -128,7 +157,9 @@ async fn run_feed(
                 continue;
             }
         };
-        if now == mark {
+        // Leases and their expiry change the queue counts and the ETA but
+        // not the row: read the view anyway now and then.
+        if now == mark && !ticks.is_multiple_of(REFRESH_TICKS) {
             continue;
         }
         match read_state(&ctx, &id).await {
@@ -149,9 +180,13 @@ async fn run_feed(
     }
 }
 
+/// Ticks between reads of the view when the job's row has not changed.
+const REFRESH_TICKS: u64 = 10;
+
 /// One stream's progress through its feed.
 struct Follower {
     rx: watch::Receiver<Arc<FeedState>>,
+    closing: watch::Receiver<bool>,
     sent: HashSet<u64>,
     last_job: Option<Job>,
     last_hull: Option<(u64, usize)>,
@@ -225,10 +260,17 @@ impl Follower {
             if self.done {
                 return None;
             }
-            if !self.first && self.rx.changed().await.is_err() {
-                // The feed stopped without a final state (a server
-                // shutting down): the client reconnects.
-                return None;
+            if !self.first {
+                tokio::select! {
+                    changed = self.rx.changed() => {
+                        if changed.is_err() {
+                            // The feed stopped without a final state: the
+                            // client reconnects.
+                            return None;
+                        }
+                    }
+                    _ = self.closing.wait_for(|closing| *closing) => return None,
+                }
             }
             let state = self.rx.borrow_and_update().clone();
             if let Err(e) = self.catch_up(&state) {
@@ -250,6 +292,7 @@ pub async fn stream(
     }
     let follower = Follower {
         rx,
+        closing: ctx.feeds.closing.subscribe(),
         sent: HashSet::new(),
         last_job: None,
         last_hull: None,

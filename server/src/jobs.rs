@@ -1054,8 +1054,10 @@ pub async fn profile(ctx: &ApiContext, id: &str, pid: i64) -> ApiResult<FlightPr
         "SELECT s.document FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
     )
     .bind(id)
-    .fetch_one(&ctx.store.reader)
-    .await?;
+    .fetch_optional(&ctx.store.reader)
+    .await?
+    // Deleted since its point was read.
+    .ok_or_else(|| ApiError::NotFound(format!("job {id}")))?;
     let id = id.to_string();
     tokio::task::spawn_blocking(move || {
         let internal = |what: &str, e: &dyn std::fmt::Display| {

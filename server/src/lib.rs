@@ -52,6 +52,12 @@ async fn run(
     // Leases that expired while the server was down are taken back at once.
     queue::sweep(&ctx).await?;
     let sweeper = tokio::spawn(queue::run_sweeper(ctx.clone()));
+    let feeds = ctx.clone();
+    let shutdown = async move {
+        shutdown.await;
+        // Open event streams would hold the graceful shutdown up forever.
+        feeds.feeds.close();
+    };
     let app = http::router(ctx);
     // Small answers go out at once: without TCP_NODELAY a TLS handshake's
     // second segment waited ~40 ms for the client's delayed ACK.

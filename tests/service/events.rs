@@ -18,8 +18,15 @@ struct Sse {
     data: String,
 }
 
-/// Reads the event stream at `url` to its end (or until `timeout`).
-async fn read_events(http: &reqwest::Client, url: &str, timeout: Duration) -> Vec<Sse> {
+/// Reads the event stream at `url` to its end (or until `timeout`),
+/// saying on `connected` when its first bytes came.
+async fn read_events_from(
+    http: &reqwest::Client,
+    url: &str,
+    timeout: Duration,
+    connected: tokio::sync::oneshot::Sender<()>,
+) -> Vec<Sse> {
+    let mut connected = Some(connected);
     let mut response = http
         .get(url)
         .header("accept", "text/event-stream")
@@ -35,11 +42,35 @@ async fn read_events(http: &reqwest::Client, url: &str, timeout: Duration) -> Ve
     let deadline = tokio::time::Instant::now() + timeout;
     while let Ok(chunk) = tokio::time::timeout_at(deadline, response.chunk()).await {
         match chunk.unwrap() {
-            Some(bytes) => text.push_str(std::str::from_utf8(&bytes).unwrap()),
+            Some(bytes) => {
+                text.push_str(std::str::from_utf8(&bytes).unwrap());
+                if let Some(tx) = connected.take() {
+                    let _ = tx.send(());
+                }
+            }
             None => return parse(&text),
         }
     }
     panic!("the stream did not end within {timeout:?}: {text}");
+}
+
+/// [`read_events_from`], with nobody waiting for the connection.
+async fn read_events(http: &reqwest::Client, url: &str, timeout: Duration) -> Vec<Sse> {
+    read_events_from(http, url, timeout, tokio::sync::oneshot::channel().0).await
+}
+
+/// A reader of the stream at `url` in the background, returned once it
+/// has received its first event.
+async fn follow(
+    http: &reqwest::Client,
+    url: &str,
+    timeout: Duration,
+) -> tokio::task::JoinHandle<Vec<Sse>> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let (http, url) = (http.clone(), url.to_string());
+    let reader = tokio::spawn(async move { read_events_from(&http, &url, timeout, tx).await });
+    rx.await.expect("the stream's first event");
+    reader
 }
 
 fn parse(text: &str) -> Vec<Sse> {
@@ -75,14 +106,11 @@ async fn the_event_stream_follows_a_job_to_its_end() {
     let id = app.api.submit(settings(10)).await;
     let url = format!("{}/v1/jobs/{id}/events", app.url);
     let http = app.api.http.clone();
-    // Several streams on one job, open while it runs.
-    let streams: Vec<_> = (0..5)
-        .map(|_| {
-            let (http, url) = (http.clone(), url.clone());
-            tokio::spawn(async move { read_events(&http, &url, Duration::from_secs(120)).await })
-        })
-        .collect();
-    tokio::time::sleep(Duration::from_millis(200)).await;
+    // Several streams on one job, open before it runs.
+    let mut streams = Vec::new();
+    for _ in 0..5 {
+        streams.push(follow(&http, &url, Duration::from_secs(120)).await);
+    }
     app.run_worker_until_idle("events-worker").await;
     let job = app.api.job(&id).await;
     assert_eq!(job.status, JobStatus::Done);
@@ -93,6 +121,12 @@ async fn the_event_stream_follows_a_job_to_its_end() {
         let events = stream.await.unwrap();
         let kinds: Vec<&str> = events.iter().map(|e| e.event.as_str()).collect();
         assert_eq!(kinds[0], "job", "{kinds:?}");
+        let first: Job = serde_json::from_str(&events[0].data).unwrap();
+        assert_eq!(
+            first.status,
+            JobStatus::Queued,
+            "the stream opened before the job ran"
+        );
         assert_eq!(*kinds.last().unwrap(), "end", "{kinds:?}");
         assert!(kinds.contains(&"hull"), "{kinds:?}");
         // Ids count finished tasks: they never go back.
@@ -161,11 +195,7 @@ async fn a_cancel_and_a_delete_reach_the_stream() {
     for remove in [false, true] {
         let id = app.api.submit(settings(1000)).await;
         let url = format!("{}/v1/jobs/{id}/events", app.url);
-        let reader = {
-            let (http, url) = (http.clone(), url.clone());
-            tokio::spawn(async move { read_events(&http, &url, Duration::from_secs(20)).await })
-        };
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        let reader = follow(&http, &url, Duration::from_secs(20)).await;
         if remove {
             assert_eq!(app.api.delete(&format!("/v1/jobs/{id}")).await, 204);
         } else {
@@ -263,4 +293,29 @@ async fn the_dashboard_is_served_from_the_binary() {
         .await
         .unwrap();
     assert_eq!(r.status(), 404);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_server_shutting_down_ends_its_event_streams() {
+    let mut app = TestApp::spawn("events-shutdown", Launch::Process, |c| {
+        c.event_interval_ms = 50
+    })
+    .await;
+    // No worker runs: the job stays queued, its stream would stay open.
+    let id = app.api.submit(settings(100)).await;
+    let url = format!("{}/v1/jobs/{id}/events", app.url);
+    let reader = follow(&app.api.http, &url, Duration::from_secs(30)).await;
+    let started = std::time::Instant::now();
+    let status = tokio::task::block_in_place(|| app.terminate_server(Duration::from_secs(10)))
+        .expect("a server process");
+    assert!(status.success(), "{status}");
+    let events = reader.await.unwrap();
+    assert!(
+        events.iter().all(|e| e.event != "end"),
+        "the job did not end: {events:?}"
+    );
+    println!(
+        "server stopped {:.2} s after SIGTERM with a stream open",
+        started.elapsed().as_secs_f64()
+    );
 }

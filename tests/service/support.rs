@@ -113,6 +113,19 @@ impl TestApp {
         }
     }
 
+    /// Stops a server process as `kill -TERM` does (its graceful shutdown
+    /// runs); its exit status, or None if it is not a process or did not
+    /// exit within `timeout`.
+    pub fn terminate_server(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        match std::mem::replace(&mut self.server, Server::Stopped) {
+            Server::Process(child) => Some(child.sigterm(timeout)),
+            other => {
+                self.server = other;
+                None
+            }
+        }
+    }
+
     /// Starts the server again on the same database and address.
     pub async fn restart_server(&mut self) {
         let launch = match self.server {

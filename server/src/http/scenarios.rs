@@ -109,6 +109,10 @@ async fn uploaded_document(mut form: Multipart, limit: u64) -> ApiResult<Scenari
         let bytes = part.bytes().await.map_err(|e| part_error(e, limit))?;
         let Ok(text) = String::from_utf8(bytes.to_vec()) else {
             errors.push(FieldError::new(&name, "", "is not UTF-8 text"));
+            // Present, if unreadable: not also "missing".
+            if name == "scenario" {
+                scenario = Some(String::new());
+            }
             continue;
         };
         let slot = if name == "scenario" {
