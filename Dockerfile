@@ -17,6 +17,10 @@ COPY . .
 RUN cargo build --release --locked --bin ignition
 
 FROM debian:bookworm-slim
+# The system's certificate roots: workers and the client verify an https://
+# server against them unless given a private CA (ca_file).
+RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates \
+    && rm -rf /var/lib/apt/lists/*
 RUN groupadd --system --gid 10001 ignition \
     && useradd --system --uid 10001 --gid 10001 --create-home --home-dir /var/lib/ignition ignition \
     && mkdir -p /var/lib/ignition/data && chown 10001:10001 /var/lib/ignition/data
