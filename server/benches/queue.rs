@@ -124,14 +124,7 @@ async fn post<B: Serialize, R: DeserializeOwned>(
 }
 
 async fn get<R: DeserializeOwned>(client: &reqwest::Client, url: String, token: &str) -> R {
-    let r = client
-        .get(url)
-        .bearer_auth(token)
-        .send()
-        .await
-        .expect("request");
-    assert!(r.status().is_success(), "{}", r.status());
-    r.json().await.expect("json answer")
+    serde_json::from_slice(&get_body(client, url, token).await).expect("json answer")
 }
 
 /// CPU time (user + system) this process has used, s.

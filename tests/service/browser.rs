@@ -102,6 +102,21 @@ async fn browser(driver: &Driver) -> Client {
         .expect("a Chromium session")
 }
 
+/// The element `css` selects, once there is one (`what` names it in the
+/// failure).
+async fn element(
+    c: &Client,
+    css: &str,
+    what: &str,
+    timeout: Duration,
+) -> fantoccini::elements::Element {
+    c.wait()
+        .at_most(timeout)
+        .for_element(Locator::Css(css))
+        .await
+        .unwrap_or_else(|e| panic!("{what}: {e}"))
+}
+
 /// Waits until `script` (a JS expression) is truthy; its value.
 async fn until(c: &Client, what: &str, script: &str, timeout: Duration) -> Value {
     let deadline = Instant::now() + timeout;
@@ -181,11 +196,13 @@ async fn the_dashboard_follows_a_job_in_a_real_browser() {
 
     // The jobs list shows it.
     c.goto(&format!("{}/#/jobs", app.url)).await.unwrap();
-    c.wait()
-        .at_most(Duration::from_secs(20))
-        .for_element(Locator::Css(&format!("#jobs tr[data-job-id='{id}']")))
-        .await
-        .expect("the job in the list");
+    element(
+        &c,
+        &format!("#jobs tr[data-job-id='{id}']"),
+        "the job in the list",
+        Duration::from_secs(20),
+    )
+    .await;
     screenshot(&c, "jobs").await;
 
     // Its page, live over the event stream while a worker runs it.
@@ -272,12 +289,13 @@ async fn the_dashboard_follows_a_job_in_a_real_browser() {
 
     // A bad field of the new-job form: the server's reason beside it.
     c.goto(&format!("{}/#/new", app.url)).await.unwrap();
-    let iterations = c
-        .wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::Css("#new-job input[name=iterations]"))
-        .await
-        .unwrap();
+    let iterations = element(
+        &c,
+        "#new-job input[name=iterations]",
+        "the iterations field",
+        Duration::from_secs(10),
+    )
+    .await;
     iterations.clear().await.unwrap();
     iterations.send_keys("0").await.unwrap();
     c.find(Locator::Css("#new-job [type=submit]"))
@@ -368,12 +386,13 @@ async fn the_dashboard_follows_a_job_in_a_real_browser() {
         .await
         .ok();
     c.goto(&format!("{}/#/jobs", keyed.url)).await.unwrap();
-    let input = c
-        .wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::Css("#key-panel:not([hidden]) #api-key"))
-        .await
-        .expect("the page asks for a key");
+    let input = element(
+        &c,
+        "#key-panel:not([hidden]) #api-key",
+        "the page asks for a key",
+        Duration::from_secs(10),
+    )
+    .await;
     input.send_keys(&key).await.unwrap();
     c.find(Locator::Css("#key-form [type=submit]"))
         .await
@@ -381,24 +400,22 @@ async fn the_dashboard_follows_a_job_in_a_real_browser() {
         .click()
         .await
         .unwrap();
-    c.wait()
-        .at_most(Duration::from_secs(20))
-        .for_element(Locator::Css(&format!(
-            "#jobs tr[data-job-id='{}']",
-            created.id
-        )))
-        .await
-        .expect("the key's job in the list");
+    element(
+        &c,
+        &format!("#jobs tr[data-job-id='{}']", created.id),
+        "the key's job in the list",
+        Duration::from_secs(20),
+    )
+    .await;
     // Kept for the session: a new load asks no more.
     c.refresh().await.unwrap();
-    c.wait()
-        .at_most(Duration::from_secs(20))
-        .for_element(Locator::Css(&format!(
-            "#jobs tr[data-job-id='{}']",
-            created.id
-        )))
-        .await
-        .expect("the job again, with the kept key");
+    element(
+        &c,
+        &format!("#jobs tr[data-job-id='{}']", created.id),
+        "the job again, with the kept key",
+        Duration::from_secs(20),
+    )
+    .await;
     let asked = c
         .execute(
             "return !document.querySelector('#key-panel').hidden;",
