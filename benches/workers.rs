@@ -392,16 +392,7 @@ fn simulated(dir: &Path) {
     eprintln!("initial solve of kerbin-rtls for the certificate every result carries");
     let mission =
         Mission::new(&Scenario::bundled("kerbin-rtls").expect("bundled")).expect("valid scenario");
-    let initial = execute_task(
-        &mission,
-        &ExpansionTask {
-            spec: TaskSpec::Initial {
-                objective: Objective::MinFuel,
-            },
-            warm_start: None,
-            warm_point: None,
-        },
-    );
+    let initial = execute_task(&mission, &ExpansionTask::initial(Objective::MinFuel));
     assert_eq!(initial.outcome, Outcome::Accepted);
     let payload = serde_json::to_string(&initial).expect("json").len();
     let (server, url) = start_server(dir);

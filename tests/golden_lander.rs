@@ -334,7 +334,10 @@ fn expansion_args<'a>(command: &'a str, iterations: &'a str) -> Vec<&'a str> {
 #[test]
 fn reach_lander_matches_the_golden_output() {
     let dir = scratch("reach");
-    ignition(&expansion_args("reach", "11"), &dir);
+    // One task planned at a time, as the demo's one-worker service plans.
+    let mut args = expansion_args("reach", "11");
+    args.extend(["--lookahead", "1"]);
+    ignition(&args, &dir);
     check_against_golden("reach", &dir.join("out"));
     let verified = ignition(&["verify", "out"], &dir);
     assert!(verified.contains("every check passed"), "{verified}");

@@ -87,6 +87,7 @@ fn accepted_at(p: [f64; 3]) -> TaskResult {
         }),
         // Support tasks report their value; other tasks ignore it.
         support_value: Some(0.0),
+        support_normal: None,
         stats: SolveStats::default(),
         message: None,
     }
@@ -97,6 +98,7 @@ fn small_result() -> TaskResult {
         ignition_point: None,
         trajectory: None,
         support_value: None,
+        support_normal: None,
         stats: SolveStats {
             scp_iterations: 30,
             wall_s: 0.0,

@@ -34,7 +34,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 pub const DEFAULT_ITERATIONS: u64 = 100;
-pub const DEFAULT_SAMPLER: SamplerKind = SamplerKind::Facet;
+pub const DEFAULT_SAMPLER: SamplerKind = SamplerKind::Dual;
 const MAX_ATTEMPTS_LIMIT: u64 = 100;
 const MAX_SEED: u64 = i64::MAX as u64;
 
@@ -62,6 +62,7 @@ fn check_settings(
         sampler: request.sampler.unwrap_or(DEFAULT_SAMPLER),
         seed: 0,
         max_attempts: default_attempts,
+        target_gap: None,
     };
     if let Some(n) = request
         .iterations
@@ -78,12 +79,21 @@ fn check_settings(
     {
         settings.max_attempts = n;
     }
+    if let Some(g) = request.target_gap {
+        if g.is_finite() && g > 0.0 {
+            settings.target_gap = Some(g);
+        } else {
+            errors.push(FieldError::new("settings.target_gap", g, TARGET_GAP_REASON));
+        }
+    }
     if errors.is_empty() {
         Ok(settings)
     } else {
         Err(errors)
     }
 }
+
+const TARGET_GAP_REASON: &str = "must be a number above 0 (a fraction of the hull diameter)";
 
 fn range_reason(lo: u64, hi: u64) -> String {
     format!("must be an integer from {lo} to {hi}")
@@ -116,7 +126,9 @@ fn settings_errors(settings: &Value, max_iterations: u64) -> Vec<FieldError> {
                         "must be one of {}",
                         SamplerKind::ALL.map(SamplerKind::name).join(", ")
                     ),
-                    _ => "unknown setting (known: iterations, sampler, seed, max_attempts)".into(),
+                    "target_gap" => TARGET_GAP_REASON.into(),
+                    _ => "unknown setting (known: iterations, sampler, seed, max_attempts, target_gap)"
+                        .into(),
                 };
                 errors.push(FieldError::new(format!("settings.{key}"), value, reason));
             }
@@ -295,8 +307,8 @@ pub fn read_submission(
 
 const INSERT_JOB_SQL: &str = concatcp!(
     "INSERT INTO jobs (id, seq, scenario_hash, owner, iterations, sampler, seed, max_attempts,
-                       status, tasks_created, created_at, updated_at)
-     VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, ?7, ",
+                       target_gap, status, tasks_created, created_at, updated_at)
+     VALUES (?1, (SELECT COALESCE(MAX(seq), 0) + 1 FROM jobs), ?2, ?3, ?4, ?5, ?6, ?7, ?9, ",
     JobStatus::Queued.sql(),
     ", 1, ?8, ?8)"
 );
@@ -456,6 +468,7 @@ pub async fn create(ctx: &ApiContext, body: &[u8], caller: &Caller) -> ApiResult
             .bind(settings.seed as i64)
             .bind(settings.max_attempts as i64)
             .bind(now)
+            .bind(settings.target_gap)
             .execute(&mut *tx)
             .await?;
         sqlx::query(INSERT_INITIAL_TASK_SQL)
@@ -482,6 +495,7 @@ struct JobRow {
     sampler: SamplerKind,
     seed: i64,
     max_attempts: i64,
+    target_gap: Option<f64>,
     tasks_created: i64,
     tasks_finished: i64,
     accepted: i64,
@@ -533,7 +547,7 @@ pub async fn view(pool: &SqlitePool, id: &str) -> ApiResult<Job> {
 async fn view_in(conn: &mut SqliteConnection, id: &str) -> ApiResult<Job> {
     let row: JobRow = sqlx::query_as(
         "SELECT j.id, j.status, j.message, j.scenario_hash, s.name AS scenario_name, j.iterations,
-                j.sampler, j.seed, j.max_attempts, j.tasks_created, j.tasks_finished, j.accepted,
+                j.sampler, j.seed, j.max_attempts, j.target_gap, j.tasks_created, j.tasks_finished, j.accepted,
                 j.dead, j.volume, j.gap, j.created_at, j.started_at, j.finished_at, j.updated_at
          FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
     )
@@ -588,6 +602,7 @@ async fn view_in(conn: &mut SqliteConnection, id: &str) -> ApiResult<Job> {
             sampler: row.sampler,
             seed: count(row.seed),
             max_attempts: row.max_attempts.clamp(0, i64::from(u32::MAX)) as u32,
+            target_gap: row.target_gap,
         },
         progress: JobProgress {
             target: count(target),
@@ -1012,7 +1027,9 @@ pub async fn bundle(ctx: &ApiContext, id: &str) -> ApiResult<Vec<u8>> {
         sampler: job.settings.sampler.name().to_string(),
         seed: job.settings.seed,
         threads: None,
+        lookahead: None,
         max_attempts: Some(job.settings.max_attempts),
+        target_gap: job.settings.target_gap,
     };
     let producer = ctx.config.build.clone();
     let scenario_hash = job.scenario.hash.clone();

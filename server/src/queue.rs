@@ -624,13 +624,15 @@ struct Lease {
     spec: String,
     job_status: JobStatus,
     iterations: i64,
+    target_gap: Option<f64>,
     tasks_created: i64,
     tasks_finished: i64,
 }
 
 const LEASE_SQL: &str =
     "SELECT t.job_id, t.state, t.attempt_token, t.lease_deadline, t.leased_at, t.worker_id,
-        t.attempts, t.seq, t.spec, j.status AS job_status, j.iterations, j.tasks_created, j.tasks_finished
+        t.attempts, t.seq, t.spec, j.status AS job_status, j.iterations, j.target_gap,
+        j.tasks_created, j.tasks_finished
  FROM tasks t JOIN jobs j ON j.id = t.job_id WHERE t.id = ?";
 const BEGIN_LEASE_SQL: &str = concatcp!("BEGIN IMMEDIATE;\n", LEASE_SQL);
 
@@ -764,6 +766,22 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
     if let Some(v) = result.support_value {
         if !v.is_finite() {
             errors.push(FieldError::new("result.support_value", v, "must be finite"));
+        }
+    }
+    if let Some(n) = result.support_normal {
+        let length = n.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if !matches!(spec, TaskSpec::Ray { .. }) {
+            errors.push(FieldError::new(
+                "result.support_normal",
+                format!("{n:?}"),
+                "only a ray task reports a supporting normal",
+            ));
+        } else if !(length.is_finite() && (length - 1.0).abs() <= 1e-6) {
+            errors.push(FieldError::new(
+                "result.support_normal",
+                format!("{n:?}"),
+                "must be a finite unit vector",
+            ));
         }
     }
     if result.outcome == Outcome::Accepted {
@@ -928,8 +946,8 @@ async fn result_in(
 const RECORD_RESULT_SQL: &str = concatcp!(
     "UPDATE tasks SET state = ",
     TaskState::Done.sql(),
-    ", outcome = ?, message = ?, support_value = ?, scp_iterations = ?, wall_s = ?, finished_at = ?,
-            finish_seq = ?
+    ", outcome = ?, message = ?, support_value = ?, normal_x = ?, normal_y = ?, normal_z = ?,
+            scp_iterations = ?, wall_s = ?, finished_at = ?, finish_seq = ?
      WHERE id = ?"
 );
 const COUNT_RESULT_SQL: &str = concatcp!(
@@ -976,6 +994,9 @@ async fn apply_result(
         .bind(result.outcome)
         .bind(message.clone())
         .bind(result.support_value)
+        .bind(result.support_normal.map(|n| n[0]))
+        .bind(result.support_normal.map(|n| n[1]))
+        .bind(result.support_normal.map(|n| n[2]))
         .bind(result.stats.scp_iterations as i64)
         .bind(result.stats.wall_s)
         .bind(now)
@@ -985,12 +1006,7 @@ async fn apply_result(
     // fresh load does not already hold this result.
     let Writer { conn, runtimes, .. } = &mut *writer;
     let rt = runtime(ctx, conn, runtimes, job_id).await?;
-    let applied = rt.apply(
-        spec,
-        result.outcome,
-        result.ignition_point,
-        result.support_value,
-    );
+    let applied = rt.apply(spec, result);
     let accepted = result.outcome == Outcome::Accepted;
     let point = match (applied.pid, result.ignition_point, &result.trajectory) {
         (Some(pid), Some(p), Some(traj)) => Some((pid as i64, p, serde_json::to_string(traj)?)),
@@ -999,7 +1015,10 @@ async fn apply_result(
     let volume = applied.volume;
     let gap = Some(applied.gap).filter(|g| g.is_finite());
     let initial_failed = lease.seq == 0 && !accepted;
-    let completes = !initial_failed && finished >= lease.iterations;
+    let gap_reached = lease
+        .target_gap
+        .is_some_and(|target| gap.is_some_and(|g| g <= target));
+    let completes = !initial_failed && (finished >= lease.iterations || gap_reached);
     // Tasks to make now, from the hull with this point in it.
     let made = if initial_failed || completes {
         Vec::new()
@@ -1064,6 +1083,11 @@ async fn apply_result(
             .bind(gap)
             .bind(now);
         point_id = Some(pid);
+    }
+    if completes && finished < lease.iterations {
+        // Done early (the target gap): what is queued will not run, and a
+        // leased task's result is refused as for a finished job.
+        batch.sql(CANCEL_QUEUED_SQL).bind(job_id.to_string());
     }
     if initial_failed {
         let detail = message.as_deref().unwrap_or("no message");

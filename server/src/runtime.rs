@@ -14,7 +14,7 @@ use crate::snapshot::{HullShape, JobSnapshot};
 use ignition_shared::protocol::TaskState;
 use ignition_shared::reach::sampler::SamplerKind;
 use ignition_shared::reach::state::{Applied, Reachability, ResultFacts};
-use ignition_shared::wire::{Outcome, TaskSpec};
+use ignition_shared::wire::{Outcome, TaskResult, TaskSpec};
 use sqlx::SqliteConnection;
 use std::sync::Arc;
 
@@ -47,6 +47,9 @@ struct TaskEvent {
     pid: Option<i64>,
     outcome: Option<Outcome>,
     support_value: Option<f64>,
+    normal_x: Option<f64>,
+    normal_y: Option<f64>,
+    normal_z: Option<f64>,
     x: Option<f64>,
     y: Option<f64>,
     z: Option<f64>,
@@ -59,6 +62,20 @@ impl TaskEvent {
 
     fn point(&self) -> Option<[f64; 3]> {
         Some([self.x?, self.y?, self.z?])
+    }
+
+    fn support_normal(&self) -> Option<[f64; 3]> {
+        Some([self.normal_x?, self.normal_y?, self.normal_z?])
+    }
+
+    fn facts<'a>(&self, spec: &'a TaskSpec) -> ResultFacts<'a> {
+        ResultFacts {
+            spec,
+            outcome: self.outcome(),
+            point: self.point(),
+            support_value: self.support_value,
+            support_normal: self.support_normal(),
+        }
     }
 }
 
@@ -74,7 +91,8 @@ impl JobRuntime {
         let kind = job.sampler;
         let events: Vec<TaskEvent> = sqlx::query_as(
             "SELECT t.seq, t.spec, t.planned_after, t.finish_seq, t.state, t.finished_at,
-                    p.pid, t.outcome, t.support_value, p.x, p.y, p.z
+                    p.pid, t.outcome, t.support_value, t.normal_x, t.normal_y, t.normal_z,
+                    p.x, p.y, p.z
              FROM tasks t LEFT JOIN points p ON p.task_id = t.id
              WHERE t.job_id = ?
              ORDER BY t.seq",
@@ -110,18 +128,13 @@ impl JobRuntime {
     }
 
     /// Applies a result (see the state machine for the rules).
-    pub fn apply(
-        &mut self,
-        spec: &TaskSpec,
-        outcome: Outcome,
-        point: Option<[f64; 3]>,
-        support_value: Option<f64>,
-    ) -> Applied {
+    pub fn apply(&mut self, spec: &TaskSpec, result: &TaskResult) -> Applied {
         let applied = self.reach.apply(ResultFacts {
             spec,
-            outcome,
-            point,
-            support_value,
+            outcome: result.outcome,
+            point: result.ignition_point,
+            support_value: result.support_value,
+            support_normal: result.support_normal,
         });
         if let Some(e) = &applied.hull_error {
             tracing::warn!(pid = applied.pid, error = %e, "point left out of the hull");
@@ -170,12 +183,7 @@ fn replay(kind: SamplerKind, seed: u64, events: &[TaskEvent], job_id: &str) -> R
             }
             let spec: Option<TaskSpec> = serde_json::from_str(&r.spec).ok();
             if let Some(spec) = spec {
-                reach.apply(ResultFacts {
-                    spec: &spec,
-                    outcome: r.outcome(),
-                    point: r.point(),
-                    support_value: r.support_value,
-                });
+                reach.apply(r.facts(&spec));
             }
             next_result += 1;
         }
@@ -208,12 +216,7 @@ fn replay_unordered(kind: SamplerKind, seed: u64, mut events: Vec<TaskEvent>) ->
     events.sort_by_key(|e| (e.finished_at, e.pid.unwrap_or(i64::MAX), e.seq));
     for e in &events {
         if let Ok(spec) = serde_json::from_str::<TaskSpec>(&e.spec) {
-            reach.apply(ResultFacts {
-                spec: &spec,
-                outcome: e.outcome(),
-                point: e.point(),
-                support_value: e.support_value,
-            });
+            reach.apply(e.facts(&spec));
         }
     }
     reach

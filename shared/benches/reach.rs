@@ -44,6 +44,8 @@ fn main() {
             seed: 1,
             threads,
             objective: Objective::MinFuel,
+            lookahead: None,
+            target_gap: None,
         };
         let run = run_reach(&mission, &config, &mut |p, _| {
             if p.done % 25 == 0 && p.done > 0 {

@@ -33,6 +33,8 @@ fn main() {
         seed: 7,
         threads: 2,
         objective: Objective::MinFuel,
+        lookahead: None,
+        target_gap: None,
     };
     let run = run_reach(&mission, &cfg, &mut |p, _| {
         if p.done % 20 == 0 {

@@ -35,6 +35,18 @@ pub struct ExpansionTask {
     pub warm_point: Option<u64>,
 }
 
+impl ExpansionTask {
+    /// The initial solve of a job (P1 with `objective`, from the
+    /// zero-control guess).
+    pub fn initial(objective: Objective) -> Self {
+        ExpansionTask {
+            spec: TaskSpec::Initial { objective },
+            warm_start: None,
+            warm_point: None,
+        }
+    }
+}
+
 /// How a task ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -80,6 +92,15 @@ impl Outcome {
 pub struct SolveStats {
     pub scp_iterations: usize,
     pub wall_s: f64,
+    /// The SCP's time by step, summed over its iterations, s: linearizing
+    /// and propagating the dynamics, building the conic subproblems, and
+    /// Clarabel. The rest of `wall_s` is mostly the re-integration check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linearize_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assemble_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conic_s: Option<f64>,
     /// Largest dynamics defect, in scaled units.
     pub max_defect_scaled: f64,
     /// Distance from the pad of the re-integrated landing, m.
@@ -107,6 +128,12 @@ pub struct TaskResult {
     pub trajectory: Option<Trajectory>,
     /// direction . r(1/2) for Support tasks (what the facet sampler records).
     pub support_value: Option<f64>,
+    /// Ray tasks: the unit outward normal of the reachable set at the
+    /// ignition point, from the multipliers of the point constraint (what
+    /// the dual sampler records as a supporting plane). Optional: a worker
+    /// that does not send it gives the sampler less to work with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub support_normal: Option<[f64; 3]>,
     pub stats: SolveStats,
     pub message: Option<String>,
 }

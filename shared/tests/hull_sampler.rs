@@ -35,6 +35,16 @@ fn solve_on_ball(e: &Expansion) -> (Point, Option<f64>) {
     }
 }
 
+/// The ball's support beyond the hull's furthest facet plane, over the
+/// hull's diameter: the gap an exact outer estimate would report.
+fn true_gap(hull: &Hull) -> f64 {
+    hull.facets()
+        .iter()
+        .map(|f| dot(f.normal, CENTER) + RADIUS - f.offset)
+        .fold(0.0f64, f64::max)
+        / hull.diameter()
+}
+
 /// The P1 point the set starts from: inside the ball, off its center.
 fn first_point() -> Point {
     [CENTER[0] + 0.3, CENTER[1] + 0.2, CENTER[2] - 0.1]
@@ -52,6 +62,12 @@ fn step(run: &mut Run) {
     run.hull.insert(x).unwrap();
     if let Some(value) = support {
         run.sampler.record_support(e.direction(), value).unwrap();
+    } else if run.sampler.kind().records_ray_planes() {
+        // The ray ends on the sphere: its supporting plane there has the
+        // normal (x - c) / r, what the SCP's multipliers give on a convex
+        // set.
+        let normal = [0, 1, 2].map(|k| (x[k] - CENTER[k]) / RADIUS);
+        run.sampler.record_support(normal, dot(normal, x)).unwrap();
     }
     run.expansions.push(e);
 }
@@ -98,6 +114,42 @@ fn facet_sampler_reaches_95_percent_of_a_ball_in_fewer_queries_than_random() {
     assert!(ratio > 2.0, "ratio {ratio}");
 }
 
+/// The dual sampler on the same ball: every ray's plane bounds the outer
+/// estimate, so it reaches 95% in about as few queries as the facet
+/// sampler, and in fewer than the random one; its gap bounds the true gap.
+#[test]
+fn dual_sampler_reaches_95_percent_of_a_ball_in_fewer_queries_than_random() {
+    let (mut dual_total, mut random_total) = (0usize, 0usize);
+    for seed in 1..=5 {
+        let dual = queries_to_reach(SamplerKind::Dual, seed, 0.95, 5_000);
+        let random = queries_to_reach(SamplerKind::Random, seed, 0.95, 20_000);
+        eprintln!("seed {seed}: dual {dual} queries, random {random} queries");
+        assert!(dual < random, "seed {seed}: dual {dual} vs random {random}");
+        dual_total += dual;
+        random_total += random;
+    }
+    let ratio = random_total as f64 / dual_total as f64;
+    eprintln!("random / dual queries to 95%: {ratio:.2}");
+    assert!(ratio > 2.0, "ratio {ratio}");
+    let mut run = start(SamplerKind::Dual, 3);
+    while run.expansions.len() < 200 {
+        step(&mut run);
+    }
+    let gap = run.sampler.gap(&run.hull).unwrap();
+    let true_gap = true_gap(&run.hull);
+    assert!(
+        gap.is_finite() && gap >= true_gap - 1e-12,
+        "gap {gap}, true {true_gap}"
+    );
+    // Every ray added a plane: the records outnumber the support solves.
+    let supports = run
+        .expansions
+        .iter()
+        .filter(|e| matches!(e, Expansion::Support { .. }))
+        .count();
+    assert!(run.sampler.records().len() > supports + 150);
+}
+
 #[test]
 fn facet_gap_bounds_the_true_gap_and_shrinks() {
     let mut run = start(SamplerKind::Facet, 3);
@@ -110,13 +162,7 @@ fn facet_gap_bounds_the_true_gap_and_shrinks() {
         // The records are exact supports, so the outer estimate contains the
         // ball and its gap is at least the true one: the ball's support beyond
         // each facet plane.
-        let true_gap = run
-            .hull
-            .facets()
-            .iter()
-            .map(|f| dot(f.normal, CENTER) + RADIUS - f.offset)
-            .fold(0.0f64, f64::max)
-            / run.hull.diameter();
+        let true_gap = true_gap(&run.hull);
         assert!(
             gap >= true_gap - 1e-12,
             "at {checkpoint}: gap {gap} below the true gap {true_gap}"
@@ -286,6 +332,7 @@ fn kinds_parse_and_serialize_by_lowercase_name() {
         SamplerKind::Random
     );
     assert_eq!("facet".parse::<SamplerKind>().unwrap(), SamplerKind::Facet);
+    assert_eq!("dual".parse::<SamplerKind>().unwrap(), SamplerKind::Dual);
     let err = "kamenev".parse::<SamplerKind>().unwrap_err();
     assert_eq!(
         err,

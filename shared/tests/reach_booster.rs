@@ -30,6 +30,8 @@ fn booster_short_run_grows_a_certified_hull() {
         seed: 1,
         threads: 2,
         objective: Objective::MinFuel,
+        lookahead: None,
+        target_gap: None,
     };
     let run = run_reach(&mission, &config, &mut |_, _| {}).expect("reach run");
     let counts = run.outcome_counts();

@@ -102,6 +102,8 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
         seed: 7,
         threads: 2,
         objective: Objective::MinFuel,
+        lookahead: None,
+        target_gap: None,
     };
     let run = run_reach(&mission, &config, &mut |_, _| {}).expect("reach run");
     let volume = run.hull().volume();
@@ -132,4 +134,127 @@ fn lander_hull_converges_to_the_exact_reachable_set() {
         "hull volume {volume:e} vs exact between {inner_volume:e} and {outer_volume:e}"
     );
     assert!(counts[Outcome::Accepted.as_str()] > SUBPROBLEMS / 2);
+}
+
+/// The engine plans task `i` after merging result `i - lookahead`, so the
+/// thread count and the threads' timing change nothing: one thread and
+/// three give the same tasks, points and volume history, bit for bit.
+#[test]
+fn a_run_is_the_same_on_one_thread_and_three_at_one_lookahead() {
+    let mission = Mission::new(&Scenario::bundled("lander-3dof").expect("bundled lander"))
+        .expect("valid scenario");
+    let run_on = |threads: usize| {
+        let config = ReachConfig {
+            iterations: 24,
+            sampler: SamplerKind::Facet,
+            seed: 3,
+            threads,
+            objective: Objective::MinFuel,
+            lookahead: Some(5),
+            target_gap: None,
+        };
+        run_reach(&mission, &config, &mut |_, _| {}).expect("reach run")
+    };
+    let (one, three) = (run_on(1), run_on(3));
+    assert_eq!(one.records.len(), 25);
+    let facts = |run: &ignition_shared::reach::engine::ReachRun| {
+        run.records
+            .iter()
+            .map(|r| {
+                (
+                    r.outcome,
+                    r.point,
+                    r.direction,
+                    r.origin_point,
+                    r.scp_iterations,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (facts(&one), facts(&three));
+    if let Some(k) = (0..a.len()).find(|&k| a[k] != b[k]) {
+        panic!("record {k} differs: {:?} against {:?}", a[k], b[k]);
+    }
+    let volumes = |run: &ignition_shared::reach::engine::ReachRun| {
+        run.volume_history
+            .iter()
+            .map(|v| v.volume_m3.to_bits())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(volumes(&one), volumes(&three));
+    assert!(one.hull().volume() > 0.0);
+}
+
+/// A ray subproblem's multipliers give the supporting plane of the set at
+/// the point it reached: on the convex lander, the exact support in that
+/// normal (an LCvx solve, computed independently) equals `n · r` there, and
+/// the plane with the multiplier term's sign flipped does not.
+#[test]
+fn a_ray_subproblems_multipliers_give_the_sets_supporting_plane() {
+    use ignition_shared::reach::execute::execute_task;
+    use ignition_shared::wire::{ExpansionTask, TaskSpec};
+    let Scenario::Lander(mut lander_scenario) =
+        Scenario::bundled("lander-3dof").expect("bundled lander")
+    else {
+        panic!("lander scenario")
+    };
+    lander_scenario.thrust_min_ctcs_scale = 0.0;
+    let mission = Mission::new(&Scenario::Lander(lander_scenario)).expect("valid scenario");
+    let Vehicle::Lander(lander) = &mission.vehicle else {
+        panic!("lander scenario")
+    };
+    let mut exact = SupportProblem::new(lander.params(), 20).expect("support problem");
+    let initial = execute_task(&mission, &ExpansionTask::initial(Objective::MinFuel));
+    assert_eq!(initial.outcome, Outcome::Accepted);
+    let origin = initial.ignition_point.expect("a point");
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let mut checked = 0;
+    let mut flipped_worst = 0.0f64;
+    for d in fibonacci_directions(12) {
+        let result = execute_task(
+            &mission,
+            &ExpansionTask {
+                spec: TaskSpec::Ray {
+                    origin,
+                    direction: d,
+                },
+                warm_start: initial.trajectory.clone(),
+                warm_point: Some(0),
+            },
+        );
+        if result.outcome != Outcome::Accepted {
+            continue;
+        }
+        let p = result.ignition_point.expect("a point");
+        let n = result
+            .support_normal
+            .expect("a ray result carries its normal");
+        assert!(
+            (dot(n, n) - 1.0).abs() < 1e-12 && dot(n, d) > 0.0,
+            "{n:?} for {d:?}"
+        );
+        let h = exact.solve(n).expect("support solve").support_m;
+        let gap = h - dot(n, p);
+        // The SCP stops within `reach_tol_progress_m` of its maximum; the
+        // exact problem has the same grid.
+        assert!(
+            gap.abs() <= 0.5,
+            "direction {d:?}: exact support {h} against n . r = {} (gap {gap} m)",
+            dot(n, p)
+        );
+        // The other sign of the multiplier term.
+        let off: [f64; 3] = std::array::from_fn(|a| n[a] - dot(n, d) * d[a]);
+        let flip: [f64; 3] = std::array::from_fn(|a| dot(n, d) * d[a] - off[a]);
+        let len = dot(flip, flip).sqrt();
+        let flip = flip.map(|v| v / len);
+        let flip_gap = exact.solve(flip).expect("support solve").support_m - dot(flip, p);
+        flipped_worst = flipped_worst.max(flip_gap);
+        println!("ray {d:.3?}: gap {gap:.3} m, flipped {flip_gap:.1} m");
+        checked += 1;
+    }
+    assert!(checked >= 8, "only {checked} of 12 rays were accepted");
+    assert!(
+        flipped_worst > 20.0,
+        "the flipped normal is as good: {flipped_worst} m"
+    );
 }

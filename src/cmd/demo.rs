@@ -104,6 +104,7 @@ async fn run_async(args: Args) -> Result<()> {
             sampler: Some(args.sampler),
             seed: Some(args.seed),
             max_attempts: None,
+            target_gap: None,
         },
     };
     let id = client

@@ -107,6 +107,8 @@ pub struct SubmitArgs {
     /// Tasks in the job, the initial solve included [server default: 100].
     #[arg(long)]
     pub iterations: Option<u64>,
+    /// How directions are chosen: dual, facet or random [server default:
+    /// dual].
     #[arg(long)]
     pub sampler: Option<SamplerKind>,
     #[arg(long)]
@@ -114,6 +116,10 @@ pub struct SubmitArgs {
     /// Claims one task may have [server default].
     #[arg(long)]
     pub max_attempts: Option<u32>,
+    /// Done early once the sampler's gap (largest facet gap over the hull
+    /// diameter) is at or below this.
+    #[arg(long, value_parser = super::reach::parse_target_gap)]
+    pub target_gap: Option<f64>,
     /// Follow the job until it ends (as `status --watch`).
     #[arg(long)]
     pub watch: bool,
@@ -160,6 +166,7 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             sampler: args.sampler,
             seed: args.seed,
             max_attempts: args.max_attempts,
+            target_gap: args.target_gap,
         },
     };
     let created = rt.block_on(client.submit(&job))?;

@@ -160,6 +160,7 @@ async fn every_route_answers_as_the_served_document_declares() {
             sampler: Some(SamplerKind::Random),
             seed: Some(5),
             max_attempts: None,
+            target_gap: None,
         },
     );
     let (status, created) = post(

@@ -719,6 +719,7 @@ pub fn accepted(p: [f64; 3]) -> TaskResult {
         ignition_point: Some(p),
         trajectory: Some(trajectory(p)),
         support_value: None,
+        support_normal: None,
         stats: SolveStats {
             scp_iterations: 7,
             wall_s: 0.01,
@@ -744,6 +745,7 @@ pub fn rejected(outcome: Outcome) -> TaskResult {
         ignition_point: None,
         trajectory: None,
         support_value: None,
+        support_normal: None,
         stats: SolveStats::default(),
         message: Some("test rejection".into()),
     }

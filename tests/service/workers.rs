@@ -112,8 +112,9 @@ async fn job_finishes_after_the_server_process_is_sigkilled_and_restarted() {
     }
 }
 
-/// The volume after each accepted result of a local engine run (one thread)
-/// on the lander: (results finished, volume). `iterations` counts the
+/// The volume after each accepted result of a local engine run (one thread,
+/// the dual sampler, whose ray planes travel from the worker through the
+/// database to the server's state machine and its replay) on the lander: (results finished, volume). `iterations` counts the
 /// initial solve, as a job's `iterations` does (the engine's do not).
 fn engine_volume_history(iterations: usize, seed: u64) -> Vec<(u64, f64)> {
     use ignition_shared::mission::Mission;
@@ -125,10 +126,12 @@ fn engine_volume_history(iterations: usize, seed: u64) -> Vec<(u64, f64)> {
         &mission,
         &ReachConfig {
             iterations: iterations - 1,
-            sampler: SamplerKind::Facet,
+            sampler: SamplerKind::Dual,
             seed,
             threads: 1,
             objective: Objective::MinFuel,
+            lookahead: Some(1),
+            target_gap: None,
         },
         &mut |_, _| {},
     )
@@ -156,7 +159,7 @@ const SAME_HISTORY_ITERATIONS: u64 = 24;
 
 fn same_history_job() -> JobSettingsRequest {
     JobSettingsRequest {
-        sampler: Some(SamplerKind::Facet),
+        sampler: Some(SamplerKind::Dual),
         ..seeded(SAME_HISTORY_ITERATIONS, 3)
     }
 }
@@ -225,4 +228,57 @@ async fn server_restarted_from_sqlite_resumes_to_the_same_state() {
     c.check_finished(&id, &job).await;
     assert_same_history(&from_engine, &c.volume_history(&id).await);
     assert!(worker.sigterm(Duration::from_secs(30)).success());
+}
+
+/// A dual job with a target gap ends early, done, once the gap is reached;
+/// what was queued is cancelled. The gap of a dual job is finite only
+/// because every accepted ray's plane (its multipliers' normal, posted by
+/// the worker) bounds the outer estimate. A bad target is a 422 naming the
+/// field, and nothing is created.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_target_gap_ends_a_dual_job_early() {
+    let app = TestApp::spawn("target-gap", Launch::InProcess, |_| {}).await;
+    let c = &app.api;
+    for bad in [
+        serde_json::json!(0.0),
+        serde_json::json!(-1.0),
+        serde_json::json!("small"),
+    ] {
+        let (status, body) = c
+            .post(
+                "/v1/jobs",
+                &serde_json::json!({"scenario": {"bundled": "lander-3dof"}, "settings": {"target_gap": bad}}),
+                None,
+            )
+            .await;
+        assert_eq!(status, reqwest::StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+        assert_eq!(body["fields"][0]["field"], "settings.target_gap", "{body}");
+    }
+    let (_, list) = c.get("/v1/jobs").await;
+    assert_eq!(list["total"], 0, "{list}");
+    let target = 0.05;
+    let id = c
+        .submit(JobSettingsRequest {
+            target_gap: Some(target),
+            ..seeded(400, 2)
+        })
+        .await;
+    app.run_worker_until_idle("only").await;
+    let job = c.job(&id).await;
+    assert_eq!(job.status, JobStatus::Done, "{job:#?}");
+    assert_eq!(
+        job.settings.sampler,
+        SamplerKind::Dual,
+        "the default sampler"
+    );
+    assert_eq!(job.settings.target_gap, Some(target));
+    let gap = job.gap.expect("a finite gap");
+    assert!(gap <= target, "gap {gap}");
+    assert!(
+        job.progress.done < 400 && job.progress.done > 20,
+        "{:#?}",
+        job.progress
+    );
+    assert_eq!(job.progress.queued, 0, "{:#?}", job.progress);
+    println!("target gap job: gap {gap}, {:?}", job.progress);
 }

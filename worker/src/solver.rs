@@ -80,6 +80,7 @@ impl Executor for SolverExecutor {
                 ignition_point: None,
                 trajectory: None,
                 support_value: None,
+                support_normal: None,
                 stats: SolveStats::default(),
                 message: Some(message),
             },

@@ -86,8 +86,15 @@ pub struct ManifestSettings {
     pub seed: u64,
     /// Local threads (`reach`).
     pub threads: Option<u64>,
+    /// Tasks planned ahead of the oldest unmerged result (`reach`): with
+    /// the seed, what makes a local run reproducible.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lookahead: Option<u64>,
     /// Claims a task may have (service).
     pub max_attempts: Option<u32>,
+    /// The early stop the run was given, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_gap: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

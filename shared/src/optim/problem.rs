@@ -165,6 +165,34 @@ impl<'a, M: Model> Problem<'a, M> {
         }
     }
 
+    /// Ray goal: the outward normal of the reachable set at the ray's end
+    /// that the point rows' multipliers `y` (Clarabel's signs) imply, as a
+    /// unit vector; `None` for other goals or non-finite multipliers.
+    ///
+    /// Maximizing `d · r` with `(I - dd')(r - origin) = 0`, stationarity
+    /// says the other constraints' outward normal at the optimum is
+    /// `d / R + (I - dd') y / P` per metre (R the reach scale, P the
+    /// position scale of the point rows): the supporting plane the
+    /// defect-hull method records for a ray, which is `d` itself when the
+    /// point rows are slack. Its component along `d` is `1 / R`, so it
+    /// always faces the way the ray went.
+    pub fn ray_normal(&self, y: &[f64], point_rows: &[usize]) -> Option<[f64; 3]> {
+        let Goal::Ray { direction: d, .. } = self.goal else {
+            return None;
+        };
+        if point_rows.len() != 3 {
+            return None;
+        }
+        let ya: [f64; 3] =
+            std::array::from_fn(|a| y.get(point_rows[a]).copied().unwrap_or(f64::NAN));
+        let along: f64 = (0..3).map(|a| d[a] * ya[a]).sum();
+        let n: [f64; 3] = std::array::from_fn(|b| {
+            d[b] / self.reach_scale + (ya[b] - along * d[b]) / self.pos_scale
+        });
+        let length = n.iter().map(|v| v * v).sum::<f64>().sqrt();
+        (length.is_finite() && length > 0.0).then(|| n.map(|v| v / length))
+    }
+
     /// Ray goal: the part of r(1/2) - origin off the ray, scaled.
     pub fn off_ray(&self, r: [f64; 3]) -> [f64; 3] {
         match self.goal {

@@ -125,6 +125,8 @@ struct Trial {
     /// Largest scaled component of the trajectory step.
     step: f64,
     exact_dynamics: bool,
+    /// The ray goal's supporting normal from this subproblem's multipliers.
+    ray_normal: Option<[f64; 3]>,
 }
 
 /// The state of the loop between its steps.
@@ -139,6 +141,8 @@ struct Scp<'a, M: Model> {
     history: Vec<IterationRecord>,
     /// Time spent linearizing and propagating since the last record, s.
     lin_time: f64,
+    /// The ray normal of the subproblem whose candidate is the reference.
+    ray_normal: Option<[f64; 3]>,
 }
 
 impl<'a, M: Model> Scp<'a, M> {
@@ -163,6 +167,7 @@ impl<'a, M: Model> Scp<'a, M> {
             failures: 0,
             history: Vec::new(),
             lin_time,
+            ray_normal: None,
         }
     }
 
@@ -208,6 +213,7 @@ impl<'a, M: Model> Scp<'a, M> {
             .fold(0.0, |a: f64, v| a.max(v.abs()));
         let modelled_layout = self.forms.layout(&solved);
         let exact_dynamics = solved.exact_dynamics;
+        let ray_normal = p.ray_normal(&solved.sub.y, &self.forms.index().point);
         let mut z_new = solved.sub.z;
         for (v, o) in z_new.iter_mut().zip(&self.reference.z) {
             *v += o;
@@ -230,6 +236,7 @@ impl<'a, M: Model> Scp<'a, M> {
             reduction,
             step,
             exact_dynamics,
+            ray_normal,
         }
     }
 
@@ -268,6 +275,7 @@ impl<'a, M: Model> Scp<'a, M> {
     fn accept(&mut self, trial: Trial, converged: bool) -> Decision {
         self.reference.iterate = trial.candidate;
         self.reference.terms = trial.terms;
+        self.ray_normal = trial.ray_normal;
         self.forms.reference_moved();
         self.adapt_trust(trial.reduction.rho);
         if converged {
@@ -448,6 +456,7 @@ impl<'a, M: Model> Scp<'a, M> {
                 max_ctcs: terms.max_ctcs,
                 objective,
                 iterate: self.reference.iterate,
+                ray_normal: self.ray_normal,
                 history: self.history,
                 wall_s: start.elapsed().as_secs_f64(),
             },

@@ -53,6 +53,10 @@ pub struct Solution {
     pub max_ctcs: f64,
     /// Objective of the final iterate in physical units (kg, s or m).
     pub objective: f64,
+    /// Ray goal: the unit outward normal of the reachable set at the final
+    /// point, from the multipliers of the subproblem that produced it
+    /// ([`super::problem::Problem::ray_normal`]).
+    pub ray_normal: Option<[f64; 3]>,
     pub wall_s: f64,
 }
 

@@ -22,6 +22,8 @@ pub(super) struct RowIndex {
     pub defect: Vec<usize>,
     /// Exact terminal rows (empty when soft).
     pub terminal: Vec<usize>,
+    /// The ray goal's three point rows (empty for other goals).
+    pub point: Vec<usize>,
 }
 
 /// The reference a subproblem is built about: the iterate, its packed
@@ -144,10 +146,11 @@ impl<'a, M: Model> Problem<'a, M> {
         rows.clear();
         index.defect.clear();
         index.terminal.clear();
+        index.point.clear();
         self.boundary_rows(l, rows);
         self.dynamics_and_ctcs_rows(l, z_ref, lin, rows, index);
         self.terminal_rows(l, rows, index);
-        self.point_rows(l, rows);
+        self.point_rows(l, rows, index);
         slack_sign_rows(l, rows);
         self.nodal_rows(l, it, rows);
     }
@@ -256,7 +259,7 @@ impl<'a, M: Model> Problem<'a, M> {
     }
 
     /// P2's point constraint (soft): (I - dd')(r - origin) = p+ - p-.
-    fn point_rows(&self, l: &Layout, rows: &mut ConeRows) {
+    fn point_rows(&self, l: &Layout, rows: &mut ConeRows, index: &mut RowIndex) {
         if let Goal::Ray { origin, direction } = self.goal {
             for a in 0..3 {
                 let mut terms = Vec::with_capacity(5);
@@ -270,7 +273,7 @@ impl<'a, M: Model> Problem<'a, M> {
                 let (p, m) = l.point_slack(a);
                 terms.push((p, -1.0 / l.slack_units.point));
                 terms.push((m, 1.0 / l.slack_units.point));
-                rows.zero(terms, c);
+                index.point.push(rows.zero(terms, c));
             }
         }
     }

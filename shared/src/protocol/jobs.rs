@@ -83,7 +83,7 @@ pub struct JobSettingsRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1)]
     pub iterations: Option<u64>,
-    /// How expansion directions are chosen (default facet).
+    /// How expansion directions are chosen (default dual).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sampler: Option<SamplerKind>,
     /// Seed of the sampler (default 0).
@@ -95,6 +95,12 @@ pub struct JobSettingsRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1, maximum = 100)]
     pub max_attempts: Option<u32>,
+    /// Done early once the sampler's gap (the largest facet gap over the
+    /// hull diameter) is at or below this; a number above 0 (default:
+    /// none, run every task).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0)]
+    pub target_gap: Option<f64>,
 }
 
 /// The settings a job runs with, defaults filled in.
@@ -105,6 +111,9 @@ pub struct JobSettings {
     pub sampler: SamplerKind,
     pub seed: u64,
     pub max_attempts: u32,
+    /// The early stop, if one was asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_gap: Option<f64>,
 }
 
 /// Answer to `POST /v1/jobs` (201, with a `Location` header).

@@ -1,7 +1,17 @@
 //! The local reachability engine: grows the hull of certified ignition
-//! points with expansion tasks run on a thread pool. Tasks are drawn in
-//! rounds of `threads` from the same hull and merged in draw order, so a run
-//! is reproducible for a given seed whatever the thread timing.
+//! points with expansion tasks run on a thread pool.
+//!
+//! Scheduling. Results are merged in the order their tasks were planned,
+//! and task `i` is planned right after result `i - lookahead` is merged (the
+//! first `lookahead` tasks from the initial point). Which hull each task is
+//! planned from therefore depends on the seed and the lookahead only, never
+//! on thread timing or the thread count: a run is reproducible bit for bit
+//! for a seed and a lookahead. There is no round barrier: a thread that
+//! finishes takes the next planned task, and a slow subproblem holds up
+//! planning only once `lookahead` tasks are waiting behind it (subproblem
+//! times spread over a factor of 40, BENCHMARKS.md). A longer lookahead
+//! keeps more threads busy; a shorter one plans each task from a fresher
+//! hull.
 
 use super::execute::execute_task;
 use super::hull::{Hull, HullError};
@@ -10,7 +20,6 @@ use super::state::{PlannedTask, Reachability, ResultFacts};
 use crate::mission::Mission;
 use crate::trajectory::Trajectory;
 use crate::wire::{ExpansionTask, Objective, Outcome, TaskResult, TaskSpec};
-use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -18,12 +27,35 @@ use std::time::Instant;
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct ReachConfig {
-    /// Expansion subproblems after the initial solve.
+    /// Expansion subproblems after the initial solve (at most: see
+    /// `target_gap`).
     pub iterations: usize,
     pub sampler: SamplerKind,
     pub seed: u64,
     pub threads: usize,
     pub objective: Objective,
+    /// Tasks planned ahead of the oldest unmerged result (see the module
+    /// documentation); `None` is [`default_lookahead`] of `threads`.
+    pub lookahead: Option<usize>,
+    /// Stop planning once the sampler's gap (largest facet gap over the
+    /// hull diameter) is at or below this; the tasks already planned are
+    /// still merged. `None` runs all `iterations`.
+    pub target_gap: Option<f64>,
+}
+
+/// Four tasks per thread: enough that the other threads stay busy behind
+/// a subproblem that takes a few times the median.
+pub fn default_lookahead(threads: usize) -> usize {
+    4 * threads.max(1)
+}
+
+impl ReachConfig {
+    /// The lookahead this run plans with.
+    pub fn lookahead(&self) -> usize {
+        self.lookahead
+            .unwrap_or_else(|| default_lookahead(self.threads))
+            .max(1)
+    }
 }
 
 /// One solved subproblem.
@@ -41,6 +73,10 @@ pub struct PointRecord {
     pub kind: &'static str,
     pub scp_iterations: usize,
     pub wall_s: f64,
+    /// Where the SCP's time went (see [`crate::wire::SolveStats`]), s.
+    pub linearize_s: f64,
+    pub assemble_s: f64,
+    pub conic_s: f64,
     /// What the re-integration measured (see [`crate::wire::SolveStats`]).
     pub landing_miss_m: Option<f64>,
     pub worst_path: Option<String>,
@@ -102,6 +138,32 @@ impl ReachRun {
     }
 }
 
+/// The engine's tasks between planning and merging.
+#[derive(Default)]
+struct Schedule {
+    /// Tasks planned, and results merged (both count from the first
+    /// expansion; results merge in plan order).
+    planned: usize,
+    merged: usize,
+    /// Planned tasks not merged yet, by plan index.
+    waiting: BTreeMap<usize, PlannedTask>,
+    /// Results that came back before an older one.
+    arrived: BTreeMap<usize, TaskResult>,
+}
+
+impl Schedule {
+    /// The oldest unmerged task and its result, once that result is in.
+    fn next_in_order(&mut self) -> Option<(PlannedTask, TaskResult)> {
+        let result = self.arrived.remove(&self.merged)?;
+        let planned = self
+            .waiting
+            .remove(&self.merged)
+            .expect("every result belongs to a planned task");
+        self.merged += 1;
+        Some((planned, result))
+    }
+}
+
 /// Why a run could not proceed.
 #[derive(Debug, thiserror::Error)]
 pub enum ReachError {
@@ -154,87 +216,116 @@ pub fn run_reach(
         wall_s: 0.0,
     };
     let (mut accepted, mut rejected) = (0usize, 0usize);
-    let mut merge =
-        |run: &mut ReachRun, spec: &TaskSpec, planned: Option<&PlannedTask>, res: TaskResult| {
-            let iteration = run.records.len();
-            let applied = run.reach.apply(ResultFacts {
-                spec,
-                outcome: res.outcome,
-                point: res.ignition_point,
-                support_value: res.support_value,
-            });
-            if let Some(e) = &applied.hull_error {
-                tracing::warn!(iteration, error = %e, "point left out of the hull");
-            }
-            if applied.pid.is_some() {
-                accepted += 1;
-                run.certificates.push(
-                    res.trajectory
-                        .clone()
-                        .expect("an accepted result carries its certificate"),
-                );
-            } else {
-                rejected += 1;
-            }
-            run.volume_history.push(VolumeSample {
-                iteration,
-                wall_s: start.elapsed().as_secs_f64(),
-                volume_m3: applied.volume,
-                gap: applied.gap,
-            });
-            run.records.push(PointRecord {
-                iteration,
-                outcome: res.outcome,
-                point: res.ignition_point,
-                hull_id: applied.pid,
-                origin_point: planned.map(|p| p.warm_pid),
-                direction: planned.map(|p| p.expansion.direction()),
-                kind: match planned.map(|p| &p.expansion) {
-                    None => "initial",
-                    Some(Expansion::Ray { .. }) => "ray",
-                    Some(Expansion::Support { .. }) => "support",
-                },
-                scp_iterations: res.stats.scp_iterations,
-                wall_s: res.stats.wall_s,
-                landing_miss_m: res.stats.landing_miss_m,
-                worst_path: res.stats.worst_path.clone(),
-                worst_path_relative: res.stats.worst_path_relative,
-                message: res.message,
-            });
-            let report = Progress {
-                done: iteration,
-                target: config.iterations,
-                accepted,
-                rejected,
-                volume_m3: applied.volume,
-                gap: applied.gap,
-                elapsed_s: start.elapsed().as_secs_f64(),
-            };
-            progress(&report, run.records.last().expect("just pushed"));
+    let mut merge = |run: &mut ReachRun,
+                     spec: &TaskSpec,
+                     planned: Option<&PlannedTask>,
+                     res: TaskResult|
+     -> f64 {
+        let iteration = run.records.len();
+        let applied = run.reach.apply(ResultFacts {
+            spec,
+            outcome: res.outcome,
+            point: res.ignition_point,
+            support_value: res.support_value,
+            support_normal: res.support_normal,
+        });
+        if let Some(e) = &applied.hull_error {
+            tracing::warn!(iteration, error = %e, "point left out of the hull");
+        }
+        if applied.pid.is_some() {
+            accepted += 1;
+            run.certificates.push(
+                res.trajectory
+                    .clone()
+                    .expect("an accepted result carries its certificate"),
+            );
+        } else {
+            rejected += 1;
+        }
+        run.volume_history.push(VolumeSample {
+            iteration,
+            wall_s: start.elapsed().as_secs_f64(),
+            volume_m3: applied.volume,
+            gap: applied.gap,
+        });
+        run.records.push(PointRecord {
+            iteration,
+            outcome: res.outcome,
+            point: res.ignition_point,
+            hull_id: applied.pid,
+            origin_point: planned.map(|p| p.warm_pid),
+            direction: planned.map(|p| p.expansion.direction()),
+            kind: match planned.map(|p| &p.expansion) {
+                None => "initial",
+                Some(Expansion::Ray { .. }) => "ray",
+                Some(Expansion::Support { .. }) => "support",
+            },
+            scp_iterations: res.stats.scp_iterations,
+            wall_s: res.stats.wall_s,
+            linearize_s: res.stats.linearize_s.unwrap_or(0.0),
+            assemble_s: res.stats.assemble_s.unwrap_or(0.0),
+            conic_s: res.stats.conic_s.unwrap_or(0.0),
+            landing_miss_m: res.stats.landing_miss_m,
+            worst_path: res.stats.worst_path.clone(),
+            worst_path_relative: res.stats.worst_path_relative,
+            message: res.message,
+        });
+        let report = Progress {
+            done: iteration,
+            target: config.iterations,
+            accepted,
+            rejected,
+            volume_m3: applied.volume,
+            gap: applied.gap,
+            elapsed_s: start.elapsed().as_secs_f64(),
         };
-    merge(&mut run, &initial_spec, None, initial);
-    let mut done = 0usize;
-    while done < config.iterations {
-        let batch = config.threads.max(1).min(config.iterations - done);
-        let mut planned = Vec::with_capacity(batch);
-        for _ in 0..batch {
-            planned.push(run.reach.next_task()?);
+        progress(&report, run.records.last().expect("just pushed"));
+        applied.gap
+    };
+    let mut gap = merge(&mut run, &initial_spec, None, initial);
+    let reached = |gap: f64| config.target_gap.is_some_and(|target| gap <= target);
+    let lookahead = config.lookahead();
+    let (sender, receiver) = std::sync::mpsc::channel::<(usize, TaskResult)>();
+    let mut schedule = Schedule::default();
+    pool.in_place_scope(|scope| -> Result<(), ReachError> {
+        // Plans tasks until `lookahead` are out; called after every single
+        // merge, so that each task sees exactly the results before it.
+        let plan_ahead =
+            |run: &mut ReachRun, schedule: &mut Schedule, stop: bool| -> Result<(), ReachError> {
+                while !stop
+                    && schedule.planned < config.iterations
+                    && schedule.planned - schedule.merged < lookahead
+                {
+                    let planned = run.reach.next_task()?;
+                    let task = ExpansionTask {
+                        spec: planned.spec.clone(),
+                        warm_start: run.certificates.get(planned.warm_pid).cloned(),
+                        warm_point: Some(planned.warm_pid as u64),
+                    };
+                    let sender = sender.clone();
+                    let index = schedule.planned;
+                    scope.spawn(move |_| {
+                        // The receiver outlives the scope, so this cannot fail.
+                        let _ = sender.send((index, execute_task(mission, &task)));
+                    });
+                    schedule.waiting.insert(index, planned);
+                    schedule.planned += 1;
+                }
+                Ok(())
+            };
+        plan_ahead(&mut run, &mut schedule, reached(gap))?;
+        while schedule.merged < schedule.planned {
+            let (index, result) = receiver
+                .recv()
+                .map_err(|e| ReachError::Threads(e.to_string()))?;
+            schedule.arrived.insert(index, result);
+            while let Some((planned, result)) = schedule.next_in_order() {
+                gap = merge(&mut run, &planned.spec, Some(&planned), result);
+                plan_ahead(&mut run, &mut schedule, reached(gap))?;
+            }
         }
-        let tasks: Vec<ExpansionTask> = planned
-            .iter()
-            .map(|p| ExpansionTask {
-                spec: p.spec.clone(),
-                warm_start: run.certificates.get(p.warm_pid).cloned(),
-                warm_point: Some(p.warm_pid as u64),
-            })
-            .collect();
-        let results: Vec<TaskResult> =
-            pool.install(|| tasks.par_iter().map(|t| execute_task(mission, t)).collect());
-        for (p, res) in planned.iter().zip(results) {
-            done += 1;
-            merge(&mut run, &p.spec, Some(p), res);
-        }
-    }
+        Ok(())
+    })?;
     run.wall_s = start.elapsed().as_secs_f64();
     Ok(run)
 }

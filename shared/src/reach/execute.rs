@@ -36,6 +36,7 @@ fn failure(outcome: Outcome, message: String, start: Instant) -> TaskResult {
         ignition_point: None,
         trajectory: None,
         support_value: None,
+        support_normal: None,
         stats: SolveStats {
             wall_s: start.elapsed().as_secs_f64(),
             ..Default::default()
@@ -119,9 +120,15 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         Goal::Support { direction } => Some(dot3(direction, ignition)),
         _ => None,
     };
+    let total = |f: fn(&crate::optim::solution::IterationRecord) -> f64| {
+        Some(sol.history.iter().map(f).sum::<f64>())
+    };
     let mut stats = SolveStats {
         scp_iterations: sol.history.len(),
         wall_s: 0.0,
+        linearize_s: total(|r| r.linearize_s),
+        assemble_s: total(|r| r.assemble_s),
+        conic_s: total(|r| r.solve_s),
         max_defect_scaled: sol.max_defect,
         landing_miss_m: None,
         final_speed_m_s: None,
@@ -210,6 +217,7 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
             None
         },
         support_value,
+        support_normal: sol.ray_normal,
         stats,
         message,
     }

@@ -11,7 +11,9 @@
 //!   [`Applied::hull_error`]) stays a certified point outside the hull,
 //!   never a failure of the job;
 //! - a support value is recorded only for an accepted support result: the
-//!   value of an unconverged or rejected solve bounds nothing;
+//!   value of an unconverged or rejected solve bounds nothing; likewise a
+//!   ray's supporting plane (normal and point), for the samplers that use
+//!   them;
 //! - after every result the gap is recomputed (the sampler's bookkeeping
 //!   advances one result at a time, so how often a driver asks for tasks
 //!   does not change its later choices).
@@ -55,6 +57,9 @@ pub struct ResultFacts<'a> {
     pub outcome: Outcome,
     pub point: Option<Point>,
     pub support_value: Option<f64>,
+    /// A ray result's supporting normal (recorded by samplers that
+    /// [`SamplerKind::records_ray_planes`]).
+    pub support_normal: Option<Point>,
 }
 
 /// The hull of certified points, each named by its point id (the order in
@@ -179,13 +184,22 @@ impl Reachability {
                     Ok(grew) => applied.hull_grew = grew,
                     Err(e) => applied.hull_error = Some(e),
                 }
-                if let (TaskSpec::Support { direction }, Some(value)) =
-                    (result.spec, result.support_value)
-                {
-                    // Directions come from the sampler (unit, finite) and
-                    // values are validated finite, so this cannot fail for
-                    // a result of one of this machine's tasks.
-                    let _ = self.sampler.record_support(*direction, value);
+                match (result.spec, result.support_value, result.support_normal) {
+                    (TaskSpec::Support { direction }, Some(value), _) => {
+                        // Directions come from the sampler (unit, finite)
+                        // and values are validated finite, so this cannot
+                        // fail for a result of one of this machine's tasks.
+                        let _ = self.sampler.record_support(*direction, value);
+                    }
+                    (TaskSpec::Ray { .. }, _, Some(normal))
+                        if self.sampler.kind().records_ray_planes() =>
+                    {
+                        // A bad normal (zero, not finite) bounds nothing:
+                        // the point still joins the set.
+                        let value = crate::scalar::dot(normal, p);
+                        let _ = self.sampler.record_support(normal, value);
+                    }
+                    _ => {}
                 }
             }
         }

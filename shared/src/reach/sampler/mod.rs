@@ -45,6 +45,22 @@
 //! bounded as the job grows (BENCHMARKS.md, "Cost per result"). Until the
 //! next rebuild a raised record keeps its old bound in the dual.
 //!
+//! [`SamplerKind::Dual`] keeps that outer estimate informed for the whole
+//! run, in the spirit of Chan's defect-hull method: every accepted ray also
+//! records a supporting plane through the point it reached, its normal
+//! taken from the multipliers of the ray's point constraint
+//! ([`crate::wire::TaskResult::support_normal`]; exact on a convex set,
+//! BENCHMARKS.md). It ranks facets by the same gap, and for the facet where
+//! the inner hull and the outer estimate disagree most it asks for a ray
+//! from a random hull vertex (the restart point) towards the point above
+//! the facet's centroid that the estimate allows ([`Sampler::restart_ray`]).
+//! A support solve along the facet's normal, warm-started beside the
+//! facet, returns the local maximum near its warm start, often a vertex
+//! already known; a ray from a random restart point crosses the set and
+//! reaches the facet from another trajectory family, which is what finds
+//! the volume the facet sampler's local maxima miss (BENCHMARKS.md,
+//! "Samplers to 10,000 subproblems"). Its plane then bounds that facet.
+//!
 //! While the hull has fewer than three dimensions the Facet sampler asks for
 //! the directions that can complete it: a random direction for one point, a
 //! random perpendicular and its opposite (twice) for a segment, the plane's
@@ -75,16 +91,23 @@ use outer::OuterEstimate;
 pub enum SamplerKind {
     Random,
     Facet,
+    Dual,
 }
 
 impl SamplerKind {
-    pub const ALL: [SamplerKind; 2] = [SamplerKind::Random, SamplerKind::Facet];
+    pub const ALL: [SamplerKind; 3] = [SamplerKind::Random, SamplerKind::Facet, SamplerKind::Dual];
 
     pub fn name(self) -> &'static str {
         match self {
             SamplerKind::Random => "random",
             SamplerKind::Facet => "facet",
+            SamplerKind::Dual => "dual",
         }
+    }
+
+    /// Whether accepted rays' supporting planes join the outer estimate.
+    pub fn records_ray_planes(self) -> bool {
+        self == SamplerKind::Dual
     }
 }
 
@@ -155,7 +178,7 @@ pub struct SupportRecord {
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SamplerError {
-    #[error("sampler kind {value:?} is unknown; expected \"random\" or \"facet\"")]
+    #[error("sampler kind {value:?} is unknown; expected \"random\", \"facet\" or \"dual\"")]
     UnknownKind { value: String },
     #[error("the hull has no point yet; an expansion starts from a certified point")]
     EmptyHull,
@@ -198,6 +221,10 @@ pub const CLOSED_RELATIVE_GAP: f64 = 1e-9;
 /// on the reference booster the gap falls below it after about 250
 /// subproblems, and further support solves only confirm local maxima.
 pub const EXPLORE_RELATIVE_GAP: f64 = 1e-3;
+
+/// Largest lift of the dual sampler's target above a facet, relative to
+/// the hull diameter.
+pub const DUAL_LIFT_OF_DIAMETER: f64 = 0.05;
 
 impl Sampler {
     pub fn new(kind: SamplerKind, seed: u64) -> Self {
@@ -260,8 +287,10 @@ impl Sampler {
         }
         match self.kind {
             SamplerKind::Random => Ok(self.random_ray(hull)),
-            SamplerKind::Facet if hull.dimension() < 3 => Ok(self.complete_span(hull)),
-            SamplerKind::Facet => {
+            SamplerKind::Facet | SamplerKind::Dual if hull.dimension() < 3 => {
+                Ok(self.complete_span(hull))
+            }
+            SamplerKind::Facet | SamplerKind::Dual => {
                 self.sync(hull)?;
                 let tol = closed_tolerance(hull);
                 let best = self.facets.best_open(tol, &self.probed);
@@ -274,10 +303,13 @@ impl Sampler {
                     Some(facet) => {
                         self.facets.take(&facet);
                         self.probed.insert(facet_key(facet.vertices));
-                        Ok(Expansion::Support {
-                            warm_point: facet_warm_point(hull, &facet.vertices, facet.normal),
-                            direction: facet.normal,
-                            facet: Some(facet.vertices),
+                        Ok(match self.kind {
+                            SamplerKind::Dual => self.restart_ray(hull, &facet),
+                            _ => Expansion::Support {
+                                warm_point: facet_warm_point(hull, &facet.vertices, facet.normal),
+                                direction: facet.normal,
+                                facet: Some(facet.vertices),
+                            },
                         })
                     }
                     // Every facet is closed, probed or settled: the support
@@ -323,6 +355,41 @@ impl Sampler {
             origin_point,
             origin: hull.points()[origin_point],
             direction: random_unit(&mut self.rng),
+        }
+    }
+
+    /// The dual sampler's expansion for `facet`: a ray from a uniformly
+    /// random hull vertex (the restart point, whose certificate is the warm
+    /// start) towards the point above the facet's centroid where the outer
+    /// estimate says the set may reach: lifted by the facet's gap, at most
+    /// [`DUAL_LIFT_OF_DIAMETER`] of the diameter (that much while the gap
+    /// is unbounded). The ray crosses the set to the facet.
+    fn restart_ray(&mut self, hull: &Hull, facet: &facets::OpenFacet) -> Expansion {
+        let diameter = self.outer.diameter(hull);
+        let most = DUAL_LIFT_OF_DIAMETER * diameter;
+        let lift = if facet.gap.is_finite() {
+            facet.gap.clamp(0.0, most)
+        } else {
+            most
+        };
+        let centroid = facet_centroid(hull, &facet.vertices);
+        let target: Point = std::array::from_fn(|a| centroid[a] + lift * facet.normal[a]);
+        let k = self.rng.random_range(0..hull.vertex_count());
+        let origin_point = hull.vertex_at(k).expect("k below the vertex count");
+        let origin = hull.points()[origin_point];
+        let towards = sub(target, origin);
+        let length = norm(towards);
+        // A restart point at the target itself (a flat facet's corner with
+        // no lift): the facet's normal.
+        let direction = if length > 1e-9 * diameter.max(1.0) {
+            towards.map(|c| c / length)
+        } else {
+            facet.normal
+        };
+        Expansion::Ray {
+            origin_point,
+            origin,
+            direction,
         }
     }
 
@@ -399,6 +466,12 @@ fn facet_warm_point(hull: &Hull, vertices: &[usize; 3], normal: Point) -> usize 
         .filter(|&i| along(i) == top)
         .min_by_key(|&i| hull.scan_order(i))
         .unwrap_or(vertices[0])
+}
+
+/// Centroid of a facet's corners.
+fn facet_centroid(hull: &Hull, vertices: &[usize; 3]) -> Point {
+    let p = vertices.map(|v| hull.points()[v]);
+    std::array::from_fn(|a| (p[0][a] + p[1][a] + p[2][a]) / 3.0)
 }
 
 /// Uniform on the unit sphere (Marsaglia 1972).
