@@ -6,7 +6,7 @@
 //!
 //! `cargo bench --bench sampler_cost`; sizes from the environment:
 //! IGNITION_BENCH_POINTS (results per run, default 100000),
-//! IGNITION_BENCH_SAMPLERS (default `random,facet`),
+//! IGNITION_BENCH_SAMPLERS (default `random,facet,dual`),
 //! IGNITION_BENCH_REPEATS (runs per sampler, different seeds, default 1),
 //! IGNITION_BENCH_REPLAY (a `points.csv` of `ignition reach --out`, replayed
 //! after the synthetic runs; default the stored 1,000-subproblem booster run
@@ -62,13 +62,19 @@ fn apply_and_plan(
     if let SyntheticAnswer::Accepted {
         point,
         support_value,
+        support_normal,
     } = answer
     {
         hull.insert(point).expect("finite point");
-        if let (Expansion::Support { direction, .. }, Some(v)) = (expansion, support_value) {
-            sampler
+        match (expansion, support_value, support_normal) {
+            (Expansion::Support { direction, .. }, Some(v), _) => sampler
                 .record_support(*direction, v)
-                .expect("unit direction");
+                .expect("unit direction"),
+            (Expansion::Ray { .. }, _, Some(n)) if sampler.kind().records_ray_planes() => {
+                let value = n[0] * point[0] + n[1] * point[1] + n[2] * point[2];
+                sampler.record_support(n, value).expect("unit normal")
+            }
+            _ => {}
         }
     }
     std::hint::black_box(sampler.gap(hull).expect("gap"));
@@ -178,9 +184,13 @@ fn main() {
     let n = env_or("IGNITION_BENCH_POINTS", 100_000);
     let repeats = env_or("IGNITION_BENCH_REPEATS", 1) as u64;
     let samplers: Vec<SamplerKind> = std::env::var("IGNITION_BENCH_SAMPLERS")
-        .unwrap_or_else(|_| "random,facet".into())
+        .unwrap_or_else(|_| "random,facet,dual".into())
         .split(',')
-        .map(|s| s.trim().parse().expect("sampler name: random or facet"))
+        .map(|s| {
+            s.trim()
+                .parse()
+                .expect("sampler name: random, facet or dual")
+        })
         .collect();
     let out = PathBuf::from(
         std::env::var("IGNITION_BENCH_OUT").unwrap_or_else(|_| "target/bench".into()),

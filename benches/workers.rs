@@ -303,9 +303,11 @@ fn simulated_result(
         SyntheticAnswer::Accepted {
             point,
             support_value,
+            support_normal,
         } => {
             result.ignition_point = Some(point);
             result.support_value = support_value;
+            result.support_normal = support_normal;
             if let Some(t) = result.trajectory.as_mut() {
                 t.ignition_point = point;
             }
@@ -315,6 +317,7 @@ fn simulated_result(
             result.ignition_point = None;
             result.trajectory = None;
             result.support_value = None;
+            result.support_normal = None;
             result.message = Some("simulated rejection".into());
         }
     }

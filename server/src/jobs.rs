@@ -1134,7 +1134,8 @@ mod tests {
                 iterations: DEFAULT_ITERATIONS,
                 sampler: DEFAULT_SAMPLER,
                 seed: 0,
-                max_attempts: 4
+                max_attempts: 4,
+                target_gap: None,
             }
         );
         let request = JobSettingsRequest {
@@ -1142,12 +1143,21 @@ mod tests {
             sampler: Some(SamplerKind::Random),
             seed: Some(9),
             max_attempts: None,
+            target_gap: Some(0.01),
         };
         let s = check_settings(&request, 1000, 4).unwrap();
         assert_eq!(
-            (s.iterations, s.sampler, s.seed),
-            (7, SamplerKind::Random, 9)
+            (s.iterations, s.sampler, s.seed, s.target_gap),
+            (7, SamplerKind::Random, 9, Some(0.01))
         );
+        for bad in [0.0, -0.5, f64::INFINITY, f64::NAN] {
+            let request = JobSettingsRequest {
+                target_gap: Some(bad),
+                ..JobSettingsRequest::default()
+            };
+            let errors = check_settings(&request, 1000, 4).unwrap_err();
+            assert_eq!(errors[0].field, "settings.target_gap", "{bad}");
+        }
         let request = JobSettingsRequest {
             iterations: Some(1001),
             ..JobSettingsRequest::default()

@@ -3,9 +3,9 @@
 //! same initial solve and seed.
 //!
 //! `IGNITION_BENCH_SUBPROBLEMS=200 IGNITION_BENCH_THREADS=2 cargo bench -p ignition-shared --bench reach`
-//! (`IGNITION_BENCH_SAMPLERS=facet` or `random` runs one sampler). Runs are
-//! deterministic for a given thread count, so the first 200 subproblems of a
-//! 1,000-subproblem run are the 200-subproblem run.
+//! (`IGNITION_BENCH_SAMPLERS=dual`, `facet` or `random` runs one sampler). Runs are
+//! deterministic for a seed and a lookahead (4 tasks per thread here), so the
+//! first 200 subproblems of a 1,000-subproblem run are the 200-subproblem run.
 
 mod common;
 
@@ -33,9 +33,13 @@ fn main() {
     let samplers: Vec<SamplerKind> = match std::env::var("IGNITION_BENCH_SAMPLERS") {
         Ok(list) => list
             .split(',')
-            .map(|s| s.trim().parse().expect("sampler name: random or facet"))
+            .map(|s| {
+                s.trim()
+                    .parse()
+                    .expect("sampler name: random, facet or dual")
+            })
             .collect(),
-        Err(_) => vec![SamplerKind::Random, SamplerKind::Facet],
+        Err(_) => SamplerKind::ALL.to_vec(),
     };
     for sampler in samplers {
         let config = ReachConfig {

@@ -89,7 +89,7 @@ export function jobPage(view, id) {
     $('#job-eta', page).textContent = etaText(job);
     $('#job-eta', page).title = job.eta ? `expected at ${new Date(job.eta).toLocaleString()}` : '';
     const s = job.settings || {};
-    $('#job-settings', page).textContent = `${s.iterations} iterations · ${s.sampler} · seed ${s.seed} · ${s.max_attempts} attempts`;
+    $('#job-settings', page).textContent = `${s.iterations} iterations · ${s.sampler} · seed ${s.seed} · ${s.max_attempts} attempts${s.target_gap ? ` · target gap ${s.target_gap}` : ''}`;
     const causes = $('#job-rejected-causes', page);
     const r = p.rejected || {};
     causes.replaceChildren(...CAUSES.map(([k, , long]) =>

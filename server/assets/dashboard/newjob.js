@@ -8,7 +8,10 @@ import { el, $, $$ } from './util.js';
 import { template } from './ui.js';
 
 const TABLES = ['aero_ref', 'body_fit', 'control_eff', 'control_lims'];
-const SETTINGS = ['iterations', 'sampler', 'seed', 'max_attempts'];
+const SETTINGS = ['iterations', 'sampler', 'seed', 'max_attempts', 'target_gap'];
+// Settings that are decimal numbers (the others are integers or names).
+const DECIMAL = new Set(['target_gap']);
+const DECIMAL_TEXT = /^-?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$/;
 
 // What was typed, kept while the page is left and come back to.
 let remembered = null;
@@ -23,7 +26,8 @@ export function settingsJson(values) {
   for (const [k, v] of Object.entries(values)) {
     if (v === '' || v === undefined || v === null) continue;
     const text = String(v).trim();
-    if (k !== 'sampler' && /^-?\d+$/.test(text)) parts.push(`${JSON.stringify(k)}:${text.replace(/^(-?)0+(?=\d)/, '$1')}`);
+    if (DECIMAL.has(k) && DECIMAL_TEXT.test(text)) parts.push(`${JSON.stringify(k)}:${Number(text)}`);
+    else if (k !== 'sampler' && !DECIMAL.has(k) && /^-?\d+$/.test(text)) parts.push(`${JSON.stringify(k)}:${text.replace(/^(-?)0+(?=\d)/, '$1')}`);
     else parts.push(`${JSON.stringify(k)}:${JSON.stringify(text)}`);
   }
   return `{${parts.join(',')}}`;

@@ -20,10 +20,12 @@ use crate::scalar::{dot, sub};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SyntheticAnswer {
     /// An accepted point; `support_value` is `direction · point` for a
-    /// support subproblem.
+    /// support subproblem, `support_normal` the ellipsoid's outward normal
+    /// at a ray's exit point (what the SCP's multipliers give).
     Accepted {
         point: Point,
         support_value: Option<f64>,
+        support_normal: Option<Point>,
     },
     Rejected,
 }
@@ -83,9 +85,11 @@ impl SyntheticSet {
                 // short, never below the origin.
                 let t = self.exit_distance(*origin, *direction);
                 let point = [0, 1, 2].map(|k| origin[k] + pull * t * direction[k]);
+                let exit = [0, 1, 2].map(|k| origin[k] + t * direction[k]);
                 SyntheticAnswer::Accepted {
                     point,
                     support_value: None,
+                    support_normal: self.normal_at(exit),
                 }
             }
             Expansion::Support { direction, .. } => {
@@ -94,6 +98,7 @@ impl SyntheticSet {
                 SyntheticAnswer::Accepted {
                     point,
                     support_value: Some(dot(*direction, point)),
+                    support_normal: None,
                 }
             }
         }
@@ -102,6 +107,20 @@ impl SyntheticSet {
     /// Coordinates in the ellipsoid's frame, scaled to the unit ball.
     fn to_unit(&self, v: Point) -> Point {
         [0, 1, 2].map(|k| dot(self.axes[k], v) / self.semi_axes[k])
+    }
+
+    /// Outward unit normal of the ellipsoid's level surface through `x`:
+    /// the gradient of |M^-1 (x - c)|^2.
+    fn normal_at(&self, x: Point) -> Option<Point> {
+        let u = self.to_unit(sub(x, self.center));
+        let mut g = [0.0; 3];
+        for ((uk, semi), axis) in u.iter().zip(self.semi_axes).zip(self.axes) {
+            for (gj, aj) in g.iter_mut().zip(axis) {
+                *gj += uk / semi * aj;
+            }
+        }
+        let length = dot(g, g).sqrt();
+        (length > 0.0 && length.is_finite()).then(|| g.map(|c| c / length))
     }
 
     fn exit_distance(&self, origin: Point, direction: Point) -> f64 {
@@ -166,6 +185,16 @@ mod tests {
             }
         }
         assert!(dot(d, x) >= best - 1e-9 && dot(d, x) - best < 1.0);
+    }
+
+    /// The normal at a surface point is the direction whose support point
+    /// it is.
+    #[test]
+    fn the_normal_at_a_support_point_is_its_direction() {
+        let set = SyntheticSet::booster_like(1);
+        let d = [0.6, -0.48, 0.64];
+        let n = set.normal_at(set.support_point(d)).unwrap();
+        assert!(dot(n, d) > 1.0 - 1e-12, "{n:?}");
     }
 
     #[test]
