@@ -14,9 +14,10 @@ use std::sync::{Arc, Mutex};
 #[derive(Default)]
 pub struct SolverExecutor {
     missions: Mutex<HashMap<String, Arc<Mission>>>,
-    /// Threads the solves run on; None: rayon's global pool (one thread
-    /// per core of the machine).
-    pool: Option<rayon::ThreadPool>,
+    /// One-thread pools, one per concurrent solve, that the solves take
+    /// and give back; None: rayon's global pool (one thread per core of
+    /// the machine).
+    pools: Option<Mutex<Vec<rayon::ThreadPool>>>,
 }
 
 impl SolverExecutor {
@@ -31,15 +32,46 @@ impl SolverExecutor {
     /// linearisation with rayon, and on the global pool every worker process
     /// would start one thread per core of the machine (two `--threads 1`
     /// workers on two cores: four solver threads).
+    ///
+    /// The threads are `threads` pools of one thread, one per concurrent
+    /// solve, so that each solve's linearisation runs inline: on one shared
+    /// pool a thread waiting for its solve's parallel pieces steals another
+    /// slot's whole solve and holds its own result back until that one is
+    /// done (BENCHMARKS.md, "The engine's schedule").
     pub fn with_threads(threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.max(1))
-            .thread_name(|i| format!("solver-{i}"))
-            .build()?;
+        let pools = (0..threads.max(1))
+            .map(|i| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .thread_name(move |_| format!("solver-{i}"))
+                    .build()
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(SolverExecutor {
             missions: Mutex::default(),
-            pool: Some(pool),
+            pools: Some(Mutex::new(pools)),
         })
+    }
+
+    /// Runs `solve` on a free one-thread pool (a new one if every pool is
+    /// busy: more concurrent solves than threads), or on the global pool.
+    fn run_solve(&self, solve: impl FnOnce() -> TaskResult + Send) -> TaskResult {
+        let Some(pools) = &self.pools else {
+            return solve();
+        };
+        let taken = pools.lock().ok().and_then(|mut free| free.pop());
+        let pool = match taken {
+            Some(pool) => pool,
+            None => match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                Ok(pool) => pool,
+                Err(_) => return solve(),
+            },
+        };
+        let result = pool.install(solve);
+        if let Ok(mut free) = pools.lock() {
+            free.push(pool);
+        }
+        result
     }
 
     fn mission(&self, scenario: &Scenario) -> Result<Arc<Mission>, String> {
@@ -71,10 +103,7 @@ impl Executor for SolverExecutor {
         _cancel: &AtomicBool,
     ) -> TaskResult {
         match self.mission(scenario) {
-            Ok(mission) => match &self.pool {
-                Some(pool) => pool.install(|| execute_task(&mission, task)),
-                None => execute_task(&mission, task),
-            },
+            Ok(mission) => self.run_solve(|| execute_task(&mission, task)),
             Err(message) => TaskResult {
                 outcome: Outcome::NumericalFailure,
                 ignition_point: None,

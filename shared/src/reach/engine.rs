@@ -1,5 +1,5 @@
 //! The local reachability engine: grows the hull of certified ignition
-//! points with expansion tasks run on a thread pool.
+//! points with expansion tasks run on `threads` solver threads.
 //!
 //! Scheduling. Results are merged in the order their tasks were planned,
 //! and task `i` is planned right after result `i - lookahead` is merged (the
@@ -138,6 +138,38 @@ impl ReachRun {
     }
 }
 
+/// One of the engine's solver threads: takes planned tasks until the
+/// planner hangs up, and sends each result back with its plan index.
+///
+/// Each thread runs its subproblems in a rayon pool of its own, of one
+/// thread, so that a subproblem's parallel linearization runs inline. On a
+/// shared pool a thread that waits for its linearization's pieces steals
+/// other queued work, whole subproblems among it: that stretches the
+/// waiting subproblem by the stolen one (BENCHMARKS.md, "The engine's
+/// schedule").
+fn solver_thread(
+    mission: &Mission,
+    tasks: &std::sync::Mutex<std::sync::mpsc::Receiver<(usize, ExpansionTask)>>,
+    results: std::sync::mpsc::Sender<(usize, TaskResult)>,
+) {
+    let inline = rayon::ThreadPoolBuilder::new().num_threads(1).build().ok();
+    loop {
+        // A poisoned lock means another solver thread panicked: stop.
+        let next = match tasks.lock() {
+            Ok(receiver) => receiver.recv(),
+            Err(_) => return,
+        };
+        let Ok((index, task)) = next else { return };
+        let result = match &inline {
+            Some(pool) => pool.install(|| execute_task(mission, &task)),
+            None => execute_task(mission, &task),
+        };
+        if results.send((index, result)).is_err() {
+            return;
+        }
+    }
+}
+
 /// The engine's tasks between planning and merging.
 #[derive(Default)]
 struct Schedule {
@@ -187,10 +219,6 @@ pub fn run_reach(
     progress: &mut dyn FnMut(&Progress, &PointRecord),
 ) -> Result<ReachRun, ReachError> {
     let start = Instant::now();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(config.threads.max(1))
-        .build()
-        .map_err(|e| ReachError::Threads(e.to_string()))?;
     let initial_spec = TaskSpec::Initial {
         objective: config.objective,
     };
@@ -285,9 +313,16 @@ pub fn run_reach(
     let mut gap = merge(&mut run, &initial_spec, None, initial);
     let reached = |gap: f64| config.target_gap.is_some_and(|target| gap <= target);
     let lookahead = config.lookahead();
+    let (task_sender, task_receiver) = std::sync::mpsc::channel::<(usize, ExpansionTask)>();
+    let task_receiver = std::sync::Mutex::new(task_receiver);
     let (sender, receiver) = std::sync::mpsc::channel::<(usize, TaskResult)>();
     let mut schedule = Schedule::default();
-    pool.in_place_scope(|scope| -> Result<(), ReachError> {
+    std::thread::scope(|scope| -> Result<(), ReachError> {
+        for _ in 0..config.threads.max(1) {
+            let sender = sender.clone();
+            let tasks = &task_receiver;
+            scope.spawn(move || solver_thread(mission, tasks, sender));
+        }
         // Plans tasks until `lookahead` are out; called after every single
         // merge, so that each task sees exactly the results before it.
         let plan_ahead =
@@ -302,29 +337,31 @@ pub fn run_reach(
                         warm_start: run.certificates.get(planned.warm_pid).cloned(),
                         warm_point: Some(planned.warm_pid as u64),
                     };
-                    let sender = sender.clone();
-                    let index = schedule.planned;
-                    scope.spawn(move |_| {
-                        // The receiver outlives the scope, so this cannot fail.
-                        let _ = sender.send((index, execute_task(mission, &task)));
-                    });
-                    schedule.waiting.insert(index, planned);
+                    task_sender
+                        .send((schedule.planned, task))
+                        .map_err(|e| ReachError::Threads(e.to_string()))?;
+                    schedule.waiting.insert(schedule.planned, planned);
                     schedule.planned += 1;
                 }
                 Ok(())
             };
-        plan_ahead(&mut run, &mut schedule, reached(gap))?;
-        while schedule.merged < schedule.planned {
-            let (index, result) = receiver
-                .recv()
-                .map_err(|e| ReachError::Threads(e.to_string()))?;
-            schedule.arrived.insert(index, result);
-            while let Some((planned, result)) = schedule.next_in_order() {
-                gap = merge(&mut run, &planned.spec, Some(&planned), result);
-                plan_ahead(&mut run, &mut schedule, reached(gap))?;
+        let outcome = (|| {
+            plan_ahead(&mut run, &mut schedule, reached(gap))?;
+            while schedule.merged < schedule.planned {
+                let (index, result) = receiver
+                    .recv()
+                    .map_err(|e| ReachError::Threads(e.to_string()))?;
+                schedule.arrived.insert(index, result);
+                while let Some((planned, result)) = schedule.next_in_order() {
+                    gap = merge(&mut run, &planned.spec, Some(&planned), result);
+                    plan_ahead(&mut run, &mut schedule, reached(gap))?;
+                }
             }
-        }
-        Ok(())
+            Ok(())
+        })();
+        // No more tasks: the solver threads finish what they hold and end.
+        drop(task_sender);
+        outcome
     })?;
     run.wall_s = start.elapsed().as_secs_f64();
     Ok(run)
