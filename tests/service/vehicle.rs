@@ -125,6 +125,8 @@ async fn an_uploaded_vehicle_flies_its_own_tables() {
         .args([
             "--iterations",
             &TASKS.to_string(),
+            "--sampler",
+            "facet",
             "--seed",
             "1",
             "--server",
@@ -431,8 +433,12 @@ async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
         .unwrap()
         .starts_with("is not valid TOML"));
 
+    // Just over the 1 MiB limit: the server stops reading at the limit, and
+    // what is left of the body must fit in the sockets' buffers so that the
+    // client finishes writing and reads the 413 (a body far over the limit
+    // can end in a broken pipe instead, as any HTTP client would see it).
     let mut large = parts(&tables);
-    large[2].1 = "x".repeat(1100 * 1024);
+    large[2].1 = "x".repeat(1024 * 1024 + 1);
     let (status, body) = upload(&app, &large).await;
     assert_eq!(status, 413, "{body}");
 

@@ -1,6 +1,6 @@
 //! Which subproblem to solve next to grow the reachable set.
 //!
-//! Two samplers, both seeded and reproducible:
+//! Three samplers, all seeded and reproducible:
 //!
 //! - [`SamplerKind::Random`] is the paper's: a uniformly random hull vertex as
 //!   origin and a uniformly random unit direction (Marsaglia's method); the
@@ -59,7 +59,7 @@
 //! already known; a ray from a random restart point crosses the set and
 //! reaches the facet from another trajectory family, which is what finds
 //! the volume the facet sampler's local maxima miss (BENCHMARKS.md,
-//! "Samplers to 10,000 subproblems"). Its plane then bounds that facet.
+//! "The dual sampler"). Its plane then bounds that facet.
 //!
 //! While the hull has fewer than three dimensions the Facet sampler asks for
 //! the directions that can complete it: a random direction for one point, a
