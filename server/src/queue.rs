@@ -769,7 +769,7 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
         }
     }
     if let Some(n) = result.support_normal {
-        let length = n.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let length = ignition_shared::scalar::norm(n);
         if !matches!(spec, TaskSpec::Ray { .. }) {
             errors.push(FieldError::new(
                 "result.support_normal",

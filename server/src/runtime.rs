@@ -129,13 +129,7 @@ impl JobRuntime {
 
     /// Applies a result (see the state machine for the rules).
     pub fn apply(&mut self, spec: &TaskSpec, result: &TaskResult) -> Applied {
-        let applied = self.reach.apply(ResultFacts {
-            spec,
-            outcome: result.outcome,
-            point: result.ignition_point,
-            support_value: result.support_value,
-            support_normal: result.support_normal,
-        });
+        let applied = self.reach.apply(ResultFacts::of(spec, result));
         if let Some(e) = &applied.hull_error {
             tracing::warn!(pid = applied.pid, error = %e, "point left out of the hull");
         }

@@ -250,13 +250,7 @@ pub fn run_reach(
                      res: TaskResult|
      -> f64 {
         let iteration = run.records.len();
-        let applied = run.reach.apply(ResultFacts {
-            spec,
-            outcome: res.outcome,
-            point: res.ignition_point,
-            support_value: res.support_value,
-            support_normal: res.support_normal,
-        });
+        let applied = run.reach.apply(ResultFacts::of(spec, &res));
         if let Some(e) = &applied.hull_error {
             tracing::warn!(iteration, error = %e, "point left out of the hull");
         }

@@ -25,7 +25,7 @@
 
 use super::hull::{Hull, HullError, Point};
 use super::sampler::{Expansion, Sampler, SamplerError, SamplerKind};
-use crate::wire::{Outcome, TaskSpec};
+use crate::wire::{Outcome, TaskResult, TaskSpec};
 
 /// A task the sampler chose, as it is sent to a solver.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +60,19 @@ pub struct ResultFacts<'a> {
     /// A ray result's supporting normal (recorded by samplers that
     /// [`SamplerKind::records_ray_planes`]).
     pub support_normal: Option<Point>,
+}
+
+impl<'a> ResultFacts<'a> {
+    /// What the state machine reads of a solver's result for `spec`.
+    pub fn of(spec: &'a TaskSpec, result: &TaskResult) -> Self {
+        ResultFacts {
+            spec,
+            outcome: result.outcome,
+            point: result.ignition_point,
+            support_value: result.support_value,
+            support_normal: result.support_normal,
+        }
+    }
 }
 
 /// The hull of certified points, each named by its point id (the order in
