@@ -28,6 +28,10 @@ pub struct Phases {
     pub tau_max_s: f64,
     /// Pin both dilations at their guesses instead of optimizing them.
     pub fixed: bool,
+    /// Pin only the glide dilation tau_a at its guess; tau_p stays free
+    /// within the bounds (a fixed glide and a free-final-time powered
+    /// descent). Implied for both by `fixed`.
+    pub fixed_glide: bool,
 }
 
 impl Default for Phases {
@@ -38,6 +42,7 @@ impl Default for Phases {
             tau_min_s: 2.0,
             tau_max_s: 400.0,
             fixed: false,
+            fixed_glide: false,
         }
     }
 }
@@ -46,14 +51,18 @@ impl Phases {
     /// Bounds of (tau_a, tau_p), s, as the model reports them: a fixed
     /// dilation has equal bounds at its guess.
     pub fn dilation_bounds_s(&self) -> [(f64, f64); 2] {
-        if self.fixed {
-            [
-                (self.tau_a_guess_s, self.tau_a_guess_s),
-                (self.tau_p_guess_s, self.tau_p_guess_s),
-            ]
+        let free = (self.tau_min_s, self.tau_max_s);
+        let glide = if self.fixed || self.fixed_glide {
+            (self.tau_a_guess_s, self.tau_a_guess_s)
         } else {
-            [(self.tau_min_s, self.tau_max_s); 2]
-        }
+            free
+        };
+        let powered = if self.fixed {
+            (self.tau_p_guess_s, self.tau_p_guess_s)
+        } else {
+            free
+        };
+        [glide, powered]
     }
 
     /// Checks every field; all problems at once, named by field.

@@ -7,27 +7,28 @@ use ignition_shared::lander::{lcvx, Lander};
 use ignition_shared::model::{segment_phase, Model, Phase};
 use ignition_shared::optim::assembly::{ConeRows, ConvexProblem};
 use ignition_shared::optim::subproblem::first_subproblem;
-use ignition_shared::optim::{guess, solve, Goal, ScpSettings, ScpStatus};
+use ignition_shared::optim::{guess, solve, Goal, ScpOutcome, ScpSettings, ScpStatus};
 use ignition_shared::wire::Objective;
+
+/// The default SCP's min-fuel solve from the zero-control guess at the
+/// scenario's dilation guesses.
+fn min_fuel_from_zero_control(lander: &Lander) -> ScpOutcome {
+    let settings = ScpSettings::default();
+    let phases = &lander.params().phases;
+    let init = guess::zero_control(
+        lander,
+        settings.nodes,
+        [phases.tau_a_guess_s, phases.tau_p_guess_s],
+        settings.steps_per_segment,
+    );
+    let goal = Goal::Objective(Objective::MinFuel);
+    solve(lander, &goal, init, &settings, &mut |_| {}).unwrap()
+}
 
 #[test]
 fn lander_min_fuel_matches_the_lcvx_optimum() {
     let lander = Lander::example();
-    let settings = ScpSettings::default();
-    let init = guess::zero_control(
-        &lander,
-        settings.nodes,
-        [40.0, 40.0],
-        settings.steps_per_segment,
-    );
-    let out = solve(
-        &lander,
-        &Goal::Objective(Objective::MinFuel),
-        init,
-        &settings,
-        &mut |_| {},
-    )
-    .unwrap();
+    let out = min_fuel_from_zero_control(&lander);
     assert_eq!(out.status, ScpStatus::Converged);
     let sol = &out.solution;
     assert!(sol.history.len() <= 60, "{} iterations", sol.history.len());
@@ -188,4 +189,99 @@ fn refilled_problem_matches_fresh_build_and_structure_changes_are_refused() {
     let mut other = build(0.4, -1.0);
     other.nonneg([(0, 1.0)], 0.0);
     assert!(reused.solve(&p, &q, &other).is_err());
+}
+
+/// The lossless-convexification minimum fuel over the powered duration with
+/// the glide pinned: a scan of tau_p over its bounds every 2 s, then a
+/// golden-section search between the neighbours of the best feasible scan
+/// point (the scan shows one valley). Returns the best (tau_p, fuel) seen.
+fn lcvx_line_search_over_powered_duration(
+    params: &ignition_shared::lander::LanderParams,
+    intervals: usize,
+) -> (f64, f64) {
+    let best = std::cell::Cell::new((f64::NAN, f64::INFINITY));
+    let fuel_at = |tau_p: f64| -> f64 {
+        let mut p = params.clone();
+        p.phases.fixed = true;
+        p.phases.tau_p_guess_s = tau_p;
+        let fuel = lcvx::min_fuel(&p, intervals).map_or(f64::INFINITY, |s| s.fuel_kg);
+        if fuel < best.get().1 {
+            best.set((tau_p, fuel));
+        }
+        fuel
+    };
+    let (lo, hi) = (params.phases.tau_min_s, params.phases.tau_max_s);
+    let step = 2.0;
+    let mut t = lo;
+    while t <= hi {
+        fuel_at(t);
+        t += step;
+    }
+    let best_scan = best.get();
+    assert!(best_scan.1.is_finite(), "no feasible powered duration");
+    let (mut a, mut b) = ((best_scan.0 - step).max(lo), (best_scan.0 + step).min(hi));
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (fuel_at(c), fuel_at(d));
+    while b - a > 1e-3 {
+        if fc < fd {
+            (b, d, fd) = (d, c, fc);
+            c = b - g * (b - a);
+            fc = fuel_at(c);
+        } else {
+            (a, c, fc) = (c, d, fd);
+            d = a + g * (b - a);
+            fd = fuel_at(d);
+        }
+    }
+    best.get()
+}
+
+/// Free final time with a thrust floor: a 5 s glide with a weak divert
+/// (4 m/s^2, below gravity) is pinned and the powered dilation is free in
+/// [10, 120] s (5 to 60 s of flight); the best duration is inside, with the
+/// thrust floor active. The SCP's min-fuel landing from the zero-control
+/// guess must come within 0.5% of the best LCvx landing over every powered
+/// duration (a line search of separately solved convex problems).
+#[test]
+fn lander_free_final_time_min_fuel_matches_an_lcvx_line_search() {
+    let mut params = Lander::example().params().clone();
+    params.divert_accel_max_m_s2 = 4.0;
+    params.phases.tau_a_guess_s = 10.0;
+    params.phases.fixed = false;
+    params.phases.fixed_glide = true;
+    let lander = Lander::new(params.clone()).unwrap();
+    let out = min_fuel_from_zero_control(&lander);
+    let sol = &out.solution;
+    let fuel = sol.fuel(&lander);
+    let tau = sol.iterate.dilation;
+    let (tau_p, exact) = lcvx_line_search_over_powered_duration(&params, 160);
+    eprintln!(
+        "SCP {fuel:.3} kg at tau = {tau:?} in {} iterations ({:?}); LCvx {exact:.3} kg at tau_p = {tau_p:.3} s",
+        sol.history.len(),
+        out.status
+    );
+    assert_eq!(out.status, ScpStatus::Converged);
+    assert!(sol.max_defect < 1e-6, "defect {}", sol.max_defect);
+    assert!(
+        (tau[0] - params.phases.tau_a_guess_s).abs() < 1e-9,
+        "glide moved: {tau:?}"
+    );
+    let rel = (fuel - exact) / exact;
+    assert!(
+        rel.abs() < 5e-3,
+        "SCP fuel {fuel} kg, LCvx line search {exact} kg ({:.3}%)",
+        100.0 * rel
+    );
+    // Fuel is flat near the best duration; the durations agree to 1 s of
+    // dilation (0.5 s of flight).
+    assert!(
+        (tau[1] - tau_p).abs() < 1.0,
+        "tau_p {} against {tau_p}",
+        tau[1]
+    );
+    let last = sol.iterate.x.last().unwrap();
+    for &(i, v) in &lander.terminal_conditions() {
+        assert!((last[i] - v).abs() < 1e-6, "terminal {i}: {}", last[i]);
+    }
 }

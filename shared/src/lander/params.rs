@@ -117,6 +117,7 @@ impl LanderParams {
                 tau_min_s: 10.0,
                 tau_max_s: 120.0,
                 fixed: true,
+                fixed_glide: false,
             },
             scaling: LanderScales {
                 position_m: 1000.0,

@@ -269,6 +269,15 @@ impl ConvexProblem {
         }
     }
 
+    /// Clarabel's gap (absolute and relative) and feasibility tolerances
+    /// (its default 1e-8).
+    pub fn with_tolerance(mut self, tol: f64) -> Self {
+        self.settings.tol_gap_abs = tol;
+        self.settings.tol_gap_rel = tol;
+        self.settings.tol_feas = tol;
+        self
+    }
+
     /// Caps the interior-point iterations (default 200).
     pub fn with_max_iterations(mut self, max_iter: u32) -> Self {
         self.settings.max_iter = max_iter;

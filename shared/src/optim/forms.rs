@@ -98,9 +98,15 @@ pub(super) struct Forms {
 impl Forms {
     pub fn new<M: Model>(problem: &Problem<'_, M>) -> Self {
         let l = &problem.layout;
-        let penalized = Form::new(problem, l.clone(), ConvexProblem::new(l.n_vars()));
+        let tol = problem.settings.conic_tolerance;
+        let penalized = Form::new(
+            problem,
+            l.clone(),
+            ConvexProblem::new(l.n_vars()).with_tolerance(tol),
+        );
         let exact_layout = l.without_virtual_controls();
         let exact_convex = ConvexProblem::new(exact_layout.n_vars())
+            .with_tolerance(tol)
             .with_max_iterations(EXACT_FORM_MAX_IPM_ITERATIONS);
         Self {
             penalized,

@@ -43,7 +43,15 @@ pub struct OptimizerSettings {
     /// (progress along the ray, support value). The optimizer's position
     /// scale would make a gain of metres look like convergence.
     pub reach_scale_m: f64,
-    /// Penalty on the slack of the reachability problem's point constraint.
+    /// Penalty on the slack of the reachability problem's point constraint
+    /// (per scaled unit of position, as `w_defect` on a position defect).
+    /// Priced below `w_defect`, a ray the trajectory cannot follow ends off
+    /// the ray, which is harmless: the accepted point is wherever the
+    /// feasible trajectory ignites. At the same price the solver is
+    /// indifferent between that slack and a position defect into the
+    /// ignition node, and such runs end infeasible (BENCHMARKS.md, "The
+    /// point constraint's price"). It must stay well above the progress
+    /// price (`reach_scale_m`), or the point need not follow the ray at all.
     pub w_point: f64,
     /// Step-size convergence tolerance of the initialization solves (scaled units).
     pub tol: f64,
@@ -93,6 +101,12 @@ pub struct OptimizerSettings {
     pub merit_multiplier_factor: f64,
     /// Floor of the adaptive merit weights.
     pub merit_weight_min: f64,
+    /// Clarabel's duality-gap (absolute and relative) and feasibility
+    /// tolerances of every convex subproblem. Its own default is 1e-8;
+    /// each SCP step is judged on the nonlinear problem, so the
+    /// subproblem need not be solved finer than the step tolerances
+    /// (BENCHMARKS.md).
+    pub conic_tolerance: f64,
 }
 
 /// Pricing of the CTCS end values y >= 0 in the subproblem and the merit.
@@ -138,6 +152,7 @@ impl Default for OptimizerSettings {
             exact_dynamics_first: true,
             merit_multiplier_factor: 2.0,
             merit_weight_min: 1e-2,
+            conic_tolerance: 1e-8,
         }
     }
 }
@@ -173,8 +188,17 @@ impl OptimizerSettings {
             ("trust_weight_min", self.trust_weight_min),
             ("trust_weight_max", self.trust_weight_max),
             ("merit_weight_min", self.merit_weight_min),
+            ("conic_tolerance", self.conic_tolerance),
         ] {
             c.positive(k, v);
+        }
+        let tol = self.conic_tolerance;
+        if tol.is_finite() && tol >= 1e-2 {
+            c.fail(
+                "conic_tolerance",
+                tol,
+                "must be below 1e-2 (a coarser subproblem solution is no step at all)",
+            );
         }
         let kappa = self.merit_multiplier_factor;
         if c.finite("merit_multiplier_factor", kappa) && kappa < 1.0 {
@@ -252,6 +276,7 @@ mod tests {
             w_ctcs: 0.0,
             trust_grow: 1.0,
             rho2: 1.0,
+            conic_tolerance: 0.1,
             ..Default::default()
         };
         let fields: Vec<String> = s
@@ -260,7 +285,10 @@ mod tests {
             .into_iter()
             .map(|e| e.field)
             .collect();
-        assert_eq!(fields, ["nodes", "w_ctcs", "trust_grow", "rho2"]);
+        assert_eq!(
+            fields,
+            ["nodes", "w_ctcs", "conic_tolerance", "trust_grow", "rho2"]
+        );
     }
 
     /// The solver applies the same rules as the scenario file.
