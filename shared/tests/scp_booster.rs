@@ -189,3 +189,49 @@ fn bad_bounds_are_refused_and_solver_failure_is_a_status() {
     );
     assert!(all_finite(&out));
 }
+
+/// A warm start from a looser vehicle (gimbal 30 degrees) breaks the real
+/// one's gimbal cone at several powered nodes. The merit does not price
+/// that cone, so every candidate meeting it looked worse than the reference
+/// and the SCP ended in a runaway trust weight (`SolverFailure`, before the
+/// restoration step). Now its first step is accepted as the restoration and
+/// it converges to a landing whose every powered node is inside the cone.
+#[test]
+fn a_warm_start_that_breaks_the_gimbal_cone_is_restored() {
+    let real = Booster::kerbin_reference();
+    let mut loose = real.clone();
+    loose.vehicle.gimbal_max_deg = 30.0;
+    let settings = ScpSettings::default();
+    let warm = run(&loose, &settings, Objective::MinFuel);
+    assert_eq!(warm.status, ScpStatus::Converged);
+    let gimbal_deg = |u: &[f64]| {
+        let lateral = (u[0] * u[0] + u[1] * u[1]).sqrt();
+        lateral.atan2(u[2]).to_degrees()
+    };
+    let ign = (settings.nodes - 1) / 2;
+    let broken = warm.solution.iterate.u[ign..]
+        .iter()
+        .filter(|u| gimbal_deg(u) > real.vehicle.gimbal_max_deg + 1e-3)
+        .count();
+    assert!(broken > 0, "the loose solution must break the real cone");
+    let out = solve(
+        &real,
+        &Goal::Objective(Objective::MinFuel),
+        warm.solution.iterate.clone(),
+        &settings,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(out.status, ScpStatus::Converged, "{broken} nodes broken");
+    let sol = &out.solution;
+    assert!(sol.max_defect <= 1e-3, "max defect {}", sol.max_defect);
+    for (k, u) in sol.iterate.u.iter().enumerate().skip(ign) {
+        let g = gimbal_deg(u);
+        assert!(
+            g <= real.vehicle.gimbal_max_deg + 1e-6,
+            "node {k} gimbal {g} deg"
+        );
+    }
+    let fuel = sol.fuel(&real);
+    assert!(fuel > 0.0 && fuel < real.vehicle.m_wet_kg - real.vehicle.m_dry_kg);
+}

@@ -12,7 +12,11 @@ use super::problem::Problem;
 use super::settings::CtcsPenalty;
 use super::subproblem::RowIndex;
 use super::transcription::{Iterate, Layout};
-use crate::model::Model;
+use crate::model::{Model, NodalConstraint};
+
+/// Relative violation of a cone constraint above which a reference is
+/// restored by its first subproblem (`Problem::breaks_cone_constraints`).
+pub(super) const NODAL_RESTORE_RELATIVE: f64 = 1e-6;
 
 /// The parts of the penalized cost at one point, either nonlinear (an
 /// iterate and its propagated segment ends) or as the subproblem models them.
@@ -98,6 +102,23 @@ impl<'a, M: Model> Problem<'a, M> {
                 .map(|v| v.abs())
                 .sum(),
         }
+    }
+
+    /// Whether `it` breaks a second-order-cone nodal constraint (thrust
+    /// pointing and bounds, and the like: convex, enforced exactly by every
+    /// subproblem) by more than `NODAL_RESTORE_RELATIVE` of its terms. The
+    /// merit does not price these, so from such a reference every
+    /// candidate that meets them can look worse than the reference.
+    pub fn breaks_cone_constraints(&self, it: &Iterate) -> bool {
+        let nodes = it.x.len();
+        (0..nodes).any(|k| {
+            let (x, u) = (&it.x[k], &it.u[k]);
+            self.model
+                .nodal_constraints(k, nodes, x, u)
+                .iter()
+                .filter(|c| matches!(c, NodalConstraint::Soc(..)))
+                .any(|c| c.violation(x, u) > NODAL_RESTORE_RELATIVE * c.magnitude(x, u).max(1e-12))
+        })
     }
 
     /// Nonlinear terms of an iterate whose segments end at `ends`.

@@ -193,6 +193,15 @@ impl<'a, M: Model> Problem<'a, M> {
         (length.is_finite() && length > 0.0).then(|| n.map(|v| v / length))
     }
 
+    /// Ray goal: whether the ignition point of `it` lies on the ray, to
+    /// within `reach_tol_progress_m` (the point constraint is soft; a ray
+    /// the trajectory cannot follow ends off it).
+    pub fn ends_on_ray(&self, it: &Iterate) -> bool {
+        let off = self.off_ray(it.ignition_point(self.model));
+        let metres = off.iter().map(|v| v * v).sum::<f64>().sqrt() * self.pos_scale;
+        metres <= self.settings.reach_tol_progress_m
+    }
+
     /// Ray goal: the part of r(1/2) - origin off the ray, scaled.
     pub fn off_ray(&self, r: [f64; 3]) -> [f64; 3] {
         match self.goal {

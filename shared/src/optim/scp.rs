@@ -143,6 +143,10 @@ struct Scp<'a, M: Model> {
     lin_time: f64,
     /// The ray normal of the subproblem whose candidate is the reference.
     ray_normal: Option<[f64; 3]>,
+    /// The reference breaks a cone constraint the merit does not price (a
+    /// warm start from a looser problem): the next finite candidate, which
+    /// meets it, is accepted whatever the ratio (a restoration step).
+    restoring: bool,
 }
 
 impl<'a, M: Model> Scp<'a, M> {
@@ -153,6 +157,7 @@ impl<'a, M: Model> Scp<'a, M> {
         let lin_time = t0.elapsed().as_secs_f64();
         let ends: Vec<Vec<f64>> = lin.iter().map(|m| m.end.clone()).collect();
         let terms = problem.nonlinear_terms(&iterate, &ends);
+        let restoring = problem.breaks_cone_constraints(&iterate);
         Self {
             forms: Forms::new(&problem),
             weights: problem.fixed_weights(),
@@ -168,6 +173,7 @@ impl<'a, M: Model> Scp<'a, M> {
             history: Vec::new(),
             lin_time,
             ray_normal: None,
+            restoring,
         }
     }
 
@@ -228,6 +234,9 @@ impl<'a, M: Model> Scp<'a, M> {
         };
         let terms = p.nonlinear_terms(&candidate, &ends);
         self.lin_time += tl.elapsed().as_secs_f64();
+        // Off its ray, the point rows' multipliers are the slack's price,
+        // not the set's normal.
+        let ray_normal = ray_normal.filter(|_| p.ends_on_ray(&candidate));
         let modelled = p.model_terms(modelled_layout, &z_new, &candidate);
         let reduction = p.reduction(&self.reference.terms, &terms, &modelled, &self.weights);
         Trial {
@@ -240,10 +249,11 @@ impl<'a, M: Model> Scp<'a, M> {
         }
     }
 
-    /// The ratio test.
+    /// The ratio test (a restoration step is accepted whatever the ratio).
     fn judge(&self, trial: &Trial) -> Verdict {
         let r = &trial.reduction;
-        if r.candidate_cost.is_finite() && r.rho >= self.settings().rho0 {
+        let restored = self.restoring && trial.candidate.is_finite();
+        if r.candidate_cost.is_finite() && (restored || r.rho >= self.settings().rho0) {
             Verdict::Accept
         } else {
             Verdict::Reject
@@ -267,7 +277,8 @@ impl<'a, M: Model> Scp<'a, M> {
                 predicted * s.reach_scale_m <= s.reach_tol_progress_m
             }
         };
-        trial.step <= s.tol || (verdict == Verdict::Accept && stationary)
+        // A restoration step is taken for the cones, not for progress.
+        !self.restoring && (trial.step <= s.tol || (verdict == Verdict::Accept && stationary))
     }
 
     /// The candidate becomes the reference; the trust weight adapts to how
@@ -276,6 +287,7 @@ impl<'a, M: Model> Scp<'a, M> {
         self.reference.iterate = trial.candidate;
         self.reference.terms = trial.terms;
         self.ray_normal = trial.ray_normal;
+        self.restoring = false;
         self.forms.reference_moved();
         self.adapt_trust(trial.reduction.rho);
         if converged {

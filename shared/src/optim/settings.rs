@@ -45,13 +45,12 @@ pub struct OptimizerSettings {
     pub reach_scale_m: f64,
     /// Penalty on the slack of the reachability problem's point constraint
     /// (per scaled unit of position, as `w_defect` on a position defect).
-    /// Priced below `w_defect`, a ray the trajectory cannot follow ends off
-    /// the ray, which is harmless: the accepted point is wherever the
-    /// feasible trajectory ignites. At the same price the solver is
-    /// indifferent between that slack and a position defect into the
-    /// ignition node, and such runs end infeasible (BENCHMARKS.md, "The
-    /// point constraint's price"). It must stay well above the progress
-    /// price (`reach_scale_m`), or the point need not follow the ray at all.
+    /// Priced just below `w_defect`, a ray the trajectory cannot follow
+    /// ends off the ray with a feasible trajectory, whose ignition point is
+    /// accepted, instead of with a defect into the ignition node. Much
+    /// cheaper, the point strays from the ray and runs explore less; at
+    /// the progress price (`reach_scale_m`) it no longer follows the ray
+    /// at all (docs/optimizer.md, BENCHMARKS.md).
     pub w_point: f64,
     /// Step-size convergence tolerance of the initialization solves (scaled units).
     pub tol: f64,
