@@ -136,7 +136,7 @@ impl Default for OptimizerSettings {
             w_ctcs: 100.0,
             ctcs_penalty: CtcsPenalty::L1,
             reach_scale_m: 100.0,
-            w_point: 1000.0,
+            w_point: 900.0,
             tol: 1e-5,
             tol_reach: 1e-3,
             tol_decrease: 1e-4,
