@@ -101,10 +101,9 @@ pub struct OptimizerSettings {
     /// Floor of the adaptive merit weights.
     pub merit_weight_min: f64,
     /// Clarabel's duality-gap (absolute and relative) and feasibility
-    /// tolerances of every convex subproblem. Its own default is 1e-8;
-    /// each SCP step is judged on the nonlinear problem, so the
-    /// subproblem need not be solved finer than the step tolerances
-    /// (BENCHMARKS.md).
+    /// tolerances of every convex subproblem; the default is Clarabel's own
+    /// 1e-8. Coarser subproblems save interior-point iterations but cost
+    /// more SCP iterations: 1e-6 made reach slower (BENCHMARKS.md).
     pub conic_tolerance: f64,
 }
 
