@@ -95,3 +95,83 @@ fn booster_short_run_grows_a_certified_hull() {
     }
     println!("worst re-integrated landing miss over the vertices: {worst_miss:.3} m");
 }
+
+/// Two ray tasks of a dual-sampler run on the reference scenario (seed 3)
+/// that ended infeasible: one with a position defect into the ignition
+/// node, one with q-alpha beyond the acceptance limit in the re-integrated
+/// flight. Without the repair solve they are rejected as they were in that
+/// run; with it each ends with a certified point: accepted by the same
+/// re-integration, its defect within the acceptance threshold and its
+/// landing within the pad tolerance.
+#[test]
+fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
+    use ignition_shared::reach::execute::execute_task;
+    use ignition_shared::wire::{ExpansionTask, TaskSpec};
+    #[derive(serde::Deserialize)]
+    struct Case {
+        origin: [f64; 3],
+        direction: [f64; 3],
+        unrepaired: Outcome,
+        warm_start: Trajectory,
+    }
+    let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
+    let mission = Mission::new(&scenario).expect("valid scenario");
+    assert!(
+        mission.settings.reach_repair_factor > 1.0,
+        "the repair is on by default"
+    );
+    let mut without = mission.clone();
+    without.settings.reach_repair_factor = 1.0;
+    for name in ["defect", "path"] {
+        let path = format!(
+            "{}/tests/data/repair/ray-{name}.json",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let case: Case = serde_json::from_str(&std::fs::read_to_string(&path).expect("case file"))
+            .expect("case parses");
+        let task = ExpansionTask {
+            spec: TaskSpec::Ray {
+                origin: case.origin,
+                direction: case.direction,
+            },
+            warm_start: Some(case.warm_start),
+            warm_point: Some(0),
+        };
+        let unrepaired = execute_task(&without, &task);
+        assert_eq!(
+            unrepaired.outcome, case.unrepaired,
+            "{name}: {:?}",
+            unrepaired.message
+        );
+        let repaired = execute_task(&mission, &task);
+        assert_eq!(
+            repaired.outcome,
+            Outcome::Accepted,
+            "{name}: {:?}",
+            repaired.message
+        );
+        let stats = &repaired.stats;
+        assert!(
+            stats.scp_iterations > unrepaired.stats.scp_iterations,
+            "{name}: a second solve ran"
+        );
+        assert!(
+            stats.max_defect_scaled <= mission.acceptance.max_defect_scaled,
+            "{name}"
+        );
+        let miss = stats.landing_miss_m.expect("re-integrated");
+        assert!(
+            miss <= mission.acceptance.landing_tolerance_m,
+            "{name}: {miss} m"
+        );
+        let worst = stats.worst_path_relative.unwrap_or(0.0);
+        assert!(
+            worst <= mission.acceptance.max_path_violation,
+            "{name}: {worst}"
+        );
+        assert!(
+            repaired.trajectory.is_some(),
+            "{name}: the certificate is sent"
+        );
+    }
+}

@@ -135,6 +135,8 @@ struct Scp<'a, M: Model> {
     forms: Forms,
     reference: Reference,
     trust: f64,
+    /// Merit decrease of every accepted step so far, in the goal's units.
+    progress: f64,
     weights: MeritWeights,
     /// Consecutive subproblems the convex solver failed on.
     failures: usize,
@@ -162,6 +164,7 @@ impl<'a, M: Model> Scp<'a, M> {
             forms: Forms::new(&problem),
             weights: problem.fixed_weights(),
             trust: settings.trust_weight_init,
+            progress: 0.0,
             reference: Reference {
                 z: problem.layout.pack(&iterate),
                 iterate,
@@ -274,7 +277,10 @@ impl<'a, M: Model> Scp<'a, M> {
         let stationary = match self.problem.goal {
             Goal::Objective(_) => predicted <= s.tol_decrease * cost.abs().max(1e-3),
             Goal::Ray { .. } | Goal::Support { .. } => {
-                predicted * s.reach_scale_m <= s.reach_tol_progress_m
+                let so_far = (self.progress + trial.reduction.actual.max(0.0)) * s.reach_scale_m;
+                predicted * s.reach_scale_m
+                    <= s.reach_tol_progress_m
+                        .max(s.reach_tol_progress_relative * so_far)
             }
         };
         // A restoration step is taken for the cones, not for progress.
@@ -288,6 +294,7 @@ impl<'a, M: Model> Scp<'a, M> {
         self.reference.terms = trial.terms;
         self.ray_normal = trial.ray_normal;
         self.restoring = false;
+        self.progress += trial.reduction.actual.max(0.0);
         self.forms.reference_moved();
         self.adapt_trust(trial.reduction.rho);
         if converged {

@@ -69,6 +69,15 @@ pub struct OptimizerSettings {
     /// buys volume per second (BENCHMARKS.md); the lander scenario's is
     /// finer, for its comparison with the exact reachable set.
     pub reach_tol_progress_m: f64,
+    /// A reachability subproblem is also converged when an accepted step's
+    /// predicted progress is below this fraction of the progress its
+    /// accepted steps have made so far (0: off).
+    pub reach_tol_progress_relative: f64,
+    /// A reachability subproblem that ends with a dynamics defect left or
+    /// a path constraint beyond its acceptance limit is solved once more
+    /// from where it ended, with `w_ctcs` multiplied and `w_point` divided
+    /// by this factor (the repair solve, `reach::execute`); 1 turns it off.
+    pub reach_repair_factor: f64,
     /// Iteration cap of the initialization solves.
     pub max_iterations: usize,
     /// Iteration cap of each reachability subproblem.
@@ -140,6 +149,8 @@ impl Default for OptimizerSettings {
             tol_reach: 1e-3,
             tol_decrease: 1e-4,
             reach_tol_progress_m: 1.0,
+            reach_tol_progress_relative: 0.01,
+            reach_repair_factor: 10.0,
             feasibility_tol: 1e-3,
             max_iterations: 100,
             reach_max_iterations: 60,
@@ -198,12 +209,28 @@ impl OptimizerSettings {
                 "must be below 1e-2 (a coarser subproblem solution is no step at all)",
             );
         }
-        let kappa = self.merit_multiplier_factor;
-        if c.finite("merit_multiplier_factor", kappa) && kappa < 1.0 {
-            c.fail(
+        for (k, v, why) in [
+            (
+                "reach_repair_factor",
+                self.reach_repair_factor,
+                "must be at least 1 (1 turns the repair solve off)",
+            ),
+            (
                 "merit_multiplier_factor",
-                kappa,
+                self.merit_multiplier_factor,
                 "must be at least 1 (the merit weights must exceed the multipliers)",
+            ),
+        ] {
+            if c.finite(k, v) && v < 1.0 {
+                c.fail(k, v, why);
+            }
+        }
+        let rel = self.reach_tol_progress_relative;
+        if c.finite("reach_tol_progress_relative", rel) && !(0.0..1.0).contains(&rel) {
+            c.fail(
+                "reach_tol_progress_relative",
+                rel,
+                "must be in [0, 1) (0 turns the relative test off)",
             );
         }
         // A factor of 1 never changes the trust weight: a rejected step
@@ -275,6 +302,8 @@ mod tests {
             trust_grow: 1.0,
             rho2: 1.0,
             conic_tolerance: 0.1,
+            reach_repair_factor: 0.5,
+            reach_tol_progress_relative: 1.0,
             ..Default::default()
         };
         let fields: Vec<String> = s
@@ -285,7 +314,15 @@ mod tests {
             .collect();
         assert_eq!(
             fields,
-            ["nodes", "w_ctcs", "conic_tolerance", "trust_grow", "rho2"]
+            [
+                "nodes",
+                "w_ctcs",
+                "conic_tolerance",
+                "reach_repair_factor",
+                "reach_tol_progress_relative",
+                "trust_grow",
+                "rho2"
+            ]
         );
     }
 

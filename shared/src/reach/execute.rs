@@ -3,11 +3,12 @@
 //! path constraints held along the re-integrated flight). The
 //! local engine and remote workers both call this.
 
+use crate::integrate::simulate::Sample;
 use crate::mission::Mission;
 use crate::model::Model;
 use crate::optim::solution::{iterate_to_trajectory, trajectory_to_iterate};
-use crate::optim::{guess, solve, Goal, ScpSettings, ScpStatus};
-use crate::verify::verify_default;
+use crate::optim::{guess, solve, Goal, ScpOutcome, ScpSettings, ScpStatus};
+use crate::verify::{verify_default, Verification, VerifyError};
 use crate::wire::{ExpansionTask, Outcome, SolveStats, TaskResult, TaskSpec};
 use crate::with_model;
 use std::time::Instant;
@@ -108,12 +109,31 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         }
     };
     let mut history_costs = Vec::new();
-    let outcome = match solve(model, &goal, init, &settings, &mut |r| {
+    let mut outcome = match solve(model, &goal, init, &settings, &mut |r| {
         history_costs.push(r.cost)
     }) {
         Ok(o) => o,
         Err(e) => return failure(Outcome::NumericalFailure, e.to_string(), start),
     };
+    let mut judged = judge(model, mission, &outcome);
+    if let Some(repair) = repair_settings(&settings, &goal, judged.outcome) {
+        let warm = outcome.solution.iterate.clone();
+        if let Ok(mut second) = solve(model, &goal, warm, &repair, &mut |r| {
+            history_costs.push(r.cost)
+        }) {
+            let mut history = std::mem::take(&mut outcome.solution.history);
+            history.append(&mut second.solution.history);
+            second.solution.history = history;
+            judged = judge(model, mission, &second);
+            if let Some(m) = &mut judged.message {
+                m.push_str(&format!(
+                    " (after a repair solve at w_point {:e}, w_ctcs {:e})",
+                    repair.w_point, repair.w_ctcs
+                ));
+            }
+            outcome = second;
+        }
+    }
     let sol = &outcome.solution;
     let ignition = sol.ignition_point(model);
     let support_value = match goal {
@@ -136,53 +156,11 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         worst_path_relative: None,
         objective: Some(sol.objective),
     };
-    let status_outcome = match &outcome.status {
-        ScpStatus::Converged => None,
-        ScpStatus::IterationLimit => {
-            Some((Outcome::NotConverged, "SCP iteration limit".to_string()))
-        }
-        ScpStatus::SolverFailure(m) => Some((Outcome::NumericalFailure, m.clone())),
-        ScpStatus::NonFinite(m) => Some((Outcome::NumericalFailure, m.clone())),
-        // Stopped with dynamics defects left: dynamically infeasible.
-        ScpStatus::Infeasible(m) => Some((Outcome::DefectTooLarge, m.clone())),
-    };
-    let verification = verify_default(model, &sol.iterate, mission.acceptance.verify_rtol);
-    let (outcome_kind, message) = match (&status_outcome, &verification) {
-        (Some((o, m)), _) => (*o, Some(m.clone())),
-        (None, Err(e)) => (Outcome::NumericalFailure, Some(e.to_string())),
-        (None, Ok((v, _))) => {
-            if sol.max_defect > mission.acceptance.max_defect_scaled {
-                (
-                    Outcome::DefectTooLarge,
-                    Some(format!(
-                        "largest scaled defect {:.3e} > {:.1e}",
-                        sol.max_defect, mission.acceptance.max_defect_scaled
-                    )),
-                )
-            } else if v.landing_miss_m > mission.acceptance.landing_tolerance_m {
-                (
-                    Outcome::LandingMiss,
-                    Some(format!(
-                        "re-integrated landing {:.2} m from the pad > {} m",
-                        v.landing_miss_m, mission.acceptance.landing_tolerance_m
-                    )),
-                )
-            } else if let Some(w) = v
-                .worst_path()
-                .filter(|w| w.relative_violation > mission.acceptance.max_path_violation)
-            {
-                (
-                    Outcome::PathViolation,
-                    Some(format!(
-                        "re-integrated {}",
-                        w.beyond(mission.acceptance.max_path_violation)
-                    )),
-                )
-            } else {
-                (Outcome::Accepted, None)
-            }
-        }
-    };
+    let Judged {
+        outcome: outcome_kind,
+        message,
+        verification,
+    } = judged;
     let mut trajectory = iterate_to_trajectory(model, &sol.iterate, mission.n_thrust());
     if let Ok((v, _)) = &verification {
         stats.landing_miss_m = Some(v.landing_miss_m);
@@ -221,6 +199,89 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         stats,
         message,
     }
+}
+
+/// What the acceptance test of spec 5.3 makes of a solve.
+struct Judged {
+    outcome: Outcome,
+    message: Option<String>,
+    verification: Result<(Verification, Vec<Sample>), VerifyError>,
+}
+
+/// The SCP's status, then the re-integration: defect, landing, path
+/// constraints.
+fn judge<M: Model>(model: &M, mission: &Mission, outcome: &ScpOutcome) -> Judged {
+    let sol = &outcome.solution;
+    let status_outcome = match &outcome.status {
+        ScpStatus::Converged => None,
+        ScpStatus::IterationLimit => {
+            Some((Outcome::NotConverged, "SCP iteration limit".to_string()))
+        }
+        ScpStatus::SolverFailure(m) => Some((Outcome::NumericalFailure, m.clone())),
+        ScpStatus::NonFinite(m) => Some((Outcome::NumericalFailure, m.clone())),
+        // Stopped with dynamics defects left: dynamically infeasible.
+        ScpStatus::Infeasible(m) => Some((Outcome::DefectTooLarge, m.clone())),
+    };
+    let verification = verify_default(model, &sol.iterate, mission.acceptance.verify_rtol);
+    let (outcome, message) = match (&status_outcome, &verification) {
+        (Some((o, m)), _) => (*o, Some(m.clone())),
+        (None, Err(e)) => (Outcome::NumericalFailure, Some(e.to_string())),
+        (None, Ok((v, _))) => {
+            if sol.max_defect > mission.acceptance.max_defect_scaled {
+                (
+                    Outcome::DefectTooLarge,
+                    Some(format!(
+                        "largest scaled defect {:.3e} > {:.1e}",
+                        sol.max_defect, mission.acceptance.max_defect_scaled
+                    )),
+                )
+            } else if v.landing_miss_m > mission.acceptance.landing_tolerance_m {
+                (
+                    Outcome::LandingMiss,
+                    Some(format!(
+                        "re-integrated landing {:.2} m from the pad > {} m",
+                        v.landing_miss_m, mission.acceptance.landing_tolerance_m
+                    )),
+                )
+            } else if let Some(w) = v
+                .worst_path()
+                .filter(|w| w.relative_violation > mission.acceptance.max_path_violation)
+            {
+                (
+                    Outcome::PathViolation,
+                    Some(format!(
+                        "re-integrated {}",
+                        w.beyond(mission.acceptance.max_path_violation)
+                    )),
+                )
+            } else {
+                (Outcome::Accepted, None)
+            }
+        }
+    };
+    Judged {
+        outcome,
+        message,
+        verification,
+    }
+}
+
+/// The settings of a repair solve, where one is due: an expansion that
+/// ended with a defect left or a path constraint beyond its acceptance
+/// limit found a trajectory that pays the L1 penalties instead of meeting
+/// the constraints. An exact penalty is exact only above the multipliers,
+/// so the repair starts from where the solve ended with the path
+/// constraints priced `reach_repair_factor` times higher and the ray's
+/// point slack that much cheaper: the point moves off its ray rather than
+/// break the dynamics (BENCHMARKS.md).
+fn repair_settings(settings: &ScpSettings, goal: &Goal, outcome: Outcome) -> Option<ScpSettings> {
+    let f = settings.reach_repair_factor;
+    let due = matches!(outcome, Outcome::DefectTooLarge | Outcome::PathViolation);
+    (due && f > 1.0 && !matches!(goal, Goal::Objective(_))).then(|| ScpSettings {
+        w_ctcs: settings.w_ctcs * f,
+        w_point: settings.w_point / f,
+        ..settings.clone()
+    })
 }
 
 fn goal_name(goal: &Goal) -> String {
