@@ -309,6 +309,13 @@ async fn a_broken_table_is_refused_naming_table_row_and_column() {
 /// POSTs a multipart form of (part name, text) to `/v1/scenarios`; the
 /// status and the JSON answer.
 async fn upload(app: &TestApp, parts: &[(&str, String)]) -> (u16, Value) {
+    try_upload(app, parts)
+        .await
+        .expect("the upload got a response")
+}
+
+/// [`upload`], or None when the connection ended before a response.
+async fn try_upload(app: &TestApp, parts: &[(&str, String)]) -> Option<(u16, Value)> {
     let mut form = reqwest::multipart::Form::new();
     for (name, text) in parts {
         let file = if *name == "scenario" {
@@ -328,9 +335,9 @@ async fn upload(app: &TestApp, parts: &[(&str, String)]) -> (u16, Value) {
         .multipart(form)
         .send()
         .await
-        .unwrap();
+        .ok()?;
     let status = r.status().as_u16();
-    (status, r.json().await.unwrap())
+    Some((status, r.json().await.unwrap()))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -437,10 +444,23 @@ async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
     // what is left of the body must fit in the sockets' buffers so that the
     // client finishes writing and reads the 413 (a body far over the limit
     // can end in a broken pipe instead, as any HTTP client would see it).
+    // Under load the server's close can still reach the client before it
+    // has written its last bytes (a broken pipe, no response to read): such
+    // a try is repeated. Every response that arrives must be the 413.
     let mut large = parts(&tables);
     large[2].1 = "x".repeat(1024 * 1024 + 1);
-    let (status, body) = upload(&app, &large).await;
-    assert_eq!(status, 413, "{body}");
+    let mut answered = false;
+    for _ in 0..5 {
+        if let Some((status, body)) = try_upload(&app, &large).await {
+            assert_eq!(status, 413, "{body}");
+            answered = true;
+            break;
+        }
+    }
+    assert!(
+        answered,
+        "five oversize uploads all ended without a response"
+    );
 
     let page: JobPage = app.api.get_as("/v1/jobs").await.ok();
     assert_eq!(page.total, 0);
