@@ -169,9 +169,41 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
             worst <= mission.acceptance.max_path_violation,
             "{name}: {worst}"
         );
-        assert!(
-            repaired.trajectory.is_some(),
-            "{name}: the certificate is sent"
+        let certificate = repaired
+            .trajectory
+            .as_ref()
+            .expect("the certificate is sent");
+        // The certificate says which of its costs the repair solve made.
+        let record = &certificate.extra["repair"];
+        let costs = certificate.extra["cost_history"]
+            .as_array()
+            .expect("cost history")
+            .len();
+        let from = record["cost_history_from"].as_u64().expect("from") as usize;
+        let repair_iterations = record["scp_iterations"].as_u64().expect("count") as usize;
+        assert_eq!(from, unrepaired.stats.scp_iterations, "{name}");
+        assert_eq!(from + repair_iterations, costs, "{name}");
+        assert_eq!(costs, stats.scp_iterations, "{name}");
+        assert_eq!(
+            record["unrepaired"],
+            serde_json::to_value(case.unrepaired).expect("outcome"),
+            "{name}"
         );
+        let factor = mission.settings.reach_repair_factor;
+        assert_eq!(record["w_point"], mission.settings.w_point / factor);
+        assert_eq!(record["w_ctcs"], mission.settings.w_ctcs * factor);
     }
+    // A task that needs no repair says so by having no record.
+    let initial = execute_task(
+        &mission,
+        &ExpansionTask {
+            spec: TaskSpec::Initial {
+                objective: Objective::MinFuel,
+            },
+            warm_start: None,
+            warm_point: None,
+        },
+    );
+    let certificate = initial.trajectory.expect("initial certificate");
+    assert!(!certificate.extra.contains_key("repair"));
 }

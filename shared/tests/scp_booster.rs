@@ -40,6 +40,73 @@ fn all_finite(out: &ScpOutcome) -> bool {
             .all(|r| r.trust_weight.is_finite())
 }
 
+/// The objective continuation (on by default) finds a better min-fuel
+/// optimum and a shorter min-time flight than the plain solve from the same
+/// zero-control guess. Each answer is checked by re-integration: it lands
+/// within 20 m of the pad, no path constraint is beyond its limit by more
+/// than 1%, and the re-integrated flight burns the fuel the optimizer
+/// reports. The history holds every stage, numbered on, the last one the
+/// real problem's.
+#[test]
+fn the_objective_continuation_finds_better_optima() {
+    let booster = Booster::kerbin_reference();
+    let with = ScpSettings::default();
+    assert!(!with.objective_continuation.is_empty(), "on by default");
+    let without = ScpSettings {
+        objective_continuation: vec![],
+        ..with.clone()
+    };
+    let m = booster.mass_index();
+    let checked = |out: &ScpOutcome| {
+        assert_eq!(out.status, ScpStatus::Converged);
+        let sol = &out.solution;
+        let (check, _) =
+            ignition_shared::verify::verify_default(&booster, &sol.iterate, 1e-10).unwrap();
+        assert!(check.landing_miss_m <= 20.0, "{} m", check.landing_miss_m);
+        if let Some(w) = check.worst_path() {
+            assert!(
+                w.relative_violation <= 0.01,
+                "{} {}",
+                w.name,
+                w.relative_violation
+            );
+        }
+        let burned = booster.initial_state()[m] - check.final_state[m];
+        let fuel = sol.fuel(&booster);
+        assert!((burned - fuel).abs() < 0.5, "{burned} kg against {fuel} kg");
+        (
+            fuel,
+            0.5 * (sol.iterate.dilation[0] + sol.iterate.dilation[1]),
+        )
+    };
+    for objective in [Objective::MinFuel, Objective::MinTime] {
+        let plain = run(&booster, &without, objective);
+        let continued = run(&booster, &with, objective);
+        let (plain_fuel, plain_time) = checked(&plain);
+        let (fuel, time) = checked(&continued);
+        match objective {
+            Objective::MinFuel => assert!(
+                fuel <= 0.96 * plain_fuel,
+                "min-fuel {fuel} kg, plain {plain_fuel} kg"
+            ),
+            _ => assert!(
+                time <= plain_time,
+                "min-time {time} s, plain {plain_time} s"
+            ),
+        }
+        let history = &continued.solution.history;
+        for (k, r) in history.iter().enumerate() {
+            assert_eq!(r.iteration, k + 1);
+        }
+        let weights: Vec<f64> = history.iter().map(|r| r.objective_weight).collect();
+        for w in with.objective_continuation.iter().chain(&[1.0]) {
+            assert!(weights.contains(w), "no iteration at weight {w}");
+        }
+        assert!(weights.windows(2).all(|p| p[1] <= p[0]), "stages in order");
+        assert_eq!(weights.last(), Some(&1.0));
+    }
+}
+
 /// Min fuel from the zero-control guess converges within 100 iterations with
 /// defects below the acceptance threshold (1e-3 scaled); re-integrating the
 /// optimized controls from the initial state with the adaptive integrator

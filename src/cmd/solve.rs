@@ -41,8 +41,9 @@ pub fn run(args: Args) -> Result<()> {
     };
     let settings = &mission.settings;
     println!(
-        "{:>4} {:>13} {:>13} {:>10} {:>10} {:>8} {:>4} {:>10} {:>8} {:>8} {:>8} {:>4} {:>5}",
+        "{:>4} {:>6} {:>13} {:>13} {:>10} {:>10} {:>8} {:>4} {:>10} {:>8} {:>8} {:>8} {:>4} {:>5}",
         "iter",
+        "obj_w",
         "cost",
         "candidate",
         "defect",
@@ -60,8 +61,8 @@ pub fn run(args: Args) -> Result<()> {
         let init = guess::zero_control(m, settings.nodes, mission.dilation_guess, settings.steps_per_segment);
         let out = solve(m, &Goal::Objective(objective), init, settings, &mut |r| {
             println!(
-                "{:>4} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.3} {:>4} {:>10.3e} {:>8.1} {:>8.1} {:>8.1} {:>4} {:>5}",
-                r.iteration, r.cost, r.candidate_cost, r.max_defect, r.trust_weight, r.rho,
+                "{:>4} {:>6} {:>13.6e} {:>13.6e} {:>10.3e} {:>10.3e} {:>8.3} {:>4} {:>10.3e} {:>8.1} {:>8.1} {:>8.1} {:>4} {:>5}",
+                r.iteration, r.objective_weight, r.cost, r.candidate_cost, r.max_defect, r.trust_weight, r.rho,
                 if r.accepted { "acc" } else { "rej" }, r.step,
                 r.linearize_s * 1e3, r.assemble_s * 1e3, r.solve_s * 1e3,
                 r.clarabel_iterations, if r.exact_dynamics { "exact" } else { "pen" }

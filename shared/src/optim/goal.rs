@@ -15,6 +15,24 @@ pub enum Objective {
     Weighted { fuel_weight: f64, time_weight: f64 },
 }
 
+impl Objective {
+    /// The same objective times `weight`.
+    pub fn weighted_by(self, weight: f64) -> Self {
+        let (fuel_weight, time_weight) = match self {
+            Objective::MinFuel => (1.0, 0.0),
+            Objective::MinTime => (0.0, 1.0),
+            Objective::Weighted {
+                fuel_weight,
+                time_weight,
+            } => (fuel_weight, time_weight),
+        };
+        Objective::Weighted {
+            fuel_weight: weight * fuel_weight,
+            time_weight: weight * time_weight,
+        }
+    }
+}
+
 /// What one optimization asks for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Goal {

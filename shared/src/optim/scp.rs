@@ -69,6 +69,13 @@ enum Decision {
 }
 
 /// Solves `goal` from `init` with the SCP. `observer` sees every iteration.
+///
+/// A P1 goal first runs the objective continuation
+/// (`objective_continuation`): one warm-started SCP per weight, each
+/// minimizing the objective times that weight, then the real problem from
+/// where the last one ended. The history holds every stage's iterations,
+/// numbered on, each with its `objective_weight`; the status and solution
+/// are the real problem's.
 pub fn solve<M: Model>(
     model: &M,
     goal: &Goal,
@@ -77,8 +84,61 @@ pub fn solve<M: Model>(
     observer: &mut dyn FnMut(&IterationRecord),
 ) -> Result<ScpOutcome, ScpError> {
     let start = Instant::now();
+    let weights: &[f64] = match goal {
+        Goal::Objective(_) => &settings.objective_continuation,
+        Goal::Ray { .. } | Goal::Support { .. } => &[],
+    };
+    let mut reference = init;
+    let mut history = Vec::new();
+    for &weight in weights {
+        let Goal::Objective(objective) = goal else {
+            break;
+        };
+        let stage = Stage {
+            objective_weight: weight,
+            first_iteration: history.len() + 1,
+        };
+        let staged = Goal::Objective(objective.weighted_by(weight));
+        let out = solve_stage(model, &staged, reference.clone(), settings, stage, observer)?;
+        history.extend(out.solution.history);
+        // A stage that ends anywhere finite is a start: the next, more
+        // exact stage restores what it broke (the first, most lopsided one
+        // often ends infeasible).
+        if out.solution.iterate.is_finite() {
+            reference = out.solution.iterate;
+        }
+    }
+    let stage = Stage {
+        objective_weight: 1.0,
+        first_iteration: history.len() + 1,
+    };
+    let mut out = solve_stage(model, goal, reference, settings, stage, observer)?;
+    history.append(&mut out.solution.history);
+    out.solution.history = history;
+    out.solution.wall_s = start.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Which stage of the objective continuation a run of the loop is.
+#[derive(Debug, Clone, Copy)]
+struct Stage {
+    objective_weight: f64,
+    /// Number of its first iteration in the whole history.
+    first_iteration: usize,
+}
+
+/// One run of the SCP loop.
+fn solve_stage<M: Model>(
+    model: &M,
+    goal: &Goal,
+    init: Iterate,
+    settings: &ScpSettings,
+    stage: Stage,
+    observer: &mut dyn FnMut(&IterationRecord),
+) -> Result<ScpOutcome, ScpError> {
+    let start = Instant::now();
     let (problem, reference) = Problem::new(model, goal, init, settings)?;
-    let mut scp = Scp::new(problem, reference);
+    let mut scp = Scp::new(problem, reference, stage);
     let mut status = ScpStatus::IterationLimit;
     for iteration in 1..=settings.max_iterations {
         let mut timing = FormTiming::default();
@@ -149,10 +209,11 @@ struct Scp<'a, M: Model> {
     /// warm start from a looser problem): the next finite candidate, which
     /// meets it, is accepted whatever the ratio (a restoration step).
     restoring: bool,
+    stage: Stage,
 }
 
 impl<'a, M: Model> Scp<'a, M> {
-    fn new(problem: Problem<'a, M>, iterate: Iterate) -> Self {
+    fn new(problem: Problem<'a, M>, iterate: Iterate, stage: Stage) -> Self {
         let settings = problem.settings;
         let t0 = Instant::now();
         let lin = linearize_all(problem.model, &iterate, settings.steps_per_segment);
@@ -177,6 +238,7 @@ impl<'a, M: Model> Scp<'a, M> {
             lin_time,
             ray_normal: None,
             restoring,
+            stage,
         }
     }
 
@@ -379,6 +441,7 @@ impl<'a, M: Model> Scp<'a, M> {
             solve_s: timing.solve_s,
             clarabel_iterations: timing.ipm_iterations,
             exact_dynamics: false,
+            objective_weight: 1.0,
         };
         self.record(rec, observer);
         if self.failures >= MAX_CONSECUTIVE_SOLVER_FAILURES
@@ -420,11 +483,14 @@ impl<'a, M: Model> Scp<'a, M> {
             solve_s: timing.solve_s,
             clarabel_iterations: timing.ipm_iterations,
             exact_dynamics: trial.exact_dynamics,
+            objective_weight: 1.0,
         };
         self.record(rec, observer);
     }
 
-    fn record(&mut self, rec: IterationRecord, observer: &mut dyn FnMut(&IterationRecord)) {
+    fn record(&mut self, mut rec: IterationRecord, observer: &mut dyn FnMut(&IterationRecord)) {
+        rec.iteration += self.stage.first_iteration - 1;
+        rec.objective_weight = self.stage.objective_weight;
         observer(&rec);
         self.history.push(rec);
     }

@@ -6,6 +6,9 @@
 use crate::validation::{Checker, FieldError};
 use serde::{Deserialize, Serialize};
 
+/// Most stages of the objective continuation: each is a full SCP solve.
+pub const MAX_CONTINUATION_STAGES: usize = 12;
+
 /// The settings [`crate::optim::solve`] reads.
 pub type ScpSettings = OptimizerSettings;
 
@@ -78,7 +81,19 @@ pub struct OptimizerSettings {
     /// from where it ended, with `w_ctcs` multiplied and `w_point` divided
     /// by this factor (the repair solve, `reach::execute`); 1 turns it off.
     pub reach_repair_factor: f64,
-    /// Iteration cap of the initialization solves.
+    /// Weights of the objective continuation of a P1 solve (min-fuel,
+    /// min-time): before the real problem, one warm-started solve per
+    /// weight minimizes the objective times that weight, so that the
+    /// exact penalties, at their fixed prices, weigh less. From the
+    /// zero-control guess the penalties outweigh the objective by about
+    /// 1e6, the SCP first solves a feasibility problem and the objective
+    /// only polishes the first feasible trajectory it finds; the
+    /// continuation lets the objective shape the trajectory before
+    /// feasibility fixes it (BENCHMARKS.md, docs/optimizer.md). Each
+    /// weight above 1, in decreasing order; empty turns it off.
+    pub objective_continuation: Vec<f64>,
+    /// Iteration cap of the initialization solves (of each stage of the
+    /// objective continuation).
     pub max_iterations: usize,
     /// Iteration cap of each reachability subproblem.
     pub reach_max_iterations: usize,
@@ -152,6 +167,7 @@ impl Default for OptimizerSettings {
             reach_tol_progress_relative: 0.01,
             reach_repair_factor: 10.0,
             feasibility_tol: 1e-3,
+            objective_continuation: vec![1000.0, 300.0, 100.0, 30.0, 10.0, 3.0],
             max_iterations: 100,
             reach_max_iterations: 60,
             trust_weight_min: 1e-3,
@@ -224,6 +240,27 @@ impl OptimizerSettings {
             if c.finite(k, v) && v < 1.0 {
                 c.fail(k, v, why);
             }
+        }
+        let ladder = &self.objective_continuation;
+        if ladder.len() > MAX_CONTINUATION_STAGES {
+            c.fail(
+                "objective_continuation",
+                ladder,
+                &format!("must have at most {MAX_CONTINUATION_STAGES} weights"),
+            );
+        }
+        if let Some(w) = ladder.iter().find(|w| !(w.is_finite() && **w > 1.0)) {
+            c.fail(
+                "objective_continuation",
+                ladder,
+                &format!("every weight must be finite and above 1 ({w} is not; 1 is the real problem, solved last)"),
+            );
+        } else if ladder.windows(2).any(|p| p[1] >= p[0]) {
+            c.fail(
+                "objective_continuation",
+                ladder,
+                "the weights must decrease (each stage is closer to the real problem)",
+            );
         }
         let rel = self.reach_tol_progress_relative;
         if c.finite("reach_tol_progress_relative", rel) && !(0.0..1.0).contains(&rel) {
@@ -304,6 +341,7 @@ mod tests {
             conic_tolerance: 0.1,
             reach_repair_factor: 0.5,
             reach_tol_progress_relative: 1.0,
+            objective_continuation: vec![100.0, 300.0],
             ..Default::default()
         };
         let fields: Vec<String> = s
@@ -319,11 +357,40 @@ mod tests {
                 "w_ctcs",
                 "conic_tolerance",
                 "reach_repair_factor",
+                "objective_continuation",
                 "reach_tol_progress_relative",
                 "trust_grow",
                 "rho2"
             ]
         );
+    }
+
+    #[test]
+    fn objective_continuation_weights_are_above_one_and_decrease() {
+        let reason = |ladder: Vec<f64>| {
+            let s = OptimizerSettings {
+                objective_continuation: ladder,
+                ..Default::default()
+            };
+            let e = s.validate().unwrap_err();
+            assert_eq!(e.len(), 1, "{e:?}");
+            assert_eq!(e[0].field, "objective_continuation");
+            e[0].reason.clone()
+        };
+        assert!(reason(vec![3.0, 1.0]).contains("above 1 (1 is not"));
+        assert!(reason(vec![f64::NAN]).contains("finite"));
+        assert!(reason(vec![10.0, 10.0]).contains("decrease"));
+        let many = (0..=MAX_CONTINUATION_STAGES)
+            .map(|k| 1e6 / 2f64.powi(k as i32))
+            .collect();
+        assert!(reason(many).contains("at most"));
+        for ok in [vec![], vec![2.0], vec![1000.0, 3.0]] {
+            let s = OptimizerSettings {
+                objective_continuation: ok,
+                ..Default::default()
+            };
+            s.validate().unwrap();
+        }
     }
 
     /// The solver applies the same rules as the scenario file.

@@ -37,6 +37,10 @@ pub struct IterationRecord {
     /// The subproblem was solved in its exact-dynamics form (no virtual
     /// controls; `exact_dynamics_first`).
     pub exact_dynamics: bool,
+    /// The weight the objective carried in this iteration's stage of the
+    /// objective continuation (1: the real problem); `cost`, `objective`
+    /// and the decreases are at that weight.
+    pub objective_weight: f64,
 }
 
 /// Result of one optimization.

@@ -116,8 +116,11 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         Err(e) => return failure(Outcome::NumericalFailure, e.to_string(), start),
     };
     let mut judged = judge(model, mission, &outcome);
+    let mut repair_record = None;
     if let Some(repair) = repair_settings(&settings, &goal, judged.outcome) {
         let warm = outcome.solution.iterate.clone();
+        let first_iterations = history_costs.len();
+        let unrepaired = judged.outcome;
         if let Ok(mut second) = solve(model, &goal, warm, &repair, &mut |r| {
             history_costs.push(r.cost)
         }) {
@@ -131,6 +134,13 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
                     repair.w_point, repair.w_ctcs
                 ));
             }
+            repair_record = Some(RepairRecord {
+                unrepaired,
+                cost_history_from: first_iterations,
+                scp_iterations: history_costs.len() - first_iterations,
+                w_point: repair.w_point,
+                w_ctcs: repair.w_ctcs,
+            });
             outcome = second;
         }
     }
@@ -181,6 +191,11 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         "cost_history".into(),
         serde_json::to_value(&history_costs).unwrap_or_default(),
     );
+    if let Some(r) = &repair_record {
+        trajectory
+            .extra
+            .insert("repair".into(), serde_json::to_value(r).unwrap_or_default());
+    }
     trajectory.extra.insert(
         "objective".into(),
         serde_json::to_value(goal_name(&goal)).unwrap_or_default(),
@@ -199,6 +214,19 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
         stats,
         message,
     }
+}
+
+/// A repair solve that ran, as the certificate records it: its costs are
+/// `cost_history[cost_history_from..]`, a merit at its own prices, so the
+/// history is two curves rather than one.
+#[derive(Debug, Clone, serde::Serialize)]
+struct RepairRecord {
+    /// What the acceptance test made of the first solve.
+    unrepaired: Outcome,
+    cost_history_from: usize,
+    scp_iterations: usize,
+    w_point: f64,
+    w_ctcs: f64,
 }
 
 /// What the acceptance test of spec 5.3 makes of a solve.
