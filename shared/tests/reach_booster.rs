@@ -96,6 +96,27 @@ fn booster_short_run_grows_a_certified_hull() {
     println!("worst re-integrated landing miss over the vertices: {worst_miss:.3} m");
 }
 
+/// A ray task recorded from a dual-sampler run on the reference scenario
+/// (`tests/data/repair/ray-NAME.json`): the ray, the certificate it was
+/// warm-started from and, for the repair cases, how it ended without the
+/// repair solve.
+#[derive(serde::Deserialize)]
+struct RayCase {
+    origin: [f64; 3],
+    direction: [f64; 3],
+    #[serde(default)]
+    unrepaired: Option<Outcome>,
+    warm_start: Trajectory,
+}
+
+fn ray_case(name: &str) -> RayCase {
+    let path = format!(
+        "{}/tests/data/repair/ray-{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    serde_json::from_str(&std::fs::read_to_string(&path).expect("case file")).expect("case parses")
+}
+
 /// Two ray tasks of a dual-sampler run on the reference scenario (seed 3)
 /// that ended infeasible: one with a position defect into the ignition
 /// node, one with q-alpha beyond the acceptance limit in the re-integrated
@@ -107,13 +128,6 @@ fn booster_short_run_grows_a_certified_hull() {
 fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
     use ignition_shared::reach::execute::execute_task;
     use ignition_shared::wire::{ExpansionTask, TaskSpec};
-    #[derive(serde::Deserialize)]
-    struct Case {
-        origin: [f64; 3],
-        direction: [f64; 3],
-        unrepaired: Outcome,
-        warm_start: Trajectory,
-    }
     let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
     let mission = Mission::new(&scenario).expect("valid scenario");
     assert!(
@@ -123,12 +137,7 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
     let mut without = mission.clone();
     without.settings.reach_repair_factor = 1.0;
     for name in ["defect", "path"] {
-        let path = format!(
-            "{}/tests/data/repair/ray-{name}.json",
-            env!("CARGO_MANIFEST_DIR")
-        );
-        let case: Case = serde_json::from_str(&std::fs::read_to_string(&path).expect("case file"))
-            .expect("case parses");
+        let case = ray_case(name);
         let task = ExpansionTask {
             spec: TaskSpec::Ray {
                 origin: case.origin,
@@ -139,7 +148,8 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
         };
         let unrepaired = execute_task(&without, &task);
         assert_eq!(
-            unrepaired.outcome, case.unrepaired,
+            Some(unrepaired.outcome),
+            case.unrepaired,
             "{name}: {:?}",
             unrepaired.message
         );
@@ -206,4 +216,79 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
     );
     let certificate = initial.trajectory.expect("initial certificate");
     assert!(!certificate.extra.contains_key("repair"));
+}
+
+/// The progress tests stop only a feasible ray. On this ray (from a
+/// seed-3 dual-sampler run) accepted steps predict less progress than
+/// the tests ask for while a defect above `feasibility_tol` is left: a stop
+/// there would end `Infeasible` and in a repair solve. The solve goes on,
+/// closes the defect and converges, and the point is certified without a
+/// repair.
+#[test]
+fn the_progress_test_stops_only_a_feasible_ray() {
+    use ignition_shared::optim::{solve, Goal, ScpStatus};
+    use ignition_shared::reach::execute::{execute_task, task_settings};
+    use ignition_shared::wire::{ExpansionTask, TaskSpec};
+    let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
+    let mission = Mission::new(&scenario).expect("valid scenario");
+    let Vehicle::Booster(booster) = &mission.vehicle else {
+        panic!("booster scenario")
+    };
+    let case = ray_case("progress");
+    let spec = TaskSpec::Ray {
+        origin: case.origin,
+        direction: case.direction,
+    };
+    let settings = task_settings(&mission, &spec);
+    let norm = case.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let goal = Goal::Ray {
+        origin: case.origin,
+        direction: case.direction.map(|v| v / norm),
+    };
+    let mut records = Vec::new();
+    let out = solve(
+        &**booster,
+        &goal,
+        trajectory_to_iterate(&case.warm_start),
+        &settings,
+        &mut |r| records.push(r.clone()),
+    )
+    .expect("solve runs");
+    // Where the progress test alone would have stopped the solve.
+    let mut so_far = 0.0;
+    let mut stopped_infeasible = Vec::new();
+    for r in records.iter().filter(|r| r.accepted) {
+        so_far += r.actual.max(0.0);
+        let predicted_m = r.predicted * settings.reach_scale_m;
+        let threshold = settings
+            .reach_tol_progress_m
+            .max(settings.reach_tol_progress_relative * so_far * settings.reach_scale_m);
+        if predicted_m <= threshold && r.max_defect > settings.feasibility_tol {
+            stopped_infeasible.push((r.iteration, r.max_defect));
+        }
+    }
+    assert!(
+        !stopped_infeasible.is_empty(),
+        "no step had little progress left with a defect: the case does not test the rule"
+    );
+    assert_eq!(out.status, ScpStatus::Converged, "{stopped_infeasible:?}");
+    assert!(out.solution.max_defect <= settings.feasibility_tol);
+    let last = records.last().expect("iterations");
+    assert!(
+        last.iteration > stopped_infeasible[0].0,
+        "went on after iteration {}",
+        stopped_infeasible[0].0
+    );
+    let task = ExpansionTask {
+        spec,
+        warm_start: Some(case.warm_start),
+        warm_point: Some(0),
+    };
+    let result = execute_task(&mission, &task);
+    assert_eq!(result.outcome, Outcome::Accepted, "{:?}", result.message);
+    let certificate = result.trajectory.expect("certificate");
+    assert!(
+        certificate.extra.get("repair").is_none(),
+        "certified without a repair solve"
+    );
 }

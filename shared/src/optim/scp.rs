@@ -7,8 +7,9 @@
 //!
 //! Converged when a step is below `tol`, or when an accepted step predicts a
 //! decrease below `tol_decrease` of the merit (for the ray and support goals,
-//! below `reach_tol_progress_m` of progress): the method is first order and
-//! its tail is slow. A run that stops with a dynamics defect above
+//! below `reach_tol_progress_m` or a fraction of the progress so far, and
+//! only at a feasible candidate): the method is first order and its tail is
+//! slow. A run that stops with a dynamics defect above
 //! `feasibility_tol` ends [`ScpStatus::Infeasible`].
 
 use super::assembly::SubproblemError;
@@ -340,9 +341,13 @@ impl<'a, M: Model> Scp<'a, M> {
             Goal::Objective(_) => predicted <= s.tol_decrease * cost.abs().max(1e-3),
             Goal::Ray { .. } | Goal::Support { .. } => {
                 let so_far = (self.progress + trial.reduction.actual.max(0.0)) * s.reach_scale_m;
-                predicted * s.reach_scale_m
+                let small = predicted * s.reach_scale_m
                     <= s.reach_tol_progress_m
-                        .max(s.reach_tol_progress_relative * so_far)
+                        .max(s.reach_tol_progress_relative * so_far);
+                // Little progress left stops only a feasible candidate:
+                // one with a defect left would end Infeasible, where a few
+                // more steps close it (BENCHMARKS.md).
+                small && self.feasible(&trial.terms)
             }
         };
         // A restoration step is taken for the cones, not for progress.
@@ -495,39 +500,41 @@ impl<'a, M: Model> Scp<'a, M> {
         self.history.push(rec);
     }
 
+    /// Whether `terms` are those of a trajectory the SCP reports as
+    /// feasible: every scaled dynamics (and soft terminal) defect within
+    /// `feasibility_tol`.
+    fn feasible(&self, terms: &Terms) -> bool {
+        let tol = self.settings().feasibility_tol;
+        terms.max_defect() <= tol
+            && (!self.problem.layout.soft_terminal || terms.max_terminal() <= tol)
+    }
+
     /// A run that stopped stationary or at the iteration limit with a
     /// dynamics (or soft terminal) defect above `feasibility_tol` found no
     /// feasible trajectory: `Infeasible`, naming the worst defect.
     fn check_feasibility(&self, status: ScpStatus) -> ScpStatus {
-        if !matches!(status, ScpStatus::Converged | ScpStatus::IterationLimit) {
+        if !matches!(status, ScpStatus::Converged | ScpStatus::IterationLimit)
+            || self.feasible(&self.reference.terms)
+        {
             return status;
         }
-        let s = self.settings();
         let terms = &self.reference.terms;
+        let tol = self.settings().feasibility_tol;
         let (worst, at) = terms.worst_defect();
-        let soft_terminal = if self.problem.layout.soft_terminal {
-            terms.max_terminal()
-        } else {
-            0.0
-        };
         let nx = self.problem.layout.dims.nx;
-        if worst > s.feasibility_tol {
-            ScpStatus::Infeasible(format!(
-                "after {} iterations the dynamics defect of segment {} state {} is {worst:.3e} (scaled), above feasibility_tol = {:e}",
-                self.history.len(),
+        let iterations = self.history.len();
+        ScpStatus::Infeasible(if worst > tol {
+            format!(
+                "after {iterations} iterations the dynamics defect of segment {} state {} is {worst:.3e} (scaled), above feasibility_tol = {tol:e}",
                 at / nx,
                 at % nx,
-                s.feasibility_tol
-            ))
-        } else if soft_terminal > s.feasibility_tol {
-            ScpStatus::Infeasible(format!(
-                "after {} iterations the terminal defect is {soft_terminal:.3e} (scaled), above feasibility_tol = {:e}",
-                self.history.len(),
-                s.feasibility_tol
-            ))
+            )
         } else {
-            status
-        }
+            format!(
+                "after {iterations} iterations the terminal defect is {:.3e} (scaled), above feasibility_tol = {tol:e}",
+                terms.max_terminal(),
+            )
+        })
     }
 
     fn finish(self, status: ScpStatus, start: Instant) -> ScpOutcome {

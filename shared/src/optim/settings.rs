@@ -164,7 +164,7 @@ impl Default for OptimizerSettings {
             tol_reach: 1e-3,
             tol_decrease: 1e-4,
             reach_tol_progress_m: 1.0,
-            reach_tol_progress_relative: 0.01,
+            reach_tol_progress_relative: 0.05,
             reach_repair_factor: 10.0,
             feasibility_tol: 1e-3,
             objective_continuation: vec![1000.0, 300.0, 100.0, 30.0, 10.0, 3.0],
