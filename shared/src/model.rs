@@ -243,6 +243,15 @@ pub trait Model: Sync + Send {
     /// Names of the CTCS constraints, in augmented-state order.
     fn ctcs_names(&self) -> Vec<&'static str>;
 
+    /// Whether the nodal constraint `name` is held between nodes at state
+    /// `x` when a flight is re-integrated. Verification samples every nodal
+    /// constraint densely; a model exempts one where it is not meaningful
+    /// (the booster's glideslope cone at the pad, where the cone's apex makes
+    /// a centimetre read as a large relative violation).
+    fn nodal_checked_at(&self, _name: &str, _x: &[f64]) -> bool {
+        true
+    }
+
     /// Path quantities worth reporting along a flight, each as (name, value,
     /// limit, kind) in physical units: verification samples them densely.
     fn path_values(&self, _x: &[f64], _u: &[f64], _phase: Phase) -> Vec<PathValue> {

@@ -234,6 +234,9 @@ pub fn verify<M: Model>(
             Phase::Powered => nearest.max(ignition_node(nodes)),
         };
         for con in model.nodal_constraints(k, nodes, &s.x, &s.u) {
+            if !model.nodal_checked_at(con.name(), &s.x) {
+                continue;
+            }
             let v = con.violation(&s.x, &s.u);
             let rel = v / con.magnitude(&s.x, &s.u).max(f64::MIN_POSITIVE);
             update(&mut nodal, con.name(), "physical", v, 0.0, rel, s.t);

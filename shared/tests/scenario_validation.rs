@@ -437,6 +437,20 @@ const BOOSTER_FAULTS: &[(&str, &str, &str, &str, &str)] = &[
     ),
     (
         "optimizer",
+        "trust_weight_init_p1",
+        "-1.0",
+        "optimizer.trust_weight_init_p1",
+        "-1",
+    ),
+    (
+        "optimizer",
+        "trust_weight_init_p1",
+        "1e9",
+        "optimizer.trust_weight_init_p1",
+        "1000000000",
+    ),
+    (
+        "optimizer",
         "trust_grow",
         "1.0",
         "optimizer.trust_grow",

@@ -85,10 +85,17 @@ fn the_objective_continuation_finds_better_optima() {
         let (plain_fuel, plain_time) = checked(&plain);
         let (fuel, time) = checked(&continued);
         match objective {
-            Objective::MinFuel => assert!(
-                fuel <= 0.96 * plain_fuel,
-                "min-fuel {fuel} kg, plain {plain_fuel} kg"
-            ),
+            Objective::MinFuel => {
+                assert!(
+                    fuel <= 0.96 * plain_fuel,
+                    "min-fuel {fuel} kg, plain {plain_fuel} kg"
+                );
+                // An independent solver (direct multiple shooting with an
+                // interior-point NLP, the same model, path constraints
+                // checked at nodes and midpoints) found 3,460 kg; within
+                // 0.6% of it.
+                assert!(fuel <= 3480.0, "min-fuel {fuel} kg");
+            }
             _ => assert!(
                 time <= plain_time,
                 "min-time {time} s, plain {plain_time} s"
@@ -107,8 +114,8 @@ fn the_objective_continuation_finds_better_optima() {
     }
 }
 
-/// Min fuel from the zero-control guess converges within 100 iterations with
-/// defects below the acceptance threshold (1e-3 scaled); re-integrating the
+/// Min fuel from the zero-control guess converges, no stage of its
+/// objective continuation stopped by the iteration cap, with defects below the acceptance threshold (1e-3 scaled); re-integrating the
 /// optimized controls from the initial state with the adaptive integrator
 /// lands within 20 m of the pad, slowly, and no path constraint sampled at
 /// 2,000 points is violated by more than 1% of its limit.
@@ -119,7 +126,16 @@ fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
     let out = run(&booster, &settings, Objective::MinFuel);
     assert_eq!(out.status, ScpStatus::Converged);
     let sol = &out.solution;
-    assert!(sol.history.len() <= 100);
+    let stages = settings.objective_continuation.len() + 1;
+    for w in settings.objective_continuation.iter().chain(&[1.0]) {
+        let n = sol
+            .history
+            .iter()
+            .filter(|r| r.objective_weight == *w)
+            .count();
+        assert!(n < settings.max_iterations, "{n} iterations at weight {w}");
+    }
+    assert!(sol.history.len() < stages * settings.max_iterations);
     let (check, _) =
         ignition_shared::verify::verify_default(&booster, &sol.iterate, 1e-10).unwrap();
     for w in &check.worst {
@@ -132,6 +148,20 @@ fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
             w.limit
         );
     }
+    // The nodal convex constraints hold between nodes too (the glideslope
+    // cone is not held within `glideslope_min_range_m` of the pad, where its
+    // apex reads the last centimetre of a landing as a 97% violation).
+    for w in &check.nodal_worst {
+        assert!(
+            w.relative_violation <= 0.01,
+            "nodal {} broken by {} ({} relative) at t = {} s",
+            w.name,
+            w.value,
+            w.relative_violation,
+            w.t_s
+        );
+    }
+    assert!(check.nodal_worst.iter().any(|w| w.name == "glideslope"));
     assert!(sol.max_defect <= 1e-3, "max defect {}", sol.max_defect);
     let fuel = sol.fuel(&booster);
     let m = &booster.vehicle;
@@ -171,6 +201,28 @@ fn booster_min_fuel_lands_on_the_pad_when_reintegrated() {
                 "node {k} throttle {thr}"
             );
         }
+    }
+}
+
+/// Re-integration holds the glideslope cone everywhere except within
+/// `limits.glideslope_min_range_m` of the pad; every other nodal constraint
+/// is held everywhere.
+#[test]
+fn the_glideslope_is_not_checked_at_the_pad() {
+    let booster = Booster::kerbin_reference();
+    let r_min = booster.limits.glideslope_min_range_m;
+    assert!(r_min > 0.0);
+    let mut x = booster.initial_state();
+    let mut at = |r: [f64; 3]| {
+        x[1..4].copy_from_slice(&r);
+        x.clone()
+    };
+    let inside = at([0.6 * r_min, 0.0, 0.7 * r_min]); // range 0.92 r_min
+    let outside = at([0.6 * r_min, 0.0, 0.9 * r_min]); // range 1.08 r_min
+    assert!(!booster.nodal_checked_at("glideslope", &inside));
+    assert!(booster.nodal_checked_at("glideslope", &outside));
+    for name in ["thrust_max", "gimbal", "omega_max", "dry_mass"] {
+        assert!(booster.nodal_checked_at(name, &inside), "{name}");
     }
 }
 

@@ -36,6 +36,11 @@ fn lander_min_fuel_matches_the_lcvx_optimum() {
     let exact = lcvx::min_fuel(lander.params(), 160).unwrap();
     let fuel = sol.fuel(&lander);
     let rel = (fuel - exact.fuel_kg).abs() / exact.fuel_kg;
+    eprintln!(
+        "SCP {fuel:.3} kg in {} iterations; LCvx {:.3} kg",
+        sol.history.len(),
+        exact.fuel_kg
+    );
     assert!(
         rel < 5e-3,
         "SCP fuel {fuel} kg, LCvx {} kg ({:.3}%)",

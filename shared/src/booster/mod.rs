@@ -258,6 +258,14 @@ impl Booster {
         out
     }
 
+    /// Whether the glideslope is checked at `x`: not within
+    /// `limits.glideslope_min_range_m` of the pad, where the cone's apex
+    /// turns centimetres of position into tens of degrees (a landing miss,
+    /// held to the landing tolerance instead).
+    fn glideslope_applies(&self, x: &[f64]) -> bool {
+        norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > self.limits.glideslope_min_range_m
+    }
+
     /// Fin no-stall violations summed as hinge squares (all four bounds).
     fn fin_box_integrand<S: Real>(&self, fc: &FlightCondition<S>, u: &[S]) -> S {
         if fc.speed.val() < self.limits.fin_box_min_speed_m_s {
@@ -506,6 +514,10 @@ impl Model for Booster {
         CTCS_NAMES.to_vec()
     }
 
+    fn nodal_checked_at(&self, name: &str, x: &[f64]) -> bool {
+        name != "glideslope" || self.glideslope_applies(x)
+    }
+
     fn path_values(&self, x: &[f64], u: &[f64], phase: Phase) -> Vec<PathValue> {
         let fc = self.flight_condition(x);
         let l = &self.limits;
@@ -566,7 +578,7 @@ impl Model for Booster {
                 Bound::Upper,
             ));
             let gs = norm2(x[ix::R], x[ix::R + 1]).atan2(x[ix::R + 2]) * RAD2DEG;
-            if norm([x[ix::R], x[ix::R + 1], x[ix::R + 2]]) > l.glideslope_min_range_m {
+            if self.glideslope_applies(x) {
                 out.push(pv("glideslope", "deg", gs, l.glideslope_deg, Bound::Upper));
             }
         }

@@ -74,7 +74,8 @@ enum Decision {
 /// A P1 goal first runs the objective continuation
 /// (`objective_continuation`): one warm-started SCP per weight, each
 /// minimizing the objective times that weight, then the real problem from
-/// where the last one ended. The history holds every stage's iterations,
+/// where the last one ended, each stage from the P1 proximal weight
+/// `trust_weight_init_p1`. The history holds every stage's iterations,
 /// numbered on, each with its `objective_weight`; the status and solution
 /// are the real problem's.
 pub fn solve<M: Model>(
@@ -225,7 +226,7 @@ impl<'a, M: Model> Scp<'a, M> {
         Self {
             forms: Forms::new(&problem),
             weights: problem.fixed_weights(),
-            trust: settings.trust_weight_init,
+            trust: settings.initial_trust_weight(&problem.goal),
             progress: 0.0,
             reference: Reference {
                 z: problem.layout.pack(&iterate),

@@ -21,8 +21,15 @@ pub struct OptimizerSettings {
     pub nodes: usize,
     /// Fixed RK4 substeps per shooting segment.
     pub steps_per_segment: usize,
-    /// Initial proximal (trust-region) weight r.
+    /// Initial proximal (trust-region) weight r of a reachability
+    /// subproblem (ray or support), which starts from a certified
+    /// neighbour.
     pub trust_weight_init: f64,
+    /// Initial proximal weight of a P1 solve (min-fuel, min-time) and of
+    /// each stage of its objective continuation, which start far from any
+    /// answer: a light weight lets the heavily weighted first stages take
+    /// long steps, and the solve reaches a better basin (BENCHMARKS.md).
+    pub trust_weight_init_p1: f64,
     /// Factor alpha by which r grows after a rejected or poor step.
     pub trust_grow: f64,
     /// Factor beta by which r shrinks after a very good step.
@@ -149,6 +156,7 @@ impl Default for OptimizerSettings {
             nodes: 41,
             steps_per_segment: 10,
             trust_weight_init: 8.0,
+            trust_weight_init_p1: 0.1,
             trust_grow: 2.0,
             trust_shrink: 2.0,
             rho0: 0.0,
@@ -183,6 +191,14 @@ impl Default for OptimizerSettings {
 }
 
 impl OptimizerSettings {
+    /// The proximal weight a solve of `goal` starts from.
+    pub fn initial_trust_weight(&self, goal: &super::Goal) -> f64 {
+        match goal {
+            super::Goal::Objective(_) => self.trust_weight_init_p1,
+            super::Goal::Ray { .. } | super::Goal::Support { .. } => self.trust_weight_init,
+        }
+    }
+
     /// Checks every field; all problems at once, named by field.
     pub fn validate(&self) -> Result<(), Vec<FieldError>> {
         let mut c = Checker::default();
@@ -200,6 +216,7 @@ impl OptimizerSettings {
         // constraints from the subproblem without a word.
         for (k, v) in [
             ("trust_weight_init", self.trust_weight_init),
+            ("trust_weight_init_p1", self.trust_weight_init_p1),
             ("w_defect", self.w_defect),
             ("w_terminal", self.w_terminal),
             ("w_ctcs", self.w_ctcs),
@@ -293,31 +310,32 @@ impl OptimizerSettings {
         if ok2 && r2 >= 1.0 {
             c.fail("rho2", r2, "must be below 1");
         }
-        let (lo, init, hi) = (
-            self.trust_weight_min,
-            self.trust_weight_init,
-            self.trust_weight_max,
-        );
-        if lo > 0.0
-            && init > 0.0
-            && hi > 0.0
-            && lo.is_finite()
-            && init.is_finite()
-            && hi.is_finite()
-        {
-            if init < lo {
-                c.fail(
-                    "trust_weight_init",
-                    init,
-                    &format!("must not be below trust_weight_min = {lo}"),
-                );
-            }
-            if init > hi {
-                c.fail(
-                    "trust_weight_init",
-                    init,
-                    &format!("must not exceed trust_weight_max = {hi}"),
-                );
+        let (lo, hi) = (self.trust_weight_min, self.trust_weight_max);
+        for (field, init) in [
+            ("trust_weight_init", self.trust_weight_init),
+            ("trust_weight_init_p1", self.trust_weight_init_p1),
+        ] {
+            if lo > 0.0
+                && init > 0.0
+                && hi > 0.0
+                && lo.is_finite()
+                && init.is_finite()
+                && hi.is_finite()
+            {
+                if init < lo {
+                    c.fail(
+                        field,
+                        init,
+                        &format!("must not be below trust_weight_min = {lo}"),
+                    );
+                }
+                if init > hi {
+                    c.fail(
+                        field,
+                        init,
+                        &format!("must not exceed trust_weight_max = {hi}"),
+                    );
+                }
             }
         }
         c.finish()
