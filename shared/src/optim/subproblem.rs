@@ -369,7 +369,7 @@ pub fn first_subproblem<M: Model>(
         reference: &reference,
         z_ref: &z_ref,
         lin: &lin,
-        trust: settings.trust_weight_init,
+        trust: settings.initial_trust_weight(goal),
     };
     problem.build_subproblem(l, &about, &mut rows, &mut index, &mut p_diag);
     Ok(Subproblem {
