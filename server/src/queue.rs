@@ -14,7 +14,7 @@ use ignition_shared::protocol::{
     ClaimedTask, ConflictReason, HeartbeatResponse, JobStatus, ResultResponse, TaskState,
     ACTIVE_JOB_STATUSES,
 };
-use ignition_shared::trajectory::Trajectory;
+use ignition_shared::trajectory::{CertificateShape, Trajectory, TrajectoryError, TrajectoryShape};
 use ignition_shared::wire::{ExpansionTask, Outcome, TaskResult, TaskSpec};
 use sqlx::{FromRow, SqliteConnection};
 use std::collections::{HashMap, HashSet};
@@ -744,7 +744,11 @@ pub async fn release(ctx: &ApiContext, task_id: i64, token: &str) -> ApiResult<(
 
 /// Checks a posted result against the task before anything is stored: the
 /// server trusts nothing beyond what it can check.
-pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<FieldError>> {
+pub fn validate_result(
+    spec: &TaskSpec,
+    certificate: Option<&CertificateShape>,
+    result: &TaskResult,
+) -> Result<(), Vec<FieldError>> {
     let mut errors = Vec::new();
     let finite3 = |p: &[f64; 3]| p.iter().all(|v| v.is_finite());
     if let Some(p) = &result.ignition_point {
@@ -796,7 +800,7 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
                 "null",
                 "an accepted result needs its certificate",
             )),
-            (Some(p), Some(traj)) => validate_trajectory(p, traj, &mut errors),
+            (Some(p), Some(traj)) => validate_trajectory(p, traj, certificate, &mut errors),
         }
         if matches!(spec, TaskSpec::Support { .. }) && result.support_value.is_none() {
             errors.push(FieldError::new(
@@ -813,10 +817,29 @@ pub fn validate_result(spec: &TaskSpec, result: &TaskResult) -> Result<(), Vec<F
     }
 }
 
-fn validate_trajectory(point: &[f64; 3], traj: &Trajectory, errors: &mut Vec<FieldError>) {
+/// The certificate of an accepted result: the job's shape (or, without
+/// one, consistent with itself), times on the grid, ending at the point.
+fn validate_trajectory(
+    point: &[f64; 3],
+    traj: &Trajectory,
+    certificate: Option<&CertificateShape>,
+    errors: &mut Vec<FieldError>,
+) {
     let width = |rows: &[Vec<f64>]| rows.first().map_or(0, Vec::len);
-    if let Err(e) = traj.validate(traj.x0.len(), width(&traj.thrust), width(&traj.fins)) {
-        errors.push(FieldError::new("result.trajectory", "", e.to_string()));
+    let checked = match certificate {
+        Some(shape) => shape.check(traj),
+        None => traj.validate(&TrajectoryShape {
+            nx: traj.x0.len(),
+            n_thrust: width(&traj.thrust),
+            n_fins: width(&traj.fins),
+        }),
+    };
+    if let Err(TrajectoryError::Field { field, reason }) = checked {
+        errors.push(FieldError::new(
+            format!("result.trajectory.{field}"),
+            "",
+            reason,
+        ));
         return;
     }
     if traj
@@ -936,7 +959,11 @@ async fn result_in(
         return Err(refusal);
     }
     let spec: TaskSpec = serde_json::from_str(&lease.spec)?;
-    validate_result(&spec, result).map_err(ApiError::Invalid)?;
+    let Writer { conn, runtimes, .. } = &mut *writer;
+    let shape = runtime(ctx, conn, runtimes, &lease.job_id)
+        .await?
+        .certificate;
+    validate_result(&spec, shape.as_ref(), result).map_err(ApiError::Invalid)?;
     Ok(Ok(apply_result(
         ctx, writer, task_id, &lease, &spec, result, build, now,
     )

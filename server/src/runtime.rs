@@ -11,15 +11,22 @@
 
 use crate::http::error::ApiError;
 use crate::snapshot::{HullShape, JobSnapshot};
+use ignition_shared::mission::Mission;
 use ignition_shared::protocol::TaskState;
 use ignition_shared::reach::sampler::SamplerKind;
 use ignition_shared::reach::state::{Applied, Reachability, ResultFacts};
+use ignition_shared::scenario::Scenario;
+use ignition_shared::trajectory::CertificateShape;
 use ignition_shared::wire::{Outcome, TaskResult, TaskSpec};
 use sqlx::SqliteConnection;
 use std::sync::Arc;
 
 pub struct JobRuntime {
     pub reach: Reachability,
+    /// What the job's certificates must hold (its scenario's model and
+    /// grid); None for a stored scenario this build cannot read, whose
+    /// certificates are then checked only for consistency.
+    pub certificate: Option<CertificateShape>,
 }
 
 /// Seed of a sampler made fresh after `tasks_created` tasks (the replay of
@@ -112,7 +119,8 @@ impl JobRuntime {
                 events,
             )
         };
-        Ok(JobRuntime { reach })
+        let certificate = certificate_shape(conn, job_id).await?;
+        Ok(JobRuntime { reach, certificate })
     }
 
     /// The next task: its spec and the pid it warm-starts from (None while
@@ -158,6 +166,31 @@ impl JobRuntime {
     /// not yet full-dimensional, or facets never probed).
     pub fn gap(&mut self) -> Option<f64> {
         Some(self.reach.gap()).filter(|g| g.is_finite())
+    }
+}
+
+/// The certificate shape of the job's scenario.
+async fn certificate_shape(
+    conn: &mut SqliteConnection,
+    job_id: &str,
+) -> Result<Option<CertificateShape>, ApiError> {
+    let document: Option<String> = sqlx::query_scalar(
+        "SELECT s.document FROM jobs j JOIN scenarios s ON s.hash = j.scenario_hash WHERE j.id = ?",
+    )
+    .bind(job_id)
+    .fetch_optional(&mut *conn)
+    .await?;
+    let mission = document
+        .ok_or_else(|| "no stored scenario".to_string())
+        .and_then(|d| serde_json::from_str::<serde_json::Value>(&d).map_err(|e| e.to_string()))
+        .and_then(|v| Scenario::from_json_value(&v).map_err(|e| e.to_string()))
+        .and_then(|s| Mission::new(&s).map_err(|e| e.to_string()));
+    match mission {
+        Ok(m) => Ok(Some(m.certificate_shape())),
+        Err(e) => {
+            tracing::warn!(job_id, error = %e, "job scenario unreadable; certificates checked for consistency only");
+            Ok(None)
+        }
     }
 }
 

@@ -4,8 +4,10 @@
 
 use crate::booster::Booster;
 use crate::lander::Lander;
+use crate::model::Model;
 use crate::optim::{OptimizerSettings, ScpSettings};
 use crate::scenario::{Acceptance, LanderScenario, Scenario, ScenarioError};
+use crate::trajectory::{CertificateShape, TrajectoryShape};
 
 /// The vehicle model of a scenario.
 #[derive(Debug, Clone)]
@@ -67,6 +69,24 @@ impl Mission {
         match self.vehicle {
             Vehicle::Booster(_) => 3,
             Vehicle::Lander(_) => 6,
+        }
+    }
+
+    /// The shape of this model's trajectory files.
+    pub fn trajectory_shape(&self) -> TrajectoryShape {
+        let d = with_model!(&self.vehicle, m => m.dims());
+        TrajectoryShape {
+            nx: d.nx,
+            n_thrust: self.n_thrust(),
+            n_fins: d.nu - self.n_thrust(),
+        }
+    }
+
+    /// The shape of this scenario's certificates (and warm starts).
+    pub fn certificate_shape(&self) -> CertificateShape {
+        CertificateShape {
+            trajectory: self.trajectory_shape(),
+            nodes: self.settings.nodes,
         }
     }
 }

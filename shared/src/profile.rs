@@ -30,9 +30,7 @@ pub fn flight_profile(
     mission: &Mission,
     trajectory: &Trajectory,
 ) -> Result<FlightProfile, ProfileError> {
-    let d = with_model!(&mission.vehicle, m => m.dims());
-    let thrust = mission.n_thrust();
-    trajectory.validate(d.nx, thrust, d.nu - thrust)?;
+    trajectory.validate(&mission.trajectory_shape())?;
     let iterate = trajectory_to_iterate(trajectory);
     Ok(with_model!(&mission.vehicle, m => profile_of(m, mission, &iterate))?)
 }

@@ -43,6 +43,38 @@ fn bad(field: &str, reason: impl Into<String>) -> TrajectoryError {
     }
 }
 
+/// What a model's trajectory files hold: the state's length and the split
+/// of the control into `thrust` and `fins` ([`crate::mission::Mission::trajectory_shape`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TrajectoryShape {
+    pub nx: usize,
+    pub n_thrust: usize,
+    pub n_fins: usize,
+}
+
+/// What a scenario's certificates hold: its model's trajectory shape on
+/// the scenario's grid ([`crate::mission::Mission::certificate_shape`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CertificateShape {
+    pub trajectory: TrajectoryShape,
+    pub nodes: usize,
+}
+
+impl CertificateShape {
+    /// Checks `t` as a certificate of this scenario: [`Trajectory::validate`]
+    /// and the scenario's node count.
+    pub fn check(&self, t: &Trajectory) -> Result<(), TrajectoryError> {
+        t.validate(&self.trajectory)?;
+        if t.nodes != self.nodes {
+            return Err(bad(
+                "nodes",
+                format!("is {}, the scenario has {}", t.nodes, self.nodes),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Trajectory {
     /// Physical time at normalized time tau.
     pub fn time_at(tau: f64, tau_a: f64, tau_p: f64) -> f64 {
@@ -67,13 +99,13 @@ impl Trajectory {
         u
     }
 
-    /// Checks shape and finiteness against the expected state and control sizes.
-    pub fn validate(
-        &self,
-        nx: usize,
-        n_thrust: usize,
-        n_fins: usize,
-    ) -> Result<(), TrajectoryError> {
+    /// Checks shape and finiteness against the model's state and control sizes.
+    pub fn validate(&self, shape: &TrajectoryShape) -> Result<(), TrajectoryError> {
+        let TrajectoryShape {
+            nx,
+            n_thrust,
+            n_fins,
+        } = *shape;
         if self.format != FORMAT {
             return Err(bad(
                 "format",
@@ -125,5 +157,53 @@ impl Trajectory {
             return Err(bad("x0", format!("holds the non-finite value {v}")));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::Mission;
+    use crate::optim::guess;
+    use crate::optim::solution::iterate_to_trajectory;
+    use crate::scenario::Scenario;
+    use crate::with_model;
+
+    fn field(e: TrajectoryError) -> String {
+        let TrajectoryError::Field { field, .. } = e;
+        field
+    }
+
+    /// A guess on the scenario's grid passes; another grid or another
+    /// control split is named by its field.
+    #[test]
+    fn a_certificate_must_have_its_scenarios_shape() {
+        let mission = Mission::new(&Scenario::bundled("kerbin-rtls").unwrap()).unwrap();
+        let shape = mission.certificate_shape();
+        assert_eq!(
+            shape.trajectory,
+            TrajectoryShape {
+                nx: 11,
+                n_thrust: 3,
+                n_fins: 2
+            }
+        );
+        let on = |nodes: usize| {
+            with_model!(&mission.vehicle, m => {
+                let it = guess::zero_control(m, nodes, mission.dilation_guess, 4);
+                iterate_to_trajectory(m, &it, mission.n_thrust())
+            })
+        };
+        let good = on(shape.nodes);
+        shape.check(&good).unwrap();
+        assert_eq!(field(shape.check(&on(21)).unwrap_err()), "nodes");
+        let mut merged = good.clone();
+        for (t, f) in merged.thrust.iter_mut().zip(&good.fins) {
+            t.extend_from_slice(f);
+        }
+        assert_eq!(field(shape.check(&merged).unwrap_err()), "thrust");
+        let mut short = good;
+        short.x0.pop();
+        assert_eq!(field(shape.check(&short).unwrap_err()), "x0");
     }
 }

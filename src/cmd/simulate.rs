@@ -55,8 +55,7 @@ pub fn run(args: Args) -> Result<()> {
                 .with_context(|| format!("reading {}", path.display()))?;
             let t: Trajectory = serde_json::from_str(&text)
                 .with_context(|| format!("parsing {}", path.display()))?;
-            let d = with_model!(&mission.vehicle, m => m.dims());
-            t.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust())?;
+            t.validate(&mission.trajectory_shape())?;
             let x0 = with_model!(&mission.vehicle, m => m.initial_state());
             if t.x0
                 .iter()

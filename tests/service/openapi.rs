@@ -496,16 +496,17 @@ async fn every_route_answers_as_the_served_document_declares() {
     .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
     let profile = "/v1/jobs/{id}/points/{pid}/profile";
-    let (status, _) = get(
+    let (status, body) = get(
         &app,
         &contract,
         profile,
         &format!("{job_path}/points/1/profile"),
     )
     .await;
-    // This test's certificates are stand-ins of another shape (the events
-    // tests fly real ones).
-    assert_eq!(status, StatusCode::CONFLICT);
+    // This test's certificates are stand-ins on the job's grid: the profile
+    // flies them (the events tests check a real one's numbers).
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(body["model"], "lander3dof", "{body}");
     let (status, _) = get(
         &app,
         &contract,

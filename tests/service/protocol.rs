@@ -306,6 +306,29 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
             c.result(&task, &even).await.status,
             StatusCode::UNPROCESSABLE_ENTITY
         );
+        // The certificate must be on the job's grid, in its model's shape.
+        let mut coarse = accepted([1.0, 2.0, 3.0]);
+        let t = coarse.trajectory.as_mut().unwrap();
+        let keep: Vec<usize> = (0..LANDER_NODES).step_by(2).collect();
+        t.nodes = keep.len();
+        for rows in [&mut t.states, &mut t.thrust, &mut t.fins] {
+            *rows = keep.iter().map(|&k| rows[k].clone()).collect();
+        }
+        t.t = Trajectory::node_times(t.nodes, t.tau_a, t.tau_p);
+        let reply = c.result(&task, &coarse).await;
+        assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
+        let field = &reply.error().fields.unwrap()[0];
+        assert_eq!(field.field, "result.trajectory.nodes");
+        assert!(field.reason.contains("the scenario has 41"), "{field:?}");
+        let mut narrow = accepted([1.0, 2.0, 3.0]);
+        for row in &mut narrow.trajectory.as_mut().unwrap().thrust {
+            row.truncate(3);
+        }
+        let reply = c.result(&task, &narrow).await;
+        assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
+        let field = &reply.error().fields.unwrap()[0];
+        assert_eq!(field.field, "result.trajectory.thrust");
+        assert!(field.reason.contains("expected 6"), "{field:?}");
         let mut missing = accepted([1.0, 2.0, 3.0]);
         missing.trajectory = None;
         assert_eq!(

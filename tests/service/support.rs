@@ -674,10 +674,13 @@ pub fn settings(iterations: u64) -> JobSettingsRequest {
     }
 }
 
-/// A trajectory of the lander's shape (7 states, 3 thrust components, no
-/// fins) whose ignition point is `p`.
+/// Nodes of the bundled lander scenario, the grid its certificates are on.
+pub const LANDER_NODES: usize = 41;
+
+/// A trajectory of the lander scenario's shape (41 nodes, 7 states, 6
+/// controls all called thrust, no fins) whose ignition point is `p`.
 pub fn trajectory(p: [f64; 3]) -> Trajectory {
-    let nodes = 5;
+    let nodes = LANDER_NODES;
     let (tau_a, tau_p) = (40.0, 40.0);
     let states: Vec<Vec<f64>> = (0..nodes)
         .map(|k| {
@@ -701,7 +704,7 @@ pub fn trajectory(p: [f64; 3]) -> Trajectory {
         x0: states[0].clone(),
         t: Trajectory::node_times(nodes, tau_a, tau_p),
         states,
-        thrust: vec![vec![0.0, 0.0, 0.5]; nodes],
+        thrust: vec![vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.5]; nodes],
         fins: vec![vec![]; nodes],
         ignition_point: p,
         extra: Default::default(),

@@ -25,7 +25,6 @@
 use super::read::{self, certificate_pid, hull_file, points_file, read_manifest, volume_file};
 use super::{sha256_hex, unpack_tar_gz, BundleError, Manifest, MANIFEST_FILE};
 use crate::mission::Mission;
-use crate::model::Model;
 use crate::optim::solution::trajectory_to_iterate;
 use crate::reach::report::{certificate_file, ReportPoint};
 use crate::reach::state::CertifiedHull;
@@ -340,15 +339,10 @@ fn certificate_verdict(
 ) -> Result<String, String> {
     let traj = read::certificate(dir, rel).map_err(|e| e.to_string())?;
     with_model!(&mission.vehicle, m => {
-        let d = m.dims();
-        traj.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust())
+        mission
+            .certificate_shape()
+            .check(&traj)
             .map_err(|e| e.to_string())?;
-        if traj.nodes != mission.settings.nodes {
-            return Err(format!(
-                "{} nodes; the scenario has {}",
-                traj.nodes, mission.settings.nodes
-            ));
-        }
         let it = trajectory_to_iterate(&traj);
         let node = it.ignition_point(m);
         let off = distance(node, vertex);

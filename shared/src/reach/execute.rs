@@ -49,7 +49,6 @@ fn failure(outcome: Outcome, message: String, start: Instant) -> TaskResult {
 fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Instant) -> TaskResult {
     let settings = task_settings(mission, &task.spec);
     let nodes = settings.nodes;
-    let d = model.dims();
     let (goal, init) = match &task.spec {
         TaskSpec::Initial { objective } => (
             Goal::Objective(*objective),
@@ -68,15 +67,8 @@ fn run<M: Model>(model: &M, mission: &Mission, task: &ExpansionTask, start: Inst
                     start,
                 );
             };
-            if let Err(e) = warm.validate(d.nx, mission.n_thrust(), d.nu - mission.n_thrust()) {
+            if let Err(e) = mission.certificate_shape().check(warm) {
                 return failure(Outcome::NumericalFailure, format!("warm start: {e}"), start);
-            }
-            if warm.nodes != nodes {
-                return failure(
-                    Outcome::NumericalFailure,
-                    format!("warm start has {} nodes, the scenario {nodes}", warm.nodes),
-                    start,
-                );
             }
             let direction = match spec {
                 TaskSpec::Ray { direction, .. } | TaskSpec::Support { direction } => {
