@@ -87,6 +87,47 @@ const WRITER_CHECKPOINT_PAGES: u32 = 10_000;
 /// the time between.
 const CLAIM_LEASE_CHECK_MS: i64 = 100;
 
+/// How long a server waits for another that is creating the same
+/// database file (the busy timeout's length).
+const OPEN_BUSY_WAIT: Duration = Duration::from_secs(10);
+
+/// The writer connection. Switching a database file that another
+/// connection is creating to WAL answers SQLITE_BUSY at once, without the
+/// busy handler (two servers starting on one new file: "database is
+/// locked"), so the connection is retried until the other is done.
+async fn connect_writer(options: &SqliteConnectOptions) -> anyhow::Result<SqliteConnection> {
+    let options = options
+        .clone()
+        .pragma("wal_autocheckpoint", WRITER_CHECKPOINT_PAGES.to_string());
+    let deadline = Instant::now() + OPEN_BUSY_WAIT;
+    loop {
+        match options.connect().await {
+            Err(sqlx::Error::Database(e))
+                if e.code().as_deref() == Some(SQLITE_BUSY) && Instant::now() < deadline =>
+            {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            other => return Ok(other?),
+        }
+    }
+}
+
+/// SQLite's primary result code for a database locked by another connection.
+const SQLITE_BUSY: &str = "5";
+
+/// Applies the migrations under SQLite's write lock. sqlx's migrator takes
+/// no lock on SQLite (its `lock` does nothing there), so two servers
+/// starting on one new database both applied the same migration and the
+/// second failed ("duplicate column name"). Inside one `BEGIN IMMEDIATE`
+/// transaction (each migration a savepoint of it) the second waits for the
+/// first's commit, up to the busy timeout, and then finds them applied.
+async fn migrate(conn: &mut SqliteConnection) -> anyhow::Result<()> {
+    let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
+    MIGRATOR.run(&mut *tx).await?;
+    tx.commit().await?;
+    Ok(())
+}
+
 impl Store {
     pub async fn open(config: &ServerConfig) -> anyhow::Result<Store> {
         if let Some(dir) = config
@@ -103,12 +144,8 @@ impl Store {
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
             .busy_timeout(Duration::from_secs(10));
-        let mut conn = options
-            .clone()
-            .pragma("wal_autocheckpoint", WRITER_CHECKPOINT_PAGES.to_string())
-            .connect()
-            .await?;
-        MIGRATOR.run(&mut conn).await?;
+        let mut conn = connect_writer(&options).await?;
+        migrate(&mut conn).await?;
         stable_query_plans(&mut conn).await?;
         let reader = SqlitePoolOptions::new()
             .max_connections(config.reader_connections)
@@ -344,6 +381,39 @@ mod tests {
         assert!(!w.unfinished);
         assert_eq!(scenarios(&mut w).await, 1, "the committed write stays");
         drop(w);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Two servers started at once on one new database (a rolling restart,
+    /// two replicas on one volume) both come up: one applies the
+    /// migrations, the other waits for its write lock and finds them
+    /// applied.
+    #[tokio::test]
+    async fn two_servers_opening_one_new_database_both_start() {
+        let dir = std::env::temp_dir().join(format!("ignition-store-race-{}", std::process::id()));
+        for round in 0..20 {
+            let _ = std::fs::remove_dir_all(&dir);
+            let config = ServerConfig {
+                database: dir.join("store.sqlite"),
+                worker_token: "t".into(),
+                ..ServerConfig::default()
+            };
+            let (a, b) = tokio::join!(Store::open(&config), Store::open(&config));
+            let (a, b) = match (a, b) {
+                (Ok(a), Ok(b)) => (a, b),
+                (a, b) => panic!(
+                    "round {round}: {:?} / {:?}",
+                    a.err().map(|e| e.to_string()),
+                    b.err().map(|e| e.to_string())
+                ),
+            };
+            let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
+                .fetch_one(&a.reader)
+                .await
+                .unwrap();
+            assert_eq!(applied, MIGRATOR.iter().count() as i64);
+            drop((a, b));
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 
