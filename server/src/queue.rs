@@ -842,17 +842,6 @@ fn validate_trajectory(
         ));
         return;
     }
-    if traj
-        .states
-        .first()
-        .is_some_and(|row| row.len() != traj.x0.len())
-    {
-        errors.push(FieldError::new(
-            "result.trajectory.states",
-            "",
-            "rows must be as long as x0",
-        ));
-    }
     if traj.t.len() != traj.nodes {
         errors.push(FieldError::new(
             "result.trajectory.t",

@@ -315,20 +315,20 @@ async fn stale_repeated_and_invalid_results_change_nothing() {
             *rows = keep.iter().map(|&k| rows[k].clone()).collect();
         }
         t.t = Trajectory::node_times(t.nodes, t.tau_a, t.tau_p);
-        let reply = c.result(&task, &coarse).await;
-        assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
-        let field = &reply.error().fields.unwrap()[0];
-        assert_eq!(field.field, "result.trajectory.nodes");
-        assert!(field.reason.contains("the scenario has 41"), "{field:?}");
         let mut narrow = accepted([1.0, 2.0, 3.0]);
         for row in &mut narrow.trajectory.as_mut().unwrap().thrust {
             row.truncate(3);
         }
-        let reply = c.result(&task, &narrow).await;
-        assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
-        let field = &reply.error().fields.unwrap()[0];
-        assert_eq!(field.field, "result.trajectory.thrust");
-        assert!(field.reason.contains("expected 6"), "{field:?}");
+        for (result, name, reason) in [
+            (&coarse, "result.trajectory.nodes", "the scenario has 41"),
+            (&narrow, "result.trajectory.thrust", "expected 6"),
+        ] {
+            let reply = c.result(&task, result).await;
+            assert_eq!(reply.status, StatusCode::UNPROCESSABLE_ENTITY, "{reply:?}");
+            let field = &reply.error().fields.unwrap()[0];
+            assert_eq!(field.field, name);
+            assert!(field.reason.contains(reason), "{field:?}");
+        }
         let mut missing = accepted([1.0, 2.0, 3.0]);
         missing.trajectory = None;
         assert_eq!(
