@@ -278,6 +278,21 @@ pub struct PathValue {
 }
 
 impl PathValue {
+    pub fn new(
+        name: &'static str,
+        unit: &'static str,
+        value: f64,
+        limit: f64,
+        bound: Bound,
+    ) -> Self {
+        Self {
+            name,
+            unit,
+            value,
+            limit,
+            bound,
+        }
+    }
     /// Violation as a fraction of the limit (<= 0 when satisfied).
     pub fn relative_violation(&self) -> f64 {
         let excess = match self.bound {

@@ -8,6 +8,7 @@ use ignition_shared::model::{segment_phase, Model, Phase};
 use ignition_shared::optim::assembly::{ConeRows, ConvexProblem};
 use ignition_shared::optim::subproblem::first_subproblem;
 use ignition_shared::optim::{guess, solve, Goal, ScpOutcome, ScpSettings, ScpStatus};
+use ignition_shared::verify::verify_default;
 use ignition_shared::wire::Objective;
 
 /// The default SCP's min-fuel solve from the zero-control guess at the
@@ -53,6 +54,37 @@ fn lander_min_fuel_matches_the_lcvx_optimum() {
         assert!((last[i] - v).abs() < 1e-6, "terminal {i}: {}", last[i]);
     }
     assert!(last[0] >= lander.params().m_dry_kg - 1e-6);
+
+    // Re-integrated, the flight holds every reported path value within 1%,
+    // and like the LCvx optimum it flies the powered phase on its thrust
+    // bounds: it reaches the ceiling, and comes within 3% of the floor (the
+    // inter-sample floor keeps the nodes a little above it where the thrust
+    // turns between nodes; measured 2.1%).
+    let (check, _) = verify_default(&lander, &sol.iterate, 1e-10).unwrap();
+    let worst = |name: &str| {
+        check
+            .worst
+            .iter()
+            .find(|w| w.name == name)
+            .unwrap_or_else(|| panic!("no path value {name}: {:?}", check.worst))
+            .relative_violation
+    };
+    for name in [
+        "mass",
+        "divert_accel",
+        "thrust_min",
+        "thrust_max",
+        "glideslope",
+    ] {
+        assert!(worst(name) <= 0.01, "{name}: {:?}", check.worst);
+    }
+    let rho = |s: &lcvx::LcvxSample| s.thrust_n.iter().map(|t| t * t).sum::<f64>().sqrt();
+    let powered = &exact.trajectory.samples[exact.trajectory.intervals_per_phase..];
+    let p = lander.params();
+    assert!(powered.iter().any(|s| rho(s) > 0.99 * p.thrust_max_n));
+    assert!(powered.iter().any(|s| rho(s) < 1.01 * p.thrust_min_n));
+    assert!(worst("thrust_max") > -1e-3, "{:?}", check.worst);
+    assert!(worst("thrust_min") > -0.03, "{:?}", check.worst);
 }
 
 /// A 5-node lander subproblem: the sparse CSC matrix Clarabel gets equals the

@@ -522,13 +522,7 @@ impl Model for Booster {
         let fc = self.flight_condition(x);
         let l = &self.limits;
         let veh = &self.vehicle;
-        let pv = |name, unit, value, limit, bound| PathValue {
-            name,
-            unit,
-            value,
-            limit,
-            bound,
-        };
+        let pv = PathValue::new;
         let omega = norm2(x[ix::OMEGA], x[ix::OMEGA + 1]) * RAD2DEG;
         let mut out = vec![
             pv("mass", "kg", x[ix::M], veh.m_dry_kg, Bound::Lower),

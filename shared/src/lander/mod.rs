@@ -9,7 +9,9 @@ pub mod lcvx;
 mod params;
 
 use crate::env::G0;
-use crate::model::{ignition_node, Affine, Dims, Model, NodalConstraint, Phase, Var};
+use crate::model::{
+    ignition_node, Affine, Bound, Dims, Model, NodalConstraint, PathValue, Phase, Var,
+};
 use crate::scalar::*;
 pub use params::{LanderInitial, LanderParams, LanderParamsError, LanderScales, LanderTarget};
 
@@ -36,6 +38,12 @@ pub const CTCS_THRUST_MIN_SCALE: f64 = 10.0;
 /// Below this fraction of the maximum thrust the reference thrust has no
 /// usable direction and the minimum-thrust half-space points up instead.
 const THRUST_DIRECTION_FLOOR: f64 = 1e-6;
+/// Distance from the target inside which a re-integrated flight's glideslope
+/// angle is not reported, m (the booster's default `glideslope_min_range_m`).
+/// At the cone's apex the angle is undefined: a touchdown a metre beside the
+/// target reads as 90 deg, which is a landing miss (held to the acceptance's
+/// landing tolerance), not a glideslope violation.
+const GLIDESLOPE_REPORT_MIN_RANGE_M: f64 = 20.0;
 
 /// The lander model; construct it with [`Lander::new`] so that the parameters
 /// are known to be valid.
@@ -231,6 +239,49 @@ impl Model for Lander {
     fn ctcs_names(&self) -> Vec<&'static str> {
         CTCS_NAMES.to_vec()
     }
+
+    fn path_values(&self, x: &[f64], u: &[f64], phase: Phase) -> Vec<PathValue> {
+        let p = &self.params;
+        let pv = PathValue::new;
+        let mut out = vec![pv("mass", "kg", x[ix::M], p.m_dry_kg, Bound::Lower)];
+        match phase {
+            Phase::Aero => {
+                let a = norm([u[ix::A], u[ix::A + 1], u[ix::A + 2]]);
+                out.push(pv(
+                    "divert_accel",
+                    "m/s^2",
+                    a,
+                    p.divert_accel_max_m_s2,
+                    Bound::Upper,
+                ));
+            }
+            Phase::Powered => {
+                let t = [u[ix::T], u[ix::T + 1], u[ix::T + 2]];
+                let thrust = norm(t);
+                out.push(pv("thrust_min", "N", thrust, p.thrust_min_n, Bound::Lower));
+                out.push(pv("thrust_max", "N", thrust, p.thrust_max_n, Bound::Upper));
+                if let Some(limit) = p.pointing_max_deg {
+                    let off_vertical = norm2(t[0], t[1]).atan2(t[2]) * RAD2DEG;
+                    out.push(pv("pointing", "deg", off_vertical, limit, Bound::Upper));
+                }
+                let tgt = p.target.position_m;
+                let rel = [0, 1, 2].map(|i| x[ix::R + i] - tgt[i]);
+                if norm(rel) > GLIDESLOPE_REPORT_MIN_RANGE_M {
+                    // Angle of the line of sight to the target from the
+                    // vertical: the cone holds it at or below the limit.
+                    let angle = norm2(rel[0], rel[1]).atan2(rel[2]) * RAD2DEG;
+                    out.push(pv(
+                        "glideslope",
+                        "deg",
+                        angle,
+                        p.glideslope_deg,
+                        Bound::Upper,
+                    ));
+                }
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -286,6 +337,52 @@ mod tests {
         let zero_ref = l.nodal_constraints(30, 41, &x, &[0.0; 6]);
         let c0 = zero_ref.iter().find(|c| c.name() == "thrust_min").unwrap();
         assert!((c0.violation(&x, &[0.0, 0.0, 0.0, 0.0, 0.0, rho]).abs()) < 1e-9);
+    }
+
+    /// Each reported path value against its formula at hand-picked states.
+    #[test]
+    fn path_values_are_the_constraints_quantities() {
+        let l = Lander::example();
+        let p = l.params();
+        let get = |vals: &[PathValue], name: &str| vals.iter().find(|v| v.name == name).cloned();
+        let x = [1700.0, 30.0, 40.0, 100.0, 0.0, 0.0, -5.0];
+        let glide = l.path_values(&x, &[1.0, 2.0, 2.0, 0.0, 0.0, 0.0], Phase::Aero);
+        let names: Vec<_> = glide.iter().map(|v| v.name).collect();
+        assert_eq!(names, ["mass", "divert_accel"]);
+        let mass = get(&glide, "mass").unwrap();
+        assert_eq!(
+            (mass.value, mass.limit, mass.bound),
+            (1700.0, p.m_dry_kg, Bound::Lower)
+        );
+        let divert = get(&glide, "divert_accel").unwrap();
+        assert!((divert.value - 3.0).abs() < 1e-12);
+        assert_eq!(divert.limit, p.divert_accel_max_m_s2);
+
+        let powered = l.path_values(&x, &[0.0, 0.0, 0.0, 0.0, 3000.0, 4000.0], Phase::Powered);
+        let names: Vec<_> = powered.iter().map(|v| v.name).collect();
+        assert_eq!(names, ["mass", "thrust_min", "thrust_max", "glideslope"]);
+        let lo = get(&powered, "thrust_min").unwrap();
+        let hi = get(&powered, "thrust_max").unwrap();
+        assert!((lo.value - 5000.0).abs() < 1e-9 && (hi.value - 5000.0).abs() < 1e-9);
+        // 5 kN is below the 8 kN floor: 37.5% short of it.
+        assert!((lo.relative_violation() - 0.375).abs() < 1e-12);
+        assert!(hi.relative_violation() < 0.0);
+        // Line of sight (30, 40, 100) m from the target: atan(50 / 100).
+        let gs = get(&powered, "glideslope").unwrap();
+        assert!((gs.value - 0.5f64.atan().to_degrees()).abs() < 1e-12);
+        assert_eq!(gs.limit, p.glideslope_deg);
+
+        // Within the apex's range no angle; with a pointing limit, the
+        // thrust's angle from the vertical (3-4-5: atan(3 / 4)).
+        let mut params = p.clone();
+        params.pointing_max_deg = Some(30.0);
+        let l = Lander::new(params).unwrap();
+        let near = [1700.0, 3.0, 4.0, 10.0, 0.0, 0.0, -1.0];
+        let vals = l.path_values(&near, &[0.0, 0.0, 0.0, 0.0, 3000.0, 4000.0], Phase::Powered);
+        assert!(get(&vals, "glideslope").is_none());
+        let pointing = get(&vals, "pointing").unwrap();
+        assert!((pointing.value - 0.75f64.atan().to_degrees()).abs() < 1e-12);
+        assert!(pointing.relative_violation() > 0.0);
     }
 
     #[test]
