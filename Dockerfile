@@ -12,6 +12,11 @@ FROM rust:1-slim-bookworm AS build
 # context may have no .git): docker build --build-arg IGNITION_COMMIT=$(git rev-parse --short=12 HEAD) .
 ARG IGNITION_COMMIT=
 ENV IGNITION_COMMIT=${IGNITION_COMMIT}
+# An image for known worker nodes may target their CPU, e.g.
+# --build-arg RUSTFLAGS="-C target-cpu=x86-64-v3" (AVX2, FMA): reach tasks
+# about 1.1x faster again; such a binary stops with SIGILL on an older CPU
+# (docs/capacity.md, "Building for the workers' CPU").
+ARG RUSTFLAGS=
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked --bin ignition

@@ -146,16 +146,27 @@ async fn a_lander_bundle_verifies_and_every_tampering_is_named() {
         assert_eq!(v.build, label);
         assert_eq!(v.attempt, 1);
         assert!(v.scp_iterations >= 1 && v.solve_s > 0.0, "{v:?}");
-        assert_eq!(v.worst_path, None, "the lander has no path constraints");
         let cert: Trajectory = app
             .api
             .get_as(&format!("/v1/jobs/{id}/points/{}/trajectory", p.pid))
             .await
             .ok();
         let it = trajectory_to_iterate(&cert);
-        let miss = with_model!(&mission.vehicle, m => {
-            verify_default(m, &it, mission.acceptance.verify_rtol).unwrap().0.landing_miss_m
+        let check = with_model!(&mission.vehicle, m => {
+            verify_default(m, &it, mission.acceptance.verify_rtol).unwrap().0
         });
+        let miss = check.landing_miss_m;
+        // The path quantity nearest its limit, as the re-integration finds
+        // it, and within the acceptance's 1%.
+        let worst = check.worst_path().expect("the lander reports path values");
+        assert_eq!(v.worst_path.as_deref(), Some(worst.name.as_str()), "{v:?}");
+        let relative = v.worst_path_relative.unwrap();
+        assert!(
+            (relative - worst.relative_violation).abs() <= 1e-6 && relative <= 0.01,
+            "point {}: stored {relative}, re-integrated {}",
+            p.pid,
+            worst.relative_violation
+        );
         let stored = v.landing_miss_m.unwrap();
         assert!(
             (stored - miss).abs() <= 1e-6 * (1.0 + miss),

@@ -18,6 +18,7 @@ use ignition_shared::verify::verify_default;
 use ignition_shared::with_model;
 use serde_json::Value;
 use std::process::Command;
+use std::time::Duration;
 
 /// `body_fit.csv` with its drag column scaled by `factor` (and, with
 /// `broken`, row `broken` of the drag column not a number).
@@ -340,6 +341,43 @@ async fn try_upload(app: &TestApp, parts: &[(&str, String)]) -> Option<(u16, Val
     Some((status, r.json().await.unwrap()))
 }
 
+/// Raw HTTP/1.1 over loopback: a request that declares an oversize body but
+/// waits for `100 Continue` before sending it, or declares more than the
+/// server reads on, is answered 413 at once, without the body.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_oversize_declared_body_is_refused_before_it_is_sent() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let app = TestApp::spawn("oversize-declared", Launch::InProcess, |c| {
+        c.body_limit_bytes = 1024 * 1024;
+    })
+    .await;
+    let addr = app.url.strip_prefix("http://").unwrap().to_string();
+    for (length, expect) in [(2 * 1024 * 1024u64, true), (1u64 << 40, false)] {
+        let mut stream = tokio::net::TcpStream::connect(&addr).await.unwrap();
+        let expect = if expect {
+            "Expect: 100-continue\r\n"
+        } else {
+            ""
+        };
+        let head = format!(
+            "POST /v1/scenarios HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\n\
+             Content-Length: {length}\r\n{expect}\r\n"
+        );
+        stream.write_all(head.as_bytes()).await.unwrap();
+        let mut answer = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), stream.read_to_end(&mut answer))
+            .await
+            .expect("answered and closed within 5 s")
+            .unwrap();
+        let answer = String::from_utf8_lossy(&answer);
+        assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+        assert!(!answer.contains("100 Continue"), "{answer}");
+        assert!(answer.contains("\"too_large\""), "{answer}");
+    }
+    let page: JobPage = app.api.get_as("/v1/jobs").await.ok();
+    assert_eq!(page.total, 0);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
     let app = TestApp::spawn("vehicle-multipart", Launch::InProcess, |c| {
@@ -440,27 +478,19 @@ async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
         .unwrap()
         .starts_with("is not valid TOML"));
 
-    // Just over the 1 MiB limit: the server stops reading at the limit, and
-    // what is left of the body must fit in the sockets' buffers so that the
-    // client finishes writing and reads the 413 (a body far over the limit
-    // can end in a broken pipe instead, as any HTTP client would see it).
-    // Under load the server's close can still reach the client before it
-    // has written its last bytes (a broken pipe, no response to read): such
-    // a try is repeated. Every response that arrives must be the 413.
+    // Far over the 1 MiB limit (4 MiB of table): the server reads the
+    // declared body to its end before it answers, so the client finishes
+    // writing and reads the 413, every time. (Before, it stopped reading at
+    // the limit and closed, and such an upload ended in a broken pipe.)
     let mut large = parts(&tables);
-    large[2].1 = "x".repeat(1024 * 1024 + 1);
-    let mut answered = false;
-    for _ in 0..5 {
-        if let Some((status, body)) = try_upload(&app, &large).await {
-            assert_eq!(status, 413, "{body}");
-            answered = true;
-            break;
-        }
+    large[2].1 = "x".repeat(4 * 1024 * 1024);
+    for attempt in 0..5 {
+        let (status, body) = try_upload(&app, &large)
+            .await
+            .unwrap_or_else(|| panic!("upload {attempt} ended without a response"));
+        assert_eq!(status, 413, "{body}");
+        assert_eq!(body["error"], "too_large", "{body}");
     }
-    assert!(
-        answered,
-        "five oversize uploads all ended without a response"
-    );
 
     let page: JobPage = app.api.get_as("/v1/jobs").await.ok();
     assert_eq!(page.total, 0);

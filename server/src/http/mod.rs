@@ -597,10 +597,60 @@ pub fn router(ctx: ApiContext) -> Router {
     router
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
+        .layer(middleware::from_fn_with_state(
+            ctx.config.body_limit_bytes,
+            refuse_declared_oversize,
+        ))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(
             panic_response,
         ))
         .with_state(ctx)
+}
+
+/// Largest declared body that [`refuse_declared_oversize`] reads to its end
+/// before answering 413, and how long it reads.
+const OVERSIZE_DRAIN_BYTES: u64 = 64 * 1024 * 1024;
+const OVERSIZE_DRAIN_TIME: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// Answers a request whose `Content-Length` is over the body limit with 413
+/// before routing or authorization, after reading and discarding its body
+/// (up to [`OVERSIZE_DRAIN_BYTES`] within [`OVERSIZE_DRAIN_TIME`]). A server
+/// that answers and closes while the client is still writing resets the
+/// connection, and the client sees a broken pipe instead of the 413; Apache
+/// and nginx read on for a while ("lingering close"), hyper does not. A
+/// client that sent `Expect: 100-continue` is answered at once: it waits
+/// for the answer before it sends the body. Bodies without a declared
+/// length are still cut at the limit by the extractors.
+async fn refuse_declared_oversize(
+    axum::extract::State(limit): axum::extract::State<u64>,
+    request: Request,
+    next: middleware::Next,
+) -> Response {
+    let declared = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    let Some(length) = declared.filter(|&n| n > limit) else {
+        return next.run(request).await;
+    };
+    let expects_continue = request
+        .headers()
+        .get(header::EXPECT)
+        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"100-continue"));
+    if !expects_continue && length <= OVERSIZE_DRAIN_BYTES {
+        use futures_util::StreamExt;
+        let mut body = request.into_body().into_data_stream();
+        let drain = async { while let Some(Ok(_)) = body.next().await {} };
+        // Out of time, the 413 goes out anyway.
+        let _ = tokio::time::timeout(OVERSIZE_DRAIN_TIME, drain).await;
+    }
+    let mut response = ApiError::TooLarge { limit }.into_response();
+    response.headers_mut().insert(
+        header::CONNECTION,
+        header::HeaderValue::from_static("close"),
+    );
+    response
 }
 
 async fn not_found(uri: axum::http::Uri) -> ApiError {
