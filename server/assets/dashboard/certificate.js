@@ -26,6 +26,7 @@ const CHANNEL_NAMES = {
   thrust_max: 'thrust',
   divert: 'divert acceleration',
   divert_max: 'divert acceleration',
+  divert_accel: 'divert acceleration',
   pointing: 'thrust pointing',
 };
 
