@@ -278,6 +278,7 @@ pub struct PathValue {
 }
 
 impl PathValue {
+    /// One model's reading of a quantity against its limit.
     pub fn new(
         name: &'static str,
         unit: &'static str,
@@ -293,6 +294,7 @@ impl PathValue {
             bound,
         }
     }
+
     /// Violation as a fraction of the limit (<= 0 when satisfied).
     pub fn relative_violation(&self) -> f64 {
         let excess = match self.bound {

@@ -608,8 +608,9 @@ pub fn router(ctx: ApiContext) -> Router {
 }
 
 /// Largest declared body that [`refuse_declared_oversize`] reads to its end
-/// before answering 413, and how long it reads.
+/// before answering 413.
 const OVERSIZE_DRAIN_BYTES: u64 = 64 * 1024 * 1024;
+/// Longest it reads such a body before answering anyway.
 const OVERSIZE_DRAIN_TIME: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Answers a request whose `Content-Length` is over the body limit with 413
