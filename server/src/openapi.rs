@@ -108,29 +108,31 @@ fn operation(
     for scheme in schemes {
         op = op.security(SecurityRequirement::new::<_, _, &str>(*scheme, []));
     }
+    // Every route answers a declared body over the limit before routing
+    // (`refuse_declared_oversize`); every guarded route answers 401 and
+    // 403. The table lists only the route's own answers.
+    let mut answers = vec![(
+        413,
+        "declared Content-Length over the body limit (answered before authorization)",
+    )];
     if route.access != Access::Public {
-        // Every guarded route answers these; the table lists only its own.
-        let mut answers = vec![
-            (401, "missing, unknown or revoked key or token"),
-            (403, "the key's role does not allow this route"),
-        ];
-        if matches!(route.access, Access::Client(_) | Access::ClientOrWorker) {
-            answers.push((
-                429,
-                "over the key's rate limit (or, for a submission, a quota); see Retry-After",
-            ));
-        }
-        for (status, why) in answers {
-            if !route.replies.iter().any(|r| r.status == status) {
-                let auth_reply = Reply {
-                    status,
-                    description: why,
-                    body: Body::Json(
-                        crate::http::schema_of::<ignition_shared::protocol::ErrorBody>,
-                    ),
-                };
-                op = op.response(status.to_string(), response(&auth_reply, schemas));
-            }
+        answers.push((401, "missing, unknown or revoked key or token"));
+        answers.push((403, "the key's role does not allow this route"));
+    }
+    if matches!(route.access, Access::Client(_) | Access::ClientOrWorker) {
+        answers.push((
+            429,
+            "over the key's rate limit (or, for a submission, a quota); see Retry-After",
+        ));
+    }
+    for (status, why) in answers {
+        if !route.replies.iter().any(|r| r.status == status) {
+            let common = Reply {
+                status,
+                description: why,
+                body: Body::Json(crate::http::schema_of::<ignition_shared::protocol::ErrorBody>),
+            };
+            op = op.response(status.to_string(), response(&common, schemas));
         }
     }
     op.build()

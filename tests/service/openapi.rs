@@ -194,6 +194,23 @@ async fn every_route_answers_as_the_served_document_declares() {
     let (status, body) = c.post_raw("/v1/jobs", big, None).await;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
     contract.check("post", "/v1/jobs", status, &body);
+    // Any route answers a declared body over the limit, before it looks
+    // at the key (none is sent here), and declares that answer.
+    for (template, path) in [
+        ("/healthz", "/healthz".to_string()),
+        ("/v1/jobs/{id}", format!("/v1/jobs/{id}")),
+    ] {
+        let r = reqwest::Client::new()
+            .get(format!("{}{path}", app.url))
+            .body(vec![b' '; 32 * 1024])
+            .send()
+            .await
+            .unwrap();
+        let status = r.status();
+        let body: Value = r.json().await.unwrap();
+        assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{path}: {body}");
+        contract.check("get", template, status, &body);
+    }
 
     let job_path = format!("/v1/jobs/{id}");
     let (status, _) = get(&app, &contract, "/v1/jobs/{id}", &job_path).await;
