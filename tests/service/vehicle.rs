@@ -308,15 +308,9 @@ async fn a_broken_table_is_refused_naming_table_row_and_column() {
 }
 
 /// POSTs a multipart form of (part name, text) to `/v1/scenarios`; the
-/// status and the JSON answer.
+/// status and the JSON answer (a connection that ends before a response
+/// fails the test).
 async fn upload(app: &TestApp, parts: &[(&str, String)]) -> (u16, Value) {
-    try_upload(app, parts)
-        .await
-        .expect("the upload got a response")
-}
-
-/// [`upload`], or None when the connection ended before a response.
-async fn try_upload(app: &TestApp, parts: &[(&str, String)]) -> Option<(u16, Value)> {
     let mut form = reqwest::multipart::Form::new();
     for (name, text) in parts {
         let file = if *name == "scenario" {
@@ -336,9 +330,9 @@ async fn try_upload(app: &TestApp, parts: &[(&str, String)]) -> Option<(u16, Val
         .multipart(form)
         .send()
         .await
-        .ok()?;
+        .expect("the upload got a response");
     let status = r.status().as_u16();
-    Some((status, r.json().await.unwrap()))
+    (status, r.json().await.unwrap())
 }
 
 /// Raw HTTP/1.1 over loopback: a request that declares an oversize body but
@@ -484,10 +478,8 @@ async fn a_multipart_upload_of_the_file_and_its_tables_is_the_same_scenario() {
     // the limit and closed, and such an upload ended in a broken pipe.)
     let mut large = parts(&tables);
     large[2].1 = "x".repeat(4 * 1024 * 1024);
-    for attempt in 0..5 {
-        let (status, body) = try_upload(&app, &large)
-            .await
-            .unwrap_or_else(|| panic!("upload {attempt} ended without a response"));
+    for _ in 0..5 {
+        let (status, body) = upload(&app, &large).await;
         assert_eq!(status, 413, "{body}");
         assert_eq!(body["error"], "too_large", "{body}");
     }
