@@ -7,7 +7,7 @@
 
 use crate::http::error::{ApiError, ApiResult, FieldError};
 use crate::http::ApiContext;
-use crate::runtime::JobRuntime;
+use crate::runtime::{JobRuntime, NewTask};
 use crate::store::{now_ms, rfc3339, Batch, Writer};
 use const_format::concatcp;
 use ignition_shared::protocol::{
@@ -317,7 +317,7 @@ fn plan_tasks(
     iterations: i64,
     tasks_created: i64,
     tasks_finished: i64,
-) -> Vec<(TaskSpec, Option<u64>)> {
+) -> Vec<NewTask> {
     let outstanding = tasks_created - tasks_finished;
     let n = (desired_outstanding(ctx) - outstanding).min(iterations - tasks_created);
     (0..n.max(0)).map_while(|_| rt.next_task()).collect()
@@ -328,7 +328,7 @@ async fn insert_tasks(
     job_id: &str,
     first_seq: i64,
     planned_after: i64,
-    made: &[(TaskSpec, Option<u64>)],
+    made: &[NewTask],
     now: i64,
 ) -> ApiResult<()> {
     let mut batch = Batch::default();
@@ -337,7 +337,7 @@ async fn insert_tasks(
     Ok(())
 }
 
-const TASK_VALUES_SQL: &str = concatcp!("(?, ?, ?, ?, ", TaskState::Queued.sql(), ", ?, ?)");
+const TASK_VALUES_SQL: &str = concatcp!("(?, ?, ?, ?, ?, ", TaskState::Queued.sql(), ", ?, ?)");
 
 /// The INSERT of `made` (seq from `first_seq` on, planned when the job had
 /// finished `planned_after` tasks) as one statement of `batch`; nothing when
@@ -347,7 +347,7 @@ fn push_tasks(
     job_id: &str,
     first_seq: i64,
     planned_after: i64,
-    made: &[(TaskSpec, Option<u64>)],
+    made: &[NewTask],
     now: i64,
 ) -> ApiResult<()> {
     if made.is_empty() {
@@ -357,19 +357,24 @@ fn push_tasks(
     const ROWS: usize = 500;
     for (c, chunk) in made.chunks(ROWS).enumerate() {
         let mut sql = String::from(
-            "INSERT INTO tasks (job_id, seq, spec, warm_point, state, created_at, planned_after) VALUES ",
+            "INSERT INTO tasks (job_id, seq, spec, warm_point, warm_blend, state, created_at, planned_after) VALUES ",
         );
         for i in 0..chunk.len() {
             sql.push_str(if i == 0 { "" } else { ", " });
             sql.push_str(TASK_VALUES_SQL);
         }
         batch.sql(&sql);
-        for (i, (spec, warm_point)) in chunk.iter().enumerate() {
+        for (i, task) in chunk.iter().enumerate() {
+            let blend = match &task.warm_blend {
+                Some(parts) => Some(serde_json::to_string(parts)?),
+                None => None,
+            };
             batch
                 .bind(job_id.to_string())
                 .bind(first_seq + (c * ROWS + i) as i64)
-                .bind(serde_json::to_string(spec)?)
-                .bind(warm_point.map(|p| p as i64))
+                .bind(serde_json::to_string(&task.spec)?)
+                .bind(task.warm_point as i64)
+                .bind(blend)
                 .bind(now)
                 .bind(planned_after);
         }
@@ -457,6 +462,7 @@ struct QueuedTask {
     job_id: String,
     spec: String,
     warm_point: Option<i64>,
+    warm_blend: Option<String>,
     attempts: i64,
     scenario_hash: String,
     job_status: JobStatus,
@@ -465,7 +471,7 @@ struct QueuedTask {
 
 /// Queued tasks of active jobs, oldest first.
 const QUEUED_SQL: &str = concatcp!(
-    "SELECT t.id, t.job_id, t.spec, t.warm_point, t.attempts, j.scenario_hash, j.status AS job_status,
+    "SELECT t.id, t.job_id, t.spec, t.warm_point, t.warm_blend, t.attempts, j.scenario_hash, j.status AS job_status,
             p.trajectory AS warm_trajectory
      FROM tasks t JOIN jobs j ON j.id = t.job_id
      LEFT JOIN points p ON p.job_id = t.job_id AND p.pid = t.warm_point
@@ -556,6 +562,7 @@ async fn claim_in(
         job_id,
         spec,
         warm_point,
+        warm_blend,
         attempts,
         scenario_hash,
         job_status,
@@ -579,14 +586,17 @@ async fn claim_in(
                 .bind(job_id.clone());
             started.push(job_id.clone());
         }
-        let warm_start = match (warm_point, warm_trajectory) {
-            (Some(_), Some(text)) => Some(serde_json::from_str::<Trajectory>(&text)?),
-            (Some(pid), None) => {
+        let warm_start = match (warm_point, warm_trajectory, warm_blend) {
+            (Some(_), _, Some(blend)) => {
+                Some(blended_warm_start(&mut *conn, task_id, &job_id, &blend).await?)
+            }
+            (Some(_), Some(text), None) => Some(serde_json::from_str::<Trajectory>(&text)?),
+            (Some(pid), None, None) => {
                 return Err(ApiError::Internal(anyhow::anyhow!(
                     "task {task_id} warm-starts from missing point {pid}"
                 )))
             }
-            (None, _) => None,
+            (None, _, _) => None,
         };
         claimed.push(ClaimedTask {
             task_id,
@@ -605,6 +615,35 @@ async fn claim_in(
     }
     batch.commit(writer).await?;
     Ok(claimed)
+}
+
+/// The warm start of a task that blends certificates (`blend`, its
+/// stored `[pid, weight]` pairs), from the job's stored points.
+async fn blended_warm_start(
+    conn: &mut SqliteConnection,
+    task_id: i64,
+    job_id: &str,
+    blend: &str,
+) -> ApiResult<Trajectory> {
+    let parts: Vec<(i64, f64)> = serde_json::from_str(blend)?;
+    let mut certificates = Vec::with_capacity(parts.len());
+    for &(pid, weight) in &parts {
+        let text: Option<String> =
+            sqlx::query_scalar("SELECT trajectory FROM points WHERE job_id = ? AND pid = ?")
+                .bind(job_id)
+                .bind(pid)
+                .fetch_optional(&mut *conn)
+                .await?;
+        let Some(text) = text else {
+            return Err(ApiError::Internal(anyhow::anyhow!(
+                "task {task_id} warm-starts from missing point {pid}"
+            )));
+        };
+        certificates.push((serde_json::from_str::<Trajectory>(&text)?, weight));
+    }
+    let parts: Vec<(&Trajectory, f64)> = certificates.iter().map(|(t, w)| (t, *w)).collect();
+    Trajectory::blend(&parts)
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("task {task_id}: warm start: {e}")))
 }
 
 /// The lease row a heartbeat, result or release refers to.

@@ -21,6 +21,19 @@ use ignition_shared::wire::{Outcome, TaskResult, TaskSpec};
 use sqlx::SqliteConnection;
 use std::sync::Arc;
 
+/// A task as it is stored: what to solve and where it starts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewTask {
+    pub spec: TaskSpec,
+    /// The point whose certificate warm-starts it (the heaviest part of a
+    /// blend).
+    pub warm_point: u64,
+    /// Point ids and weights of a blended warm start
+    /// ([`ignition_shared::trajectory::Trajectory::blend`]); None when it
+    /// starts from `warm_point`'s certificate alone.
+    pub warm_blend: Option<Vec<(u64, f64)>>,
+}
+
 pub struct JobRuntime {
     pub reach: Reachability,
     /// What the job's certificates must hold (its scenario's model and
@@ -123,11 +136,19 @@ impl JobRuntime {
         Ok(JobRuntime { reach, certificate })
     }
 
-    /// The next task: its spec and the pid it warm-starts from (None while
-    /// the hull holds no point to start from).
-    pub fn next_task(&mut self) -> Option<(TaskSpec, Option<u64>)> {
+    /// The next task (None while the hull holds no point to start from).
+    pub fn next_task(&mut self) -> Option<NewTask> {
         match self.reach.next_task() {
-            Ok(t) => Some((t.spec, Some(t.warm_pid as u64))),
+            Ok(t) => Some(NewTask {
+                spec: t.spec,
+                warm_point: t.warm_pid as u64,
+                warm_blend: (t.warm_blend.len() > 1).then(|| {
+                    t.warm_blend
+                        .iter()
+                        .map(|&(pid, w)| (pid as u64, w))
+                        .collect()
+                }),
+            }),
             Err(e) => {
                 tracing::warn!(error = %e, "sampler produced no task");
                 None

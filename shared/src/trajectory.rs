@@ -99,6 +99,65 @@ impl Trajectory {
         u
     }
 
+    /// The weighted sum of trajectories of one shape (node values, controls,
+    /// dilations and ignition points alike), weights nonnegative with sum
+    /// one: a warm start between certified points, not itself a
+    /// certificate (its defects are of second order in the distance
+    /// between them). The extra keys are dropped.
+    pub fn blend(parts: &[(&Trajectory, f64)]) -> Result<Trajectory, TrajectoryError> {
+        let Some(&(first, _)) = parts.first() else {
+            return Err(bad("blend", "has no trajectory"));
+        };
+        let total: f64 = parts.iter().map(|(_, w)| w).sum();
+        if parts.iter().any(|(_, w)| !(w.is_finite() && *w >= 0.0)) || (total - 1.0).abs() > 1e-9 {
+            return Err(bad(
+                "blend",
+                format!(
+                    "weights {:?} must be finite, nonnegative and sum to one",
+                    parts.iter().map(|(_, w)| *w).collect::<Vec<_>>()
+                ),
+            ));
+        }
+        let rows = |t: &Trajectory| {
+            [&t.states, &t.thrust, &t.fins].map(|m| m.iter().map(Vec::len).collect::<Vec<_>>())
+        };
+        if let Some((i, _)) = parts.iter().enumerate().find(|(_, (t, _))| {
+            t.nodes != first.nodes || t.x0 != first.x0 || rows(t) != rows(first)
+        }) {
+            return Err(bad(
+                "blend",
+                format!("trajectory {i} differs from the first in its grid, x0 or row widths"),
+            ));
+        }
+        let sum = |pick: fn(&Trajectory) -> &Vec<Vec<f64>>| -> Vec<Vec<f64>> {
+            let mut out: Vec<Vec<f64>> = pick(first).iter().map(|r| vec![0.0; r.len()]).collect();
+            for (t, w) in parts {
+                for (o, r) in out.iter_mut().zip(pick(t)) {
+                    o.iter_mut().zip(r).for_each(|(o, v)| *o += w * v);
+                }
+            }
+            out
+        };
+        let scalar =
+            |pick: fn(&Trajectory) -> f64| parts.iter().map(|(t, w)| w * pick(t)).sum::<f64>();
+        let (tau_a, tau_p) = (scalar(|t| t.tau_a), scalar(|t| t.tau_p));
+        Ok(Trajectory {
+            format: first.format.clone(),
+            nodes: first.nodes,
+            tau_a,
+            tau_p,
+            x0: first.x0.clone(),
+            t: Self::node_times(first.nodes, tau_a, tau_p),
+            states: sum(|t| &t.states),
+            thrust: sum(|t| &t.thrust),
+            fins: sum(|t| &t.fins),
+            ignition_point: std::array::from_fn(|a| {
+                parts.iter().map(|(t, w)| w * t.ignition_point[a]).sum()
+            }),
+            extra: Default::default(),
+        })
+    }
+
     /// Checks shape and finiteness against the model's state and control sizes.
     pub fn validate(&self, shape: &TrajectoryShape) -> Result<(), TrajectoryError> {
         let TrajectoryShape {
@@ -205,5 +264,55 @@ mod tests {
         let mut short = good;
         short.x0.pop();
         assert_eq!(field(shape.check(&short).unwrap_err()), "x0");
+    }
+
+    /// A blend is the weighted sum of its parts entry by entry; its
+    /// recorded ignition point is the one its own states give; weights
+    /// off the simplex and parts of another grid are refused.
+    #[test]
+    fn a_blend_is_the_weighted_sum_of_its_parts() {
+        let mission = Mission::new(&Scenario::bundled("kerbin-rtls").unwrap()).unwrap();
+        with_model!(&mission.vehicle, m => {
+            let nodes = mission.certificate_shape().nodes;
+            let mut a = guess::zero_control(m, nodes, mission.dilation_guess, 4);
+            let mut b = a.clone();
+            for (k, x) in a.x.iter_mut().enumerate() {
+                x[1] += 10.0 * k as f64;
+            }
+            for (k, (x, u)) in b.x.iter_mut().zip(b.u.iter_mut()).enumerate() {
+                x[2] -= 3.0 * k as f64;
+                u[0] = 0.25;
+            }
+            b.dilation = [a.dilation[0] + 2.0, a.dilation[1] + 4.0];
+            let (ta, tb) = (
+                iterate_to_trajectory(m, &a, mission.n_thrust()),
+                iterate_to_trajectory(m, &b, mission.n_thrust()),
+            );
+            let mixed = Trajectory::blend(&[(&ta, 0.25), (&tb, 0.75)]).unwrap();
+            mission.certificate_shape().check(&mixed).unwrap();
+            for k in 0..nodes {
+                for i in 0..ta.states[k].len() {
+                    let want = 0.25 * ta.states[k][i] + 0.75 * tb.states[k][i];
+                    assert!((mixed.states[k][i] - want).abs() <= 1e-12 * want.abs().max(1.0));
+                }
+                assert!((mixed.thrust[k][0] - 0.75 * 0.25).abs() < 1e-15);
+            }
+            assert!((mixed.tau_p - (0.25 * ta.tau_p + 0.75 * tb.tau_p)).abs() < 1e-12);
+            assert_eq!(mixed.t, Trajectory::node_times(nodes, mixed.tau_a, mixed.tau_p));
+            let own = crate::optim::solution::trajectory_to_iterate(&mixed).ignition_point(m);
+            for (x, y) in mixed.ignition_point.iter().zip(own) {
+                assert!((x - y).abs() <= 1e-9 * y.abs().max(1.0), "{x} against {y}");
+            }
+            let err = |r: Result<Trajectory, TrajectoryError>| field(r.unwrap_err());
+            assert_eq!(err(Trajectory::blend(&[(&ta, 0.5), (&tb, 0.6)])), "blend");
+            assert_eq!(err(Trajectory::blend(&[(&ta, 1.5), (&tb, -0.5)])), "blend");
+            assert_eq!(err(Trajectory::blend(&[])), "blend");
+            let coarse = iterate_to_trajectory(
+                m,
+                &guess::zero_control(m, 21, mission.dilation_guess, 4),
+                mission.n_thrust(),
+            );
+            assert_eq!(err(Trajectory::blend(&[(&ta, 0.5), (&coarse, 0.5)])), "blend");
+        });
     }
 }

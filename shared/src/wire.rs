@@ -29,9 +29,12 @@ pub enum TaskSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ExpansionTask {
     pub spec: TaskSpec,
-    /// Certificate of the hull point the task starts from (none for Initial).
+    /// Where the task starts (none for Initial): the certificate of a hull
+    /// point, or for a ray the blend of the certificates of the facet it
+    /// crosses (`reach::state`).
     pub warm_start: Option<Trajectory>,
-    /// Id of that hull point, for the expansion-route record.
+    /// Id of that hull point (of a blend, the heaviest part), for the
+    /// expansion-route record.
     pub warm_point: Option<u64>,
 }
 

@@ -22,6 +22,9 @@ fn sub(a: Point, b: Point) -> Point {
 fn dot(a: Point, b: Point) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
+fn norm(a: Point) -> f64 {
+    dot(a, a).sqrt()
+}
 fn cross(a: Point, b: Point) -> Point {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -716,6 +719,70 @@ fn near_degenerate_clouds(seed: u64) {
                 sorted_points(hull.vertices()),
                 sorted_points(other.vertices()),
                 "{name} seed {seed}"
+            );
+        }
+    }
+}
+
+/// Where a ray leaves the hull, against an exact value and against the
+/// hull's own membership test: from the centre of a rotated cube along an
+/// axis the exit is at the half-width; from random vertices and interior
+/// points of a random cloud the crossing point lies in the hull, a step
+/// further does not (or the ray leaves at once), and its facet weights
+/// rebuild it.
+#[test]
+fn a_ray_leaves_the_hull_where_its_crossing_says() {
+    let angles = (0.3, 0.7, -0.4);
+    let mut cube = Vec::new();
+    for i in 0..8 {
+        let c = |b: usize| if i & b == 0 { -2.0 } else { 2.0 };
+        cube.push(rotate([c(1), c(2), c(4)], angles));
+    }
+    let hull = Hull::from_points(&cube).unwrap();
+    let axis = rotate([0.0, 0.0, 1.0], angles);
+    let exit = hull.exit([0.0; 3], axis).unwrap();
+    assert!((exit.t - 2.0).abs() < 1e-12, "t {}", exit.t);
+    assert!(Hull::new().exit([0.0; 3], axis).is_none());
+
+    let mut r = rng(41);
+    let mut cloud: Vec<Point> = (0..300)
+        .map(|_| on_sphere(&mut r, [1.0, -2.0, 0.5], 3.0))
+        .collect();
+    cloud.extend((0..100).map(|_| uniform_in_cube(&mut r, 2.0)));
+    let hull = Hull::from_points(&cloud).unwrap();
+    let vertices = hull.vertex_ids();
+    for trial in 0..400 {
+        let origin = if trial % 2 == 0 {
+            let k = r.random_range(0..vertices.len());
+            hull.points()[vertices[k]]
+        } else {
+            let o = uniform_in_cube(&mut r, 0.5);
+            [1.0 + o[0], -2.0 + o[1], 0.5 + o[2]]
+        };
+        let d = on_sphere(&mut r, [0.0; 3], 1.0);
+        let c = hull.exit(origin, d).unwrap();
+        let p: Point = std::array::from_fn(|a| origin[a] + c.t * d[a]);
+        let rebuilt: Point = std::array::from_fn(|a| {
+            (0..3)
+                .map(|j| c.weights[j] * hull.points()[c.facet[j]][a])
+                .sum()
+        });
+        assert!(
+            norm(sub(rebuilt, p)) < 1e-9,
+            "trial {trial}: {rebuilt:?} against {p:?}"
+        );
+        assert!(c.weights.iter().all(|w| *w >= 0.0));
+        assert!((c.weights.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!(hull.contains(p, 1e-9), "trial {trial}: crossing outside");
+        let beyond: Point = std::array::from_fn(|a| p[a] + 1e-6 * d[a]);
+        assert!(
+            !hull.contains(beyond, 1e-9),
+            "trial {trial}: the ray goes on inside"
+        );
+        if trial % 2 == 1 {
+            assert!(
+                c.t > 0.0,
+                "trial {trial}: an interior origin leaves at once"
             );
         }
     }

@@ -383,3 +383,86 @@ fn bad_sampler_inputs_are_typed_errors() {
     assert_eq!(sampler.records()[0].direction, [0.0, 0.0, 1.0]);
     assert_eq!(sampler.records()[0].value, 1.5);
 }
+
+/// A ray task starts where its ray leaves the hull: the blend's parts are
+/// the corners of one facet with weights on the simplex, their weighted
+/// points lie on the ray, inside the hull, and a step further along the
+/// ray is outside it (or the ray leaves at its origin). Tasks that are not
+/// rays, or planned on a flat hull, start from one certificate. Checked on
+/// the hull's own membership test over 300 tasks of each sampler, the
+/// accepted points taken on a ball.
+#[test]
+fn a_ray_task_starts_where_its_ray_leaves_the_hull() {
+    use ignition_shared::reach::state::{Reachability, ResultFacts};
+    use ignition_shared::wire::{Outcome, TaskSpec};
+    for kind in SamplerKind::ALL {
+        let mut reach = Reachability::new(kind, 5);
+        let first = TaskSpec::Initial {
+            objective: ignition_shared::wire::Objective::MinFuel,
+        };
+        reach.apply(ResultFacts {
+            spec: &first,
+            outcome: Outcome::Accepted,
+            point: Some([CENTER[0] + RADIUS, CENTER[1], CENTER[2]]),
+            support_value: None,
+            support_normal: None,
+        });
+        let mut blended = 0;
+        for n in 0..300 {
+            let task = reach.next_task().unwrap();
+            let weights: f64 = task.warm_blend.iter().map(|(_, w)| w).sum();
+            assert!(
+                (weights - 1.0).abs() < 1e-12,
+                "{kind} task {n}: {:?}",
+                task.warm_blend
+            );
+            let heaviest =
+                task.warm_blend
+                    .iter()
+                    .fold(task.warm_blend[0], |b, &p| if p.1 > b.1 { p } else { b });
+            assert_eq!(task.warm_pid, heaviest.0);
+            let full = reach.hull().dimension() == 3;
+            match (&task.spec, full) {
+                (TaskSpec::Ray { origin, direction }, true) => {
+                    assert!(task.warm_blend.len() <= 3);
+                    let start: Point = std::array::from_fn(|a| {
+                        task.warm_blend
+                            .iter()
+                            .map(|&(pid, w)| w * reach.points()[pid][a])
+                            .sum()
+                    });
+                    let off: Point = std::array::from_fn(|a| start[a] - origin[a]);
+                    let t = dot(off, *direction);
+                    let on_ray: f64 = (0..3)
+                        .map(|a| (off[a] - t * direction[a]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    assert!(
+                        on_ray < 1e-9 && t >= -1e-12,
+                        "{kind} task {n}: off the ray by {on_ray}"
+                    );
+                    assert!(reach.hull().contains(start, 1e-9), "{kind} task {n}");
+                    let beyond: Point = std::array::from_fn(|a| start[a] + 1e-6 * direction[a]);
+                    assert!(
+                        !reach.hull().contains(beyond, 1e-9),
+                        "{kind} task {n}: inside beyond"
+                    );
+                    blended += (task.warm_blend.len() > 1) as usize;
+                }
+                _ => assert_eq!(task.warm_blend.len(), 1, "{kind} task {n}"),
+            }
+            let (p, value) = solve_on_ball(&task.expansion);
+            reach.apply(ResultFacts {
+                spec: &task.spec,
+                outcome: Outcome::Accepted,
+                point: Some(p),
+                support_value: value,
+                support_normal: matches!(task.spec, TaskSpec::Ray { .. })
+                    .then(|| std::array::from_fn(|a| (p[a] - CENTER[a]) / RADIUS)),
+            });
+        }
+        if kind != SamplerKind::Facet {
+            assert!(blended > 100, "{kind}: {blended} blended starts");
+        }
+    }
+}

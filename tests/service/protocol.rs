@@ -158,10 +158,41 @@ async fn job_runs_to_done_with_exact_hull_points_and_history() {
             );
             let t = &tasks[0];
             assert!(matches!(t.task.spec, TaskSpec::Ray { .. }), "{t:?}");
-            // Warm start: the stored certificate of the point it expands from.
             let warm = t.task.warm_point.unwrap() as usize;
             assert!(warm < next);
-            assert_eq!(t.task.warm_start, Some(trajectory(points[warm])));
+            let start = t.task.warm_start.as_ref().expect("a warm start");
+            if next < 4 {
+                // A flat hull: the stored certificate of the point it
+                // expands from.
+                assert_eq!(*start, trajectory(points[warm]));
+            } else {
+                // The tetrahedron 0, e1, e2, e3: the ray starts where it
+                // leaves it, blended from the crossed facet's stored
+                // certificates (which are linear in their points).
+                let TaskSpec::Ray { origin, direction } = t.task.spec else {
+                    unreachable!()
+                };
+                let planes = [
+                    ([-1.0, 0.0, 0.0], 0.0),
+                    ([0.0, -1.0, 0.0], 0.0),
+                    ([0.0, 0.0, -1.0], 0.0),
+                    ([1.0, 1.0, 1.0], 1.0),
+                ];
+                let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+                let leave = planes
+                    .iter()
+                    .filter(|(n, _)| dot(*n, direction) > 0.0)
+                    .map(|(n, b)| ((b - dot(*n, origin)) / dot(*n, direction)).max(0.0))
+                    .fold(f64::INFINITY, f64::min);
+                let q: [f64; 3] = std::array::from_fn(|a| origin[a] + leave * direction[a]);
+                let want = trajectory(q);
+                for (a, b) in start.states.iter().flatten().zip(want.states.iter().flatten()) {
+                    assert!((a - b).abs() < 1e-9, "warm start {start:?} against {want:?}");
+                }
+                for (got, want) in start.ignition_point.iter().zip(q) {
+                    assert!((got - want).abs() < 1e-9, "ignition point {got} against {want}");
+                }
+            }
             let ack = c.result(t, &accepted(points[next])).await.ok();
             assert_eq!(ack.point_id, Some(next as u64));
             task_ids.push(t.task_id);

@@ -7,7 +7,8 @@
 //!
 //! Converged when a step is below `tol`, or when an accepted step predicts a
 //! decrease below `tol_decrease` of the merit (for the ray and support goals,
-//! below `reach_tol_progress_m` or a fraction of the progress so far, and
+//! below `reach_tol_progress_m` or a fraction of the progress so far (for
+//! a ray, at least its length from the origin), and
 //! only at a feasible candidate): the method is first order and its tail is
 //! slow. A run that stops with a dynamics defect above
 //! `feasibility_tol` ends [`ScpStatus::Infeasible`].
@@ -341,7 +342,7 @@ impl<'a, M: Model> Scp<'a, M> {
         let stationary = match self.problem.goal {
             Goal::Objective(_) => predicted <= s.tol_decrease * cost.abs().max(1e-3),
             Goal::Ray { .. } | Goal::Support { .. } => {
-                let so_far = (self.progress + trial.reduction.actual.max(0.0)) * s.reach_scale_m;
+                let so_far = self.progress_so_far(trial);
                 let small = predicted * s.reach_scale_m
                     <= s.reach_tol_progress_m
                         .max(s.reach_tol_progress_relative * so_far);
@@ -353,6 +354,25 @@ impl<'a, M: Model> Scp<'a, M> {
         };
         // A restoration step is taken for the cones, not for progress.
         !self.restoring && (trial.step <= s.tol || (verdict == Verdict::Accept && stationary))
+    }
+
+    /// What the relative progress test compares with, in metres: the merit
+    /// decrease of the accepted steps, this one included, and for a ray at
+    /// least the candidate's distance along it from its origin. A ray
+    /// warm-started where it leaves the hull has that length before its
+    /// first step; measured by its own steps alone, it would take the
+    /// same tail of metre-size steps the test exists to cut.
+    fn progress_so_far(&self, trial: &Trial) -> f64 {
+        let s = self.settings();
+        let merit = (self.progress + trial.reduction.actual.max(0.0)) * s.reach_scale_m;
+        match self.problem.goal {
+            Goal::Ray { origin, direction } => {
+                let p = trial.candidate.ignition_point(self.problem.model);
+                let along: f64 = (0..3).map(|a| direction[a] * (p[a] - origin[a])).sum();
+                merit.max(along)
+            }
+            _ => merit,
+        }
     }
 
     /// The candidate becomes the reference; the trust weight adapts to how

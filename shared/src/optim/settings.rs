@@ -81,7 +81,8 @@ pub struct OptimizerSettings {
     pub reach_tol_progress_m: f64,
     /// A reachability subproblem is also converged when an accepted step's
     /// predicted progress is below this fraction of the progress its
-    /// accepted steps have made so far (0: off).
+    /// accepted steps have made so far, for a ray at least its length from
+    /// the origin to the candidate (0: off).
     pub reach_tol_progress_relative: f64,
     /// A reachability subproblem that ends with a dynamics defect left or
     /// a path constraint beyond its acceptance limit is solved once more

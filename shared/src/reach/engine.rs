@@ -328,7 +328,7 @@ pub fn run_reach(
                     let planned = run.reach.next_task()?;
                     let task = ExpansionTask {
                         spec: planned.spec.clone(),
-                        warm_start: run.certificates.get(planned.warm_pid).cloned(),
+                        warm_start: warm_start(&run.certificates, &planned.warm_blend),
                         warm_point: Some(planned.warm_pid as u64),
                     };
                     task_sender
@@ -359,4 +359,20 @@ pub fn run_reach(
     })?;
     run.wall_s = start.elapsed().as_secs_f64();
     Ok(run)
+}
+
+/// The warm start of a planned task from the certificates by point id:
+/// the one certificate, or the blend of several (None when one is
+/// missing, which the task then reports).
+pub fn warm_start(certificates: &[Trajectory], blend: &[(usize, f64)]) -> Option<Trajectory> {
+    match blend {
+        [(pid, _)] => certificates.get(*pid).cloned(),
+        parts => {
+            let parts: Option<Vec<(&Trajectory, f64)>> = parts
+                .iter()
+                .map(|&(pid, w)| certificates.get(pid).map(|t| (t, w)))
+                .collect();
+            Trajectory::blend(&parts?).ok()
+        }
+    }
 }

@@ -14,6 +14,13 @@
 //!   value of an unconverged or rejected solve bounds nothing; likewise a
 //!   ray's supporting plane (normal and point), for the samplers that use
 //!   them;
+//! - a ray starts where it leaves the hull: its warm start blends the
+//!   certificates of the facet it crosses by the crossing point's
+//!   barycentric weights, so the solve begins on its ray at the set's
+//!   known edge instead of carrying the origin's trajectory across the
+//!   interior (BENCHMARKS.md, "A ray starts where it leaves the hull");
+//!   a ray that leaves at its origin, a support task and any task on a
+//!   hull that is not yet full-dimensional start from one certificate;
 //! - after every result the gap is recomputed (the sampler's bookkeeping
 //!   advances one result at a time, so how often a driver asks for tasks
 //!   does not change its later choices).
@@ -31,8 +38,13 @@ use crate::wire::{Outcome, TaskResult, TaskSpec};
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedTask {
     pub spec: TaskSpec,
-    /// Point id whose certificate warm-starts the task.
+    /// Point id of the certificate that warm-starts the task: the
+    /// heaviest of `warm_blend`.
     pub warm_pid: usize,
+    /// Point ids and weights of the certificates whose blend
+    /// ([`crate::trajectory::Trajectory::blend`]) is the warm start: one
+    /// part of weight 1, or the corners of the facet a ray crosses.
+    pub warm_blend: Vec<(usize, f64)>,
     pub expansion: Expansion,
 }
 
@@ -171,11 +183,43 @@ impl Reachability {
                 direction: *direction,
             },
         };
+        let warm_blend = self.warm_blend(&expansion);
+        let warm_pid = warm_blend
+            .iter()
+            .fold(
+                warm_blend[0],
+                |best, &part| if part.1 > best.1 { part } else { best },
+            )
+            .0;
         Ok(PlannedTask {
             spec,
-            warm_pid: self.certified.pid_of(expansion.warm_point()),
+            warm_pid,
+            warm_blend,
             expansion,
         })
+    }
+
+    /// Where a task starts (see the module documentation): a ray at its
+    /// crossing of the hull's surface, blended from the crossed facet's
+    /// certificates; anything else from its expansion's warm point.
+    fn warm_blend(&self, expansion: &Expansion) -> Vec<(usize, f64)> {
+        let hull = self.certified.hull();
+        let crossing = match expansion {
+            Expansion::Ray {
+                origin, direction, ..
+            } => hull.exit(*origin, *direction),
+            Expansion::Support { .. } => None,
+        };
+        match crossing {
+            Some(c) => c
+                .facet
+                .iter()
+                .zip(c.weights)
+                .filter(|(_, w)| *w > 0.0)
+                .map(|(&i, w)| (self.certified.pid_of(i), w))
+                .collect(),
+            None => vec![(self.certified.pid_of(expansion.warm_point()), 1.0)],
+        }
     }
 
     /// Applies one result (see the module documentation for the rules).

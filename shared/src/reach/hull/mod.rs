@@ -89,6 +89,19 @@ pub struct Facet {
     pub area: f64,
 }
 
+/// Where a ray leaves the hull ([`Hull::exit`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing {
+    /// Indices into [`Hull::points`] of the facet's corners.
+    pub facet: [usize; 3],
+    /// Distance along the (unit) direction from the origin.
+    pub t: f64,
+    /// Barycentric weights of the crossing point in the facet, in the
+    /// order of `facet`: nonnegative, summing to one (the nearest point of
+    /// the triangle when rounding puts the crossing just outside it).
+    pub weights: [f64; 3],
+}
+
 /// The hull as plain data for reports (JSON) and plots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HullSummary {
@@ -444,6 +457,37 @@ impl Hull {
                 .collect(),
             point_ids,
         }
+    }
+
+    /// Where the ray `origin + t * direction` (`t >= 0`) from a point of the
+    /// hull leaves it: the first facet whose plane it crosses, `t` (0 when
+    /// the direction points out of the hull at `origin`) and the crossing
+    /// point's barycentric weights in that facet. `None` while the hull is
+    /// not full-dimensional or for a zero direction. A scan over the
+    /// facets: microseconds at 10,000 points, against a subproblem's
+    /// tenths of a second.
+    pub fn exit(&self, origin: Point, direction: Point) -> Option<Crossing> {
+        if self.dim < 3 {
+            return None;
+        }
+        let mut best: Option<([usize; 3], f64)> = None;
+        for (v, n, offset) in self.facet_planes() {
+            let rate = dot(n, direction);
+            if rate <= 0.0 {
+                continue;
+            }
+            let t = ((offset - dot(n, origin)) / rate).max(0.0);
+            if best.is_none_or(|(_, b)| t < b) {
+                best = Some((v, t));
+            }
+        }
+        let (facet, t) = best?;
+        let point: Point = std::array::from_fn(|a| origin[a] + t * direction[a]);
+        Some(Crossing {
+            facet,
+            t,
+            weights: barycentric(facet.map(|i| self.points[i]), point),
+        })
     }
 
     /// `(vertices, outward unit normal, offset)` of every facet, without the
@@ -1113,6 +1157,27 @@ impl TryFrom<HullRecord> for Hull {
         }
         Ok(hull)
     }
+}
+
+/// Barycentric weights of the point of triangle `t` nearest to `p` in the
+/// triangle's plane, clipped to the triangle and renormalized (a crossing
+/// found through a neighbouring facet's plane lies outside this one by
+/// rounding only). A degenerate triangle gives its first corner.
+fn barycentric(t: [Point; 3], p: Point) -> [f64; 3] {
+    let e1 = sub(t[1], t[0]);
+    let e2 = sub(t[2], t[0]);
+    let r = sub(p, t[0]);
+    let (a, b, c) = (dot(e1, e1), dot(e1, e2), dot(e2, e2));
+    let (f, g) = (dot(e1, r), dot(e2, r));
+    let det = a * c - b * b;
+    if det.is_nan() || det <= f64::EPSILON * a * c {
+        return [1.0, 0.0, 0.0];
+    }
+    let u = (c * f - b * g) / det;
+    let v = (a * g - b * f) / det;
+    let w = [(1.0 - u - v).max(0.0), u.max(0.0), v.max(0.0)];
+    let total: f64 = w.iter().sum();
+    w.map(|x| x / total)
 }
 
 #[cfg(test)]

@@ -56,10 +56,12 @@
 //! the facet's centroid that the estimate allows ([`Sampler::restart_ray`]).
 //! A support solve along the facet's normal, warm-started beside the
 //! facet, returns the local maximum near its warm start, often a vertex
-//! already known; a ray from a random restart point crosses the set and
-//! reaches the facet from another trajectory family, which is what finds
-//! the volume the facet sampler's local maxima miss (BENCHMARKS.md,
-//! "The dual sampler"). Its plane then bounds that facet.
+//! already known; a ray from a random restart point reaches the facet
+//! along another direction, and maximizing progress along it rather than
+//! along the normal is what finds the volume the facet sampler's local
+//! maxima miss (BENCHMARKS.md, "The dual sampler"). Its plane then bounds
+//! that facet. Where a ray's solve starts is the state machine's choice
+//! ([`super::state`]: where the ray leaves the hull).
 //!
 //! While the hull has fewer than three dimensions the Facet sampler asks for
 //! the directions that can complete it: a random direction for one point, a
@@ -134,8 +136,9 @@ impl FromStr for SamplerKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Expansion {
-    /// The paper's P2: maximize `mu` with `r(1/2) = origin + mu * direction`,
-    /// warm-started from the trajectory of point `origin_point`.
+    /// The paper's P2: maximize `mu` with `r(1/2) = origin + mu * direction`
+    /// from hull point `origin_point` (the paper warm-starts from its
+    /// trajectory; the state machine starts where the ray leaves the hull).
     Ray {
         origin_point: usize,
         origin: Point,
@@ -152,7 +155,9 @@ pub enum Expansion {
 }
 
 impl Expansion {
-    /// Index of the point whose certifying trajectory is the warm start.
+    /// Index of the hull point whose certificate warm-starts the expansion
+    /// when it starts from one point (a ray's origin, a support's warm
+    /// point; see [`super::state`] for a ray that crosses the hull).
     pub fn warm_point(&self) -> usize {
         match self {
             Expansion::Ray { origin_point, .. } => *origin_point,
@@ -359,8 +364,7 @@ impl Sampler {
     }
 
     /// The dual sampler's expansion for `facet`: a ray from a uniformly
-    /// random hull vertex (the restart point, whose certificate is the warm
-    /// start) towards the point above the facet's centroid where the outer
+    /// random hull vertex (the restart point) towards the point above the facet's centroid where the outer
     /// estimate says the set may reach: lifted by the facet's gap, at most
     /// [`DUAL_LIFT_OF_DIAMETER`] of the diameter (that much while the gap
     /// is unbounded). The ray crosses the set to the facet.
