@@ -109,6 +109,20 @@ struct RayCase {
     warm_start: Trajectory,
 }
 
+impl RayCase {
+    /// The ray task, warm-started from the case's certificate.
+    fn into_task(self) -> ignition_shared::wire::ExpansionTask {
+        ignition_shared::wire::ExpansionTask {
+            spec: ignition_shared::wire::TaskSpec::Ray {
+                origin: self.origin,
+                direction: self.direction,
+            },
+            warm_start: Some(self.warm_start),
+            warm_point: Some(0),
+        }
+    }
+}
+
 fn ray_case(name: &str) -> RayCase {
     let path = format!(
         "{}/tests/data/repair/ray-{name}.json",
@@ -127,7 +141,6 @@ fn ray_case(name: &str) -> RayCase {
 #[test]
 fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
     use ignition_shared::reach::execute::execute_task;
-    use ignition_shared::wire::{ExpansionTask, TaskSpec};
     let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
     let mission = Mission::new(&scenario).expect("valid scenario");
     assert!(
@@ -138,18 +151,12 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
     without.settings.reach_repair_factor = 1.0;
     for name in ["defect", "path"] {
         let case = ray_case(name);
-        let task = ExpansionTask {
-            spec: TaskSpec::Ray {
-                origin: case.origin,
-                direction: case.direction,
-            },
-            warm_start: Some(case.warm_start),
-            warm_point: Some(0),
-        };
+        let expected = case.unrepaired;
+        let task = case.into_task();
         let unrepaired = execute_task(&without, &task);
         assert_eq!(
             Some(unrepaired.outcome),
-            case.unrepaired,
+            expected,
             "{name}: {:?}",
             unrepaired.message
         );
@@ -196,7 +203,7 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
         assert_eq!(costs, stats.scp_iterations, "{name}");
         assert_eq!(
             record["unrepaired"],
-            serde_json::to_value(case.unrepaired).expect("outcome"),
+            serde_json::to_value(expected).expect("outcome"),
             "{name}"
         );
         let factor = mission.settings.reach_repair_factor;
@@ -204,8 +211,16 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
         assert_eq!(record["w_ctcs"], mission.settings.w_ctcs * factor);
     }
     // A task that needs no repair says so by having no record.
+    let certificate = min_fuel_certificate(&mission);
+    assert!(!certificate.extra.contains_key("repair"));
+}
+
+/// The certificate of the mission's initial (min-fuel) task.
+fn min_fuel_certificate(mission: &Mission) -> Trajectory {
+    use ignition_shared::reach::execute::execute_task;
+    use ignition_shared::wire::{ExpansionTask, TaskSpec};
     let initial = execute_task(
-        &mission,
+        mission,
         &ExpansionTask {
             spec: TaskSpec::Initial {
                 objective: Objective::MinFuel,
@@ -214,36 +229,36 @@ fn a_ray_that_ends_infeasible_is_repaired_and_certified() {
             warm_point: None,
         },
     );
-    let certificate = initial.trajectory.expect("initial certificate");
-    assert!(!certificate.extra.contains_key("repair"));
+    initial.trajectory.expect("initial certificate")
 }
 
-/// The progress tests stop only a feasible ray. On this ray (from a
-/// seed-3 dual-sampler run) accepted steps predict less progress than
-/// the tests ask for while a defect above `feasibility_tol` is left: a stop
-/// there would end `Infeasible` and in a repair solve. The solve goes on,
-/// closes the defect and converges, and the point is certified without a
-/// repair.
-#[test]
-fn the_progress_test_stops_only_a_feasible_ray() {
-    use ignition_shared::optim::{solve, Goal, ScpStatus};
-    use ignition_shared::reach::execute::{execute_task, task_settings};
-    use ignition_shared::wire::{ExpansionTask, TaskSpec};
-    let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
-    let mission = Mission::new(&scenario).expect("valid scenario");
+/// A ray case solved with the mission's task settings: the settings, the
+/// unit direction, every iteration's record and the outcome.
+fn solve_ray_case(
+    mission: &Mission,
+    case: &RayCase,
+) -> (
+    ignition_shared::optim::ScpSettings,
+    [f64; 3],
+    Vec<ignition_shared::optim::solution::IterationRecord>,
+    ignition_shared::optim::ScpOutcome,
+) {
+    use ignition_shared::optim::{solve, Goal};
+    use ignition_shared::reach::execute::task_settings;
+    use ignition_shared::wire::TaskSpec;
     let Vehicle::Booster(booster) = &mission.vehicle else {
         panic!("booster scenario")
     };
-    let case = ray_case("progress");
     let spec = TaskSpec::Ray {
         origin: case.origin,
         direction: case.direction,
     };
-    let settings = task_settings(&mission, &spec);
+    let settings = task_settings(mission, &spec);
     let norm = case.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let direction = case.direction.map(|v| v / norm);
     let goal = Goal::Ray {
         origin: case.origin,
-        direction: case.direction.map(|v| v / norm),
+        direction,
     };
     let mut records = Vec::new();
     let out = solve(
@@ -254,22 +269,84 @@ fn the_progress_test_stops_only_a_feasible_ray() {
         &mut |r| records.push(r.clone()),
     )
     .expect("solve runs");
-    // Where the progress test alone would have stopped the solve.
-    let mut so_far = 0.0;
-    let mut stopped_infeasible = Vec::new();
-    for r in records.iter().filter(|r| r.accepted) {
-        so_far += r.actual.max(0.0);
-        let predicted_m = r.predicted * settings.reach_scale_m;
-        let threshold = settings
-            .reach_tol_progress_m
-            .max(settings.reach_tol_progress_relative * so_far * settings.reach_scale_m);
-        if predicted_m <= threshold && r.max_defect > settings.feasibility_tol {
-            stopped_infeasible.push((r.iteration, r.max_defect));
+    (settings, direction, records, out)
+}
+
+/// One iteration as the progress test sees it, recomputed from the
+/// records: how far the step moved the point along the ray (the
+/// objective's decrease from the reference, whose objective is the last
+/// accepted candidate's or the warm start's), the test's threshold (1 m, or
+/// 5% of the progress so far: the accepted steps' merit decrease, or the
+/// candidate's distance along the ray when larger) and the merit decrease
+/// the model predicted, all in metres.
+struct ProgressView {
+    iteration: usize,
+    accepted: bool,
+    moved_m: f64,
+    threshold_m: f64,
+    predicted_m: f64,
+    max_defect: f64,
+}
+
+fn progress_views(
+    case: &RayCase,
+    direction: [f64; 3],
+    settings: &ignition_shared::optim::ScpSettings,
+    records: &[ignition_shared::optim::solution::IterationRecord],
+) -> Vec<ProgressView> {
+    let scale = settings.reach_scale_m;
+    let p = case.warm_start.ignition_point;
+    let along: f64 = (0..3).map(|a| direction[a] * (p[a] - case.origin[a])).sum();
+    let mut reference_objective = -along / scale;
+    let mut merit_so_far = 0.0;
+    let mut views = Vec::new();
+    for r in records {
+        let this_merit = merit_so_far + if r.accepted { r.actual.max(0.0) } else { 0.0 };
+        let so_far_m = (this_merit * scale).max(-r.objective * scale);
+        views.push(ProgressView {
+            iteration: r.iteration,
+            accepted: r.accepted,
+            moved_m: (reference_objective - r.objective) * scale,
+            threshold_m: settings
+                .reach_tol_progress_m
+                .max(settings.reach_tol_progress_relative * so_far_m),
+            predicted_m: r.predicted * scale,
+            max_defect: r.max_defect,
+        });
+        if r.accepted {
+            merit_so_far = this_merit;
+            reference_objective = r.objective;
         }
     }
+    views
+}
+
+/// The progress tests stop only a feasible ray. On this ray (from a
+/// seed-3 dual-sampler run) accepted steps move the point less than the
+/// tests ask for while a defect above `feasibility_tol` is left: a stop
+/// there would end `Infeasible` and in a repair solve. The solve goes on,
+/// closes the defect and converges, and the point is certified without a
+/// repair.
+#[test]
+fn the_progress_test_stops_only_a_feasible_ray() {
+    use ignition_shared::optim::ScpStatus;
+    use ignition_shared::reach::execute::execute_task;
+    let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
+    let mission = Mission::new(&scenario).expect("valid scenario");
+    let case = ray_case("progress");
+    let (settings, direction, records, out) = solve_ray_case(&mission, &case);
+    // Where the progress test alone would have stopped the solve.
+    let stopped_infeasible: Vec<(usize, f64)> =
+        progress_views(&case, direction, &settings, &records)
+            .iter()
+            .filter(|v| {
+                v.accepted && v.moved_m <= v.threshold_m && v.max_defect > settings.feasibility_tol
+            })
+            .map(|v| (v.iteration, v.max_defect))
+            .collect();
     assert!(
         !stopped_infeasible.is_empty(),
-        "no step had little progress left with a defect: the case does not test the rule"
+        "no step moved little with a defect left: the case does not test the rule"
     );
     assert_eq!(out.status, ScpStatus::Converged, "{stopped_infeasible:?}");
     assert!(out.solution.max_defect <= settings.feasibility_tol);
@@ -279,16 +356,89 @@ fn the_progress_test_stops_only_a_feasible_ray() {
         "went on after iteration {}",
         stopped_infeasible[0].0
     );
-    let task = ExpansionTask {
-        spec,
-        warm_start: Some(case.warm_start),
-        warm_point: Some(0),
-    };
+    let task = case.into_task();
     let result = execute_task(&mission, &task);
     assert_eq!(result.outcome, Outcome::Accepted, "{:?}", result.message);
     let certificate = result.trajectory.expect("certificate");
     assert!(
         certificate.extra.get("repair").is_none(),
         "certified without a repair solve"
+    );
+}
+
+/// A ray stops when its point stops moving, not when the merit's predicted
+/// decrease is small. Rays from the min-fuel certificate's ignition point
+/// along the six axes, and one ray of a seed-3 dual-sampler run: each solve
+/// ends where the progress test, recomputed from its records, says (a step
+/// that moves the point less than the threshold, or the step test), and at
+/// least one of them stops there while the model still predicts a larger
+/// merit decrease (from closing small penalized defects and CTCS values)
+/// than the threshold: the old test, which read that prediction, would
+/// have gone on. Every point is certified by the task's re-integration.
+#[test]
+fn a_ray_stops_when_its_point_stops_moving() {
+    use ignition_shared::optim::ScpStatus;
+    use ignition_shared::reach::execute::execute_task;
+    let scenario = Scenario::bundled("kerbin-rtls").expect("bundled reference scenario");
+    let mission = Mission::new(&scenario).expect("valid scenario");
+    let p1 = min_fuel_certificate(&mission);
+    let mut cases = vec![("progress".to_string(), ray_case("progress"))];
+    for a in 0..3 {
+        for sign in [1.0, -1.0] {
+            let mut direction = [0.0; 3];
+            direction[a] = sign;
+            cases.push((
+                format!("axis {a} {sign:+}"),
+                RayCase {
+                    origin: p1.ignition_point,
+                    direction,
+                    unrepaired: None,
+                    warm_start: p1.clone(),
+                },
+            ));
+        }
+    }
+    let mut stopped_with_merit_predicted = Vec::new();
+    for (name, case) in cases {
+        let (settings, direction, records, out) = solve_ray_case(&mission, &case);
+        let views = progress_views(&case, direction, &settings, &records);
+        let last = views.last().expect("iterations");
+        let step = records.last().expect("iterations").step;
+        println!(
+            "{name}: {:?} after {} iterations, last step moved {:.3} m (threshold {:.3} m), merit predicted {:.3} m",
+            out.status,
+            records.len(),
+            last.moved_m,
+            last.threshold_m,
+            last.predicted_m
+        );
+        if out.status != ScpStatus::Converged {
+            continue;
+        }
+        assert!(
+            out.solution.max_defect <= settings.feasibility_tol,
+            "{name}"
+        );
+        assert!(
+            last.moved_m <= last.threshold_m || step <= settings.tol,
+            "{name}: the last step moved {} m, threshold {} m",
+            last.moved_m,
+            last.threshold_m
+        );
+        if last.moved_m <= last.threshold_m && last.predicted_m > last.threshold_m {
+            stopped_with_merit_predicted.push(name.clone());
+        }
+        let task = case.into_task();
+        let result = execute_task(&mission, &task);
+        assert_eq!(
+            result.outcome,
+            Outcome::Accepted,
+            "{name}: {:?}",
+            result.message
+        );
+    }
+    assert!(
+        !stopped_with_merit_predicted.is_empty(),
+        "no ray stopped while the merit still predicted more than the threshold: the cases do not test the rule"
     );
 }

@@ -5,12 +5,13 @@
 //! or reject it and adapt the trust weight. [`solve`] is the loop; each step
 //! is a method of `Scp`.
 //!
-//! Converged when a step is below `tol`, or when an accepted step predicts a
-//! decrease below `tol_decrease` of the merit (for the ray and support goals,
-//! below `reach_tol_progress_m` or a fraction of the progress so far (for
-//! a ray, at least its length from the origin), and
-//! only at a feasible candidate): the method is first order and its tail is
-//! slow. A run that stops with a dynamics defect above
+//! Converged when a step is below `tol`; for a P1 goal, when an accepted
+//! step predicts a decrease below `tol_decrease` of the merit; for the ray
+//! and support goals, when a step moves the point along its direction by
+//! less than `reach_tol_progress_m` or a fraction of the progress so far
+//! (for a ray, at least its length from the origin), and only where the
+//! trajectory it keeps is feasible: the method is first order and its tail
+//! is slow. A run that stops with a dynamics defect above
 //! `feasibility_tol` ends [`ScpStatus::Infeasible`].
 
 use super::assembly::SubproblemError;
@@ -328,32 +329,52 @@ impl<'a, M: Model> Scp<'a, M> {
         }
     }
 
-    /// Stationary: the step is below tol, or an accepted step's model sees
-    /// no relative decrease worth another linearization (predicted >=
-    /// r |step|^2, so this also bounds the trust-weighted step).
+    /// Stationary: the step is below tol; for a P1 goal, an accepted step's
+    /// model sees no relative decrease worth another linearization
+    /// (predicted >= r |step|^2, so this also bounds the trust-weighted
+    /// step); for a reachability goal, the step moves the point little
+    /// along its direction ([`Self::step_progress_m`]) and the trajectory
+    /// the loop keeps is feasible.
     fn converged(&self, trial: &Trial, verdict: Verdict) -> bool {
         let s = self.settings();
-        let Reduction {
-            cost, predicted, ..
-        } = trial.reduction;
-        // The ray and support objectives carry an arbitrary offset (the
-        // origin's position along d), so their decrease is judged as an
-        // absolute length.
         let stationary = match self.problem.goal {
-            Goal::Objective(_) => predicted <= s.tol_decrease * cost.abs().max(1e-3),
+            Goal::Objective(_) => {
+                let Reduction {
+                    cost, predicted, ..
+                } = trial.reduction;
+                verdict == Verdict::Accept && predicted <= s.tol_decrease * cost.abs().max(1e-3)
+            }
+            // The ray and support objectives carry an arbitrary offset (the
+            // origin's position along d), so their progress is judged as a
+            // length.
             Goal::Ray { .. } | Goal::Support { .. } => {
-                let so_far = self.progress_so_far(trial);
-                let small = predicted * s.reach_scale_m
+                let little = self.step_progress_m(trial)
                     <= s.reach_tol_progress_m
-                        .max(s.reach_tol_progress_relative * so_far);
-                // Little progress left stops only a feasible candidate:
-                // one with a defect left would end Infeasible, where a few
-                // more steps close it (BENCHMARKS.md).
-                small && self.feasible(&trial.terms)
+                        .max(s.reach_tol_progress_relative * self.progress_so_far(trial));
+                // The loop keeps an accepted step's candidate and a rejected
+                // step's reference. Little progress stops only a feasible
+                // one: one with a defect left would end Infeasible, where a
+                // few more steps close it (BENCHMARKS.md).
+                let kept = match verdict {
+                    Verdict::Accept => &trial.terms,
+                    Verdict::Reject => &self.reference.terms,
+                };
+                little && self.feasible(kept)
             }
         };
         // A restoration step is taken for the cones, not for progress.
-        !self.restoring && (trial.step <= s.tol || (verdict == Verdict::Accept && stationary))
+        !self.restoring && (trial.step <= s.tol || stationary)
+    }
+
+    /// How far the step moves the point along the goal's direction, m: the
+    /// objective's decrease from the reference to the candidate, exact in
+    /// the model (it is linear in the ignition node). Not the merit's
+    /// predicted decrease: that also counts the closing of penalized
+    /// defects and CTCS values the step's model mispredicts, so a feasible
+    /// ray whose point has stopped moving went on through streaks of
+    /// rejected steps that only tried to close them (BENCHMARKS.md).
+    fn step_progress_m(&self, trial: &Trial) -> f64 {
+        (self.reference.terms.objective - trial.terms.objective) * self.settings().reach_scale_m
     }
 
     /// What the relative progress test compares with, in metres: the merit

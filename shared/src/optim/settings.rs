@@ -74,15 +74,17 @@ pub struct OptimizerSettings {
     /// merit is below this fraction of the merit.
     pub tol_decrease: f64,
     /// A reachability subproblem (ray or support goal) is also converged
-    /// when an accepted step's predicted decrease of the merit is below this
-    /// length of progress along its direction, m. The booster's default
-    /// buys volume per second (BENCHMARKS.md); the lander scenario's is
-    /// finer, for its comparison with the exact reachable set.
+    /// when a step moves the point less than this length along its
+    /// direction, m, and the trajectory the loop keeps (an accepted step's
+    /// candidate, a rejected step's reference) is feasible. The booster's
+    /// default buys volume per second (BENCHMARKS.md); the lander
+    /// scenario's is finer, for its comparison with the exact reachable set.
     pub reach_tol_progress_m: f64,
-    /// A reachability subproblem is also converged when an accepted step's
-    /// predicted progress is below this fraction of the progress its
-    /// accepted steps have made so far, for a ray at least its length from
-    /// the origin to the candidate (0: off).
+    /// A reachability subproblem is also converged when a step moves the
+    /// point less than this fraction of the progress made so far (the
+    /// merit decrease of its accepted steps, for a ray at least its length
+    /// from the origin to the candidate), on the same feasibility
+    /// condition (0: off).
     pub reach_tol_progress_relative: f64,
     /// A reachability subproblem that ends with a dynamics defect left or
     /// a path constraint beyond its acceptance limit is solved once more
