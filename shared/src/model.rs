@@ -228,6 +228,23 @@ pub trait Model: Sync + Send {
         u_ref: &[f64],
     ) -> Vec<NodalConstraint>;
 
+    /// The nodal constraints at `node` as verification checks them at a
+    /// sample (x, u): only their values at (x, u) are read, so a model may
+    /// build them without the linearization [`Model::nodal_constraints`]
+    /// computes for the subproblem (the booster's fin box, whose gradient
+    /// takes a dual-number evaluation per row set; verification checks
+    /// 2,000 samples a flight). Their values at (x, u) must be those of
+    /// `nodal_constraints(node, nodes, x, u)`.
+    fn nodal_constraints_at(
+        &self,
+        node: usize,
+        nodes: usize,
+        x: &[f64],
+        u: &[f64],
+    ) -> Vec<NodalConstraint> {
+        self.nodal_constraints(node, nodes, x, u)
+    }
+
     /// Fixed initial state.
     fn initial_state(&self) -> Vec<f64>;
     /// Terminal conditions (state index, value), enforced softly (exact L1).

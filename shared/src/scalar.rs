@@ -4,7 +4,9 @@
 use num_dual::{DualNum, DualStruct};
 
 /// A real number that may carry derivatives.
-pub trait Real: DualNum<Primitive = f64> + DualStruct<Real = f64> + Copy + Send + Sync {
+pub trait Real:
+    DualNum<Primitive = f64> + DualStruct<Real = f64> + Copy + Send + Sync + 'static
+{
     /// The value without its derivatives.
     #[inline]
     fn val(&self) -> f64 {
@@ -15,9 +17,19 @@ pub trait Real: DualNum<Primitive = f64> + DualStruct<Real = f64> + Copy + Send 
     fn cst(v: f64) -> Self {
         Self::from(v)
     }
+    /// Whether the type carries derivatives (false only for `f64`): code
+    /// that computes a value's derivative by hand can skip that work for
+    /// plain evaluation. Known at compile time.
+    #[inline]
+    fn has_derivatives() -> bool {
+        std::any::TypeId::of::<Self>() != std::any::TypeId::of::<f64>()
+    }
 }
 
-impl<T> Real for T where T: DualNum<Primitive = f64> + DualStruct<Real = f64> + Copy + Send + Sync {}
+impl<T> Real for T where
+    T: DualNum<Primitive = f64> + DualStruct<Real = f64> + Copy + Send + Sync + 'static
+{
+}
 
 /// 3-vector helpers over `Real`; nalgebra's `Vector3<S>` would need `S: Scalar +
 /// ClosedMul...` bounds on every function, plain arrays keep the model readable.

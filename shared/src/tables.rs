@@ -255,6 +255,9 @@ impl<const D: usize> GridTable<D> {
             frac[d] = t;
             dfrac[d] = dt;
         }
+        if !S::has_derivatives() {
+            return self.interp_value(&cell, &frac, cols).map(S::cst);
+        }
         let mut value = [0.0f64; C];
         let mut grad = [[0.0f64; D]; C];
         for corner in 0..(1usize << D) {
@@ -305,6 +308,36 @@ impl<const D: usize> GridTable<D> {
         }
         out
     }
+
+    /// The interpolant alone, for plain evaluation: [`Self::interp`]'s
+    /// corner weights without their gradients.
+    fn interp_value<const C: usize>(
+        &self,
+        cell: &[usize; D],
+        frac: &[f64; D],
+        cols: [usize; C],
+    ) -> [f64; C] {
+        let mut value = [0.0f64; C];
+        'corners: for corner in 0..(1usize << D) {
+            let mut w = 1.0;
+            let mut flat = 0usize;
+            for d in 0..D {
+                let bit = (corner >> (D - 1 - d)) & 1;
+                let n = self.axes[d].len();
+                let idx = cell[d] + bit;
+                if idx >= n {
+                    // Single-point axis: only the lower corner exists.
+                    continue 'corners;
+                }
+                w *= if bit == 1 { frac[d] } else { 1.0 - frac[d] };
+                flat = flat * n + idx;
+            }
+            for (k, &c) in cols.iter().enumerate() {
+                value[k] += w * self.values[c][flat];
+            }
+        }
+        value
+    }
 }
 
 /// A one-axis table.
@@ -334,6 +367,58 @@ mod tests {
         // Clamped outside.
         let [f] = t.interp([5.0f64, 2.0], [0]);
         assert!((f - (6.0 - 2.0 + 3.0)).abs() < 1e-12);
+    }
+
+    /// Plain evaluation takes the value-only path: on trilinear data it is
+    /// exact, inside and clamped outside the grid and on a single-point
+    /// axis, and it is the dual evaluation's value bit for bit (the same
+    /// corner weights in the same order).
+    #[test]
+    fn plain_interpolation_is_the_dual_value() {
+        use num_dual::DualSVec64;
+        type D = DualSVec64<3>;
+        let f = |x: f64, y: f64, z: f64| 1.0 + 2.0 * x - y + 0.5 * x * y * z + 3.0 * z;
+        let mut csv = String::from("x,y,z,f,g\n");
+        for x in [0.0, 1.0, 3.0] {
+            for y in [-1.0, 2.0, 2.5] {
+                for z in [0.0, 0.5] {
+                    csv += &format!("{x},{y},{z},{},{}\n", f(x, y, z), -f(x, y, z));
+                }
+            }
+        }
+        let t = Table3::from_csv("t", &csv, ["x", "y", "z"], &["f", "g"], &[]).unwrap();
+        let mut flat = String::from("x,y,z,f\n");
+        for x in [0.0, 1.0] {
+            flat += &format!("{x},0,0,{}\n", f(x, 0.0, 0.0));
+        }
+        let single = Table3::from_csv("s", &flat, ["x", "y", "z"], &["f"], &[]).unwrap();
+        let points: [[f64; 3]; 4] = [
+            [0.5, 0.0, 0.25],
+            [2.0, 2.2, 0.1],
+            [2.9, -0.9, 0.49],
+            [5.0, 3.0, -1.0],
+        ];
+        for p in points {
+            let [a, b] = t.interp(p, [0, 1]);
+            let clamped = [
+                p[0].clamp(0.0, 3.0),
+                p[1].clamp(-1.0, 2.5),
+                p[2].clamp(0.0, 0.5),
+            ];
+            let want = f(clamped[0], clamped[1], clamped[2]);
+            assert!((a - want).abs() < 1e-12, "{a} against {want} at {p:?}");
+            assert_eq!(b, -a);
+            let at = p.map(D::from_re);
+            let [da, db] = t.interp(at, [0, 1]);
+            assert_eq!(
+                (a.to_bits(), b.to_bits()),
+                (da.re.to_bits(), db.re.to_bits())
+            );
+            let [s] = single.interp(p, [0]);
+            let [ds] = single.interp(at, [0]);
+            assert!((s - f(p[0].clamp(0.0, 1.0), 0.0, 0.0)).abs() < 1e-12);
+            assert_eq!(s.to_bits(), ds.re.to_bits());
+        }
     }
 
     #[test]

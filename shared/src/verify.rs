@@ -233,7 +233,7 @@ pub fn verify<M: Model>(
             Phase::Aero => nearest.min(ignition_node(nodes).saturating_sub(1)),
             Phase::Powered => nearest.max(ignition_node(nodes)),
         };
-        for con in model.nodal_constraints(k, nodes, &s.x, &s.u) {
+        for con in model.nodal_constraints_at(k, nodes, &s.x, &s.u) {
             if !model.nodal_checked_at(con.name(), &s.x) {
                 continue;
             }

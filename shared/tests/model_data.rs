@@ -587,3 +587,81 @@ fn fin_box_rows_are_the_box_and_its_slope_at_the_reference() {
     // The box does move with the state here (the check is not of zeros).
     assert!(largest_slope > 1e-4, "largest slope {largest_slope}");
 }
+
+/// Verification checks every sample with `nodal_constraints_at`, whose fin
+/// box is built without the dual-number gradient. Its constraints are the
+/// subproblem's (`nodal_constraints`, whose box is checked above) in number,
+/// kind and order, and their values at the sample are the same, on the
+/// reference flight's states, the awkward states, with fins on and off the
+/// box, in both phases, at node states above and below the box's minimum
+/// speed.
+#[test]
+fn verification_rows_have_the_subproblem_rows_values_at_the_sample() {
+    use ignition_shared::booster::aero::fin_box;
+    use ignition_shared::model::NodalConstraint;
+    let b = Booster::kerbin_reference();
+    let mut states: Vec<[f64; 11]> = awkward_states().into_iter().map(|(_, x)| x).collect();
+    let mut tilted = b.x0;
+    tilted[ix::THETA] += 0.05;
+    tilted[ix::THETA + 1] -= 0.03;
+    states.push(tilted);
+    let mut slow = tilted;
+    slow[ix::V..ix::V + 3].copy_from_slice(&[3.0, -2.0, -20.0]);
+    states.push(slow);
+    let mut compared = 0;
+    let mut fin_rows_moved = false;
+    for x in &states {
+        for u in controls().into_iter().chain([[0.0, 0.0, 0.9, 3.0, -3.0]]) {
+            for node in [3, 20, 30] {
+                let sub = b.nodal_constraints(node, 41, x, &u);
+                let check = b.nodal_constraints_at(node, 41, x, &u);
+                assert_eq!(sub.len(), check.len(), "node {node}");
+                let fc = b.flight_condition(x);
+                let bx = if fc.speed >= b.limits.fin_box_min_speed_m_s {
+                    fin_box(&b.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg)
+                } else {
+                    let t = b.limits.fin_travel_max;
+                    [(-t, t); 2]
+                };
+                let mut fin_row = 0;
+                for (s, c) in sub.iter().zip(&check) {
+                    assert_eq!(s.name(), c.name());
+                    assert_eq!(
+                        matches!(s, NodalConstraint::Soc(..)),
+                        matches!(c, NodalConstraint::Soc(..))
+                    );
+                    let (vs, vc) = (s.violation(x, &u), c.violation(x, &u));
+                    let scale = s.magnitude(x, &u).max(1.0);
+                    assert!(
+                        (vs - vc).abs() <= 1e-12 * scale,
+                        "{} at node {node}: violation {vc} against {vs}",
+                        s.name()
+                    );
+                    if s.name() == "fin_box" {
+                        // Its scale is the box's own terms, the bound and
+                        // the command: the linearized row's state terms
+                        // cancel at the sample.
+                        let fin = fin_row / 2;
+                        let bound = if fin_row % 2 == 0 {
+                            bx[fin].1
+                        } else {
+                            bx[fin].0
+                        };
+                        let want = bound.abs() + u[ix::UF + fin].abs();
+                        let got = c.magnitude(x, &u);
+                        assert!((got - want).abs() <= 1e-12 * want, "{got} against {want}");
+                        fin_row += 1;
+                        fin_rows_moved |= vs > 0.0;
+                    } else {
+                        assert_eq!(c.magnitude(x, &u), s.magnitude(x, &u), "{}", s.name());
+                    }
+                    compared += 1;
+                }
+            }
+        }
+    }
+    assert!(compared > 500, "{compared} rows compared");
+    // Some samples break the box, so the values compared are not only the
+    // satisfied side.
+    assert!(fin_rows_moved, "no fin-box row was violated");
+}

@@ -211,7 +211,11 @@ impl Booster {
     /// reference itself they are the exact box, so verification reports
     /// them exactly. Below the box's minimum speed (or without aerodynamics)
     /// they are the travel limits, with the same terms.
-    fn fin_box_rows(&self, x_ref: &[f64]) -> Vec<NodalConstraint> {
+    ///
+    /// With `FinBoxRows::ValueOnly` the rows carry no state terms: their
+    /// value at x_ref is the same box, for verification, which only reads
+    /// that value, without the dual-number evaluation of the gradient.
+    fn fin_box_rows(&self, x_ref: &[f64], rows: FinBoxRows) -> Vec<NodalConstraint> {
         type D = num_dual::DualSVec64<{ ix::NX }>;
         const STATES: [usize; 8] = [
             ix::R,
@@ -223,30 +227,51 @@ impl Booster {
             ix::THETA,
             ix::THETA + 1,
         ];
-        let x: Vec<D> = x_ref
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| D::from_re(v).derivative(i))
-            .collect();
-        let fc = self.flight_condition(&x);
         let travel = self.limits.fin_travel_max;
-        let active =
-            self.vehicle.aerodynamics && fc.speed.val() >= self.limits.fin_box_min_speed_m_s;
-        let bx = fin_box(&self.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
+        let active_at =
+            |speed: f64| self.vehicle.aerodynamics && speed >= self.limits.fin_box_min_speed_m_s;
+        // (lower, upper) of each fin as (value, gradient in STATES), or
+        // None below the box's minimum speed.
+        type Bound = (f64, [f64; 8]);
+        let bounds: Option<[[Bound; 2]; 2]> = match rows {
+            FinBoxRows::Linearized => {
+                let x: Vec<D> = x_ref
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| D::from_re(v).derivative(i))
+                    .collect();
+                let fc = self.flight_condition(&x);
+                active_at(fc.speed.val()).then(|| {
+                    let bx = fin_box(&self.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
+                    let split = |b: &D| {
+                        let g = |j: usize| b.eps.0.as_ref().map_or(0.0, |e| e[j]);
+                        (b.re, STATES.map(g))
+                    };
+                    bx.map(|(lower, upper)| [split(&lower), split(&upper)])
+                })
+            }
+            FinBoxRows::ValueOnly => {
+                let fc = self.flight_condition(x_ref);
+                active_at(fc.speed).then(|| {
+                    let bx = fin_box(&self.data, fc.mach, fc.alpha1_deg, fc.alpha2_deg);
+                    bx.map(|(lower, upper)| [(lower, [0.0; 8]), (upper, [0.0; 8])])
+                })
+            }
+        };
         let mut out = Vec::with_capacity(4);
-        for (i, (lower, upper)) in bx.iter().enumerate() {
+        for i in 0..2 {
             // sign * (bound(x) - u_i) >= 0.
-            for (bound, sign) in [(upper, 1.0), (lower, -1.0)] {
-                let (value, grad) = if active {
-                    let g = |j: usize| bound.eps.0.as_ref().map_or(0.0, |e| e[j]);
-                    (bound.re, STATES.map(g))
-                } else {
-                    (sign * travel, [0.0; 8])
+            for (b, sign) in [(1, 1.0), (0, -1.0)] {
+                let (value, grad) = match &bounds {
+                    Some(bx) => bx[i][b],
+                    None => (sign * travel, [0.0; 8]),
                 };
                 let mut row = Affine::var(Var::U(ix::UF + i), -sign);
                 let mut constant = value;
                 for (&j, &gj) in STATES.iter().zip(&grad) {
-                    row = row.plus(Var::X(j), sign * gj);
+                    if rows == FinBoxRows::Linearized {
+                        row = row.plus(Var::X(j), sign * gj);
+                    }
                     constant -= gj * x_ref[j];
                 }
                 out.push(NodalConstraint::NonNeg(
@@ -255,6 +280,84 @@ impl Booster {
                 ));
             }
         }
+        out
+    }
+
+    /// The nodal constraints, with the fin box's rows built as `rows` says.
+    fn nodal_rows(
+        &self,
+        node: usize,
+        nodes: usize,
+        x_ref: &[f64],
+        u_ref: &[f64],
+        rows: FinBoxRows,
+    ) -> Vec<NodalConstraint> {
+        let veh = &self.vehicle;
+        let l = &self.limits;
+        let mut out = vec![NodalConstraint::NonNeg(
+            "dry_mass",
+            Affine::var(Var::X(ix::M), 1.0).offset(-veh.m_dry_kg),
+        )];
+        let powered = node >= crate::model::ignition_node(nodes);
+        if powered {
+            let ut = |i| Affine::var(Var::U(ix::UT + i), 1.0);
+            out.push(NodalConstraint::Soc(
+                "thrust_max",
+                Affine::constant(l.throttle_max),
+                vec![ut(0), ut(1), ut(2)],
+            ));
+            // |u_T| >= throttle_min is nonconvex; the half-space through the
+            // reference direction lies inside it (conservative), and keeps
+            // the node values off the CTCS floor so that the squared-hinge
+            // integrand only sees the chord between nodes.
+            let n = (0..3)
+                .map(|i| u_ref[ix::UT + i].powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let dir = if n > 1e-6 {
+                [0, 1, 2].map(|i| u_ref[ix::UT + i] / n)
+            } else {
+                [0.0, 0.0, 1.0]
+            };
+            out.push(NodalConstraint::NonNeg(
+                "throttle_min",
+                Affine::var(Var::U(ix::UT), dir[0])
+                    .plus(Var::U(ix::UT + 1), dir[1])
+                    .plus(Var::U(ix::UT + 2), dir[2])
+                    .offset(-l.throttle_min),
+            ));
+            out.push(NodalConstraint::Soc(
+                "gimbal",
+                Affine::var(Var::U(ix::UT + 2), (veh.gimbal_max_deg * DEG2RAD).tan()),
+                vec![ut(0), ut(1)],
+            ));
+            let r = |i| Affine::var(Var::X(ix::R + i), 1.0);
+            out.push(NodalConstraint::Soc(
+                "glideslope",
+                Affine::var(Var::X(ix::R + 2), (l.glideslope_deg * DEG2RAD).tan()),
+                vec![r(0), r(1)],
+            ));
+        }
+        out.push(NodalConstraint::Soc(
+            "omega_max",
+            Affine::constant(veh.omega_max_deg_s * DEG2RAD),
+            vec![
+                Affine::var(Var::X(ix::OMEGA), 1.0),
+                Affine::var(Var::X(ix::OMEGA + 1), 1.0),
+            ],
+        ));
+        for i in 0..2 {
+            let u = Var::U(ix::UF + i);
+            out.push(NodalConstraint::NonNeg(
+                "fin_travel",
+                Affine::var(u, -1.0).offset(l.fin_travel_max),
+            ));
+            out.push(NodalConstraint::NonNeg(
+                "fin_travel",
+                Affine::var(u, 1.0).offset(l.fin_travel_max),
+            ));
+        }
+        out.extend(self.fin_box_rows(x_ref, rows));
         out
     }
 
@@ -282,6 +385,15 @@ impl Booster {
         }
         acc
     }
+}
+
+/// How [`Booster::fin_box_rows`] builds the fin box's rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FinBoxRows {
+    /// Linearized in the state about the reference (the subproblem's rows).
+    Linearized,
+    /// The box at the reference alone, no state terms (verification).
+    ValueOnly,
 }
 
 impl Model for Booster {
@@ -417,73 +529,17 @@ impl Model for Booster {
         x_ref: &[f64],
         u_ref: &[f64],
     ) -> Vec<NodalConstraint> {
-        let veh = &self.vehicle;
-        let l = &self.limits;
-        let mut out = vec![NodalConstraint::NonNeg(
-            "dry_mass",
-            Affine::var(Var::X(ix::M), 1.0).offset(-veh.m_dry_kg),
-        )];
-        let powered = node >= crate::model::ignition_node(nodes);
-        if powered {
-            let ut = |i| Affine::var(Var::U(ix::UT + i), 1.0);
-            out.push(NodalConstraint::Soc(
-                "thrust_max",
-                Affine::constant(l.throttle_max),
-                vec![ut(0), ut(1), ut(2)],
-            ));
-            // |u_T| >= throttle_min is nonconvex; the half-space through the
-            // reference direction lies inside it (conservative), and keeps
-            // the node values off the CTCS floor so that the squared-hinge
-            // integrand only sees the chord between nodes.
-            let n = (0..3)
-                .map(|i| u_ref[ix::UT + i].powi(2))
-                .sum::<f64>()
-                .sqrt();
-            let dir = if n > 1e-6 {
-                [0, 1, 2].map(|i| u_ref[ix::UT + i] / n)
-            } else {
-                [0.0, 0.0, 1.0]
-            };
-            out.push(NodalConstraint::NonNeg(
-                "throttle_min",
-                Affine::var(Var::U(ix::UT), dir[0])
-                    .plus(Var::U(ix::UT + 1), dir[1])
-                    .plus(Var::U(ix::UT + 2), dir[2])
-                    .offset(-l.throttle_min),
-            ));
-            out.push(NodalConstraint::Soc(
-                "gimbal",
-                Affine::var(Var::U(ix::UT + 2), (veh.gimbal_max_deg * DEG2RAD).tan()),
-                vec![ut(0), ut(1)],
-            ));
-            let r = |i| Affine::var(Var::X(ix::R + i), 1.0);
-            out.push(NodalConstraint::Soc(
-                "glideslope",
-                Affine::var(Var::X(ix::R + 2), (l.glideslope_deg * DEG2RAD).tan()),
-                vec![r(0), r(1)],
-            ));
-        }
-        out.push(NodalConstraint::Soc(
-            "omega_max",
-            Affine::constant(veh.omega_max_deg_s * DEG2RAD),
-            vec![
-                Affine::var(Var::X(ix::OMEGA), 1.0),
-                Affine::var(Var::X(ix::OMEGA + 1), 1.0),
-            ],
-        ));
-        for i in 0..2 {
-            let u = Var::U(ix::UF + i);
-            out.push(NodalConstraint::NonNeg(
-                "fin_travel",
-                Affine::var(u, -1.0).offset(l.fin_travel_max),
-            ));
-            out.push(NodalConstraint::NonNeg(
-                "fin_travel",
-                Affine::var(u, 1.0).offset(l.fin_travel_max),
-            ));
-        }
-        out.extend(self.fin_box_rows(x_ref));
-        out
+        self.nodal_rows(node, nodes, x_ref, u_ref, FinBoxRows::Linearized)
+    }
+
+    fn nodal_constraints_at(
+        &self,
+        node: usize,
+        nodes: usize,
+        x: &[f64],
+        u: &[f64],
+    ) -> Vec<NodalConstraint> {
+        self.nodal_rows(node, nodes, x, u, FinBoxRows::ValueOnly)
     }
 
     fn initial_state(&self) -> Vec<f64> {

@@ -1,4 +1,10 @@
-//! Adaptive Dormand-Prince 5(4) with PI step-size control.
+//! Adaptive Dormand-Prince 5(4) with PI step-size control, and its
+//! continuous extension for outputs between steps.
+//!
+//! Written here rather than taken from a crate: the stepper is 100 lines,
+//! and the re-integration that certifies every point needs to own its
+//! error control and its outputs (the Rust ODE crates we looked at fix
+//! their own output handling and state types).
 
 /// Why an adaptive integration stopped early.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
@@ -61,10 +67,18 @@ const E5: f64 = -17253.0 / 339200.0;
 const E6: f64 = 22.0 / 525.0;
 const E7: f64 = -1.0 / 40.0;
 
+// Hairer's continuous extension of DOPRI5 (4th order, dense output).
+const D1: f64 = -12715105075.0 / 11282082432.0;
+const D3: f64 = 87487479700.0 / 32700410799.0;
+const D4: f64 = -10690763975.0 / 1880347072.0;
+const D5: f64 = 701980252875.0 / 199316789632.0;
+const D6: f64 = -1453857185.0 / 822651844.0;
+const D7: f64 = 69997945.0 / 29380423.0;
+
 /// Integrates y' = f(t, y) from t0 to t1 in place; returns the number of
 /// accepted steps.
 pub fn integrate<F>(
-    mut f: F,
+    f: F,
     t0: f64,
     t1: f64,
     y: &mut [f64],
@@ -72,6 +86,30 @@ pub fn integrate<F>(
 ) -> Result<usize, IntegrationError>
 where
     F: FnMut(f64, &[f64], &mut [f64]),
+{
+    integrate_dense(f, t0, t1, y, tol, &[], |_, _| {})
+}
+
+/// As [`integrate`], and calls `output(t, y(t))` at each of `times`
+/// (inside (t0, t1), in the direction of integration) from the continuous
+/// extension of the step that spans it. The steps are the error control's
+/// own: outputs do not cut them. The interpolant is of 4th order, so
+/// outputs are less accurate than the steps' ends (the `simulate` tests
+/// bound both against a tighter re-integration). Forcing a
+/// step end at every output instead (one step each at 2,000 outputs of a
+/// booster flight) was most of a re-integration's work (BENCHMARKS.md).
+pub fn integrate_dense<F, O>(
+    mut f: F,
+    t0: f64,
+    t1: f64,
+    y: &mut [f64],
+    tol: Tolerance,
+    times: &[f64],
+    mut output: O,
+) -> Result<usize, IntegrationError>
+where
+    F: FnMut(f64, &[f64], &mut [f64]),
+    O: FnMut(f64, &[f64]),
 {
     let n = y.len();
     if t1 == t0 {
@@ -96,6 +134,8 @@ where
     let mut err_prev: f64 = 1e-4;
     let mut steps = 0usize;
     let mut tries = 0usize;
+    let mut next_output = 0usize;
+    let mut dense = vec![0.0; n];
     while (t1 - t) * dir > 1e-14 * span.max(1.0) {
         tries += 1;
         if tries > tol.max_steps {
@@ -145,6 +185,27 @@ where
             continue;
         }
         if err <= 1.0 {
+            // Outputs inside this step, from its continuous extension.
+            while next_output < times.len() && (times[next_output] - (t + hs)) * dir <= 0.0 {
+                let theta = (times[next_output] - t) / hs;
+                let theta1 = 1.0 - theta;
+                for i in 0..n {
+                    let diff = ynew[i] - y[i];
+                    let bspl = hs * k[0][i] - diff;
+                    let last = diff - hs * k[6][i] - bspl;
+                    let fifth = hs
+                        * (D1 * k[0][i]
+                            + D3 * k[2][i]
+                            + D4 * k[3][i]
+                            + D5 * k[4][i]
+                            + D6 * k[5][i]
+                            + D7 * k[6][i]);
+                    dense[i] =
+                        y[i] + theta * (diff + theta1 * (bspl + theta * (last + theta1 * fifth)));
+                }
+                output(times[next_output], &dense);
+                next_output += 1;
+            }
             t += hs;
             y.copy_from_slice(&ynew);
             k.swap(0, 6);
@@ -207,6 +268,49 @@ mod tests {
         .unwrap();
         assert!((y[0] - 10f64.cos()).abs() < 1e-9);
         assert!((y[1] + 10f64.sin()).abs() < 1e-9);
+    }
+
+    /// Outputs from the continuous extension match the exact solution to
+    /// the tolerance's order, the steps are the error control's own (far
+    /// fewer than the outputs), and the end state is the one `integrate`
+    /// gives.
+    #[test]
+    fn dense_outputs_match_the_exact_solution() {
+        let tol = Tolerance {
+            rtol: 1e-9,
+            atol: 1e-9,
+            max_steps: 100_000,
+        };
+        let rhs = |_: f64, y: &[f64], d: &mut [f64]| {
+            d[0] = y[1];
+            d[1] = -y[0];
+        };
+        let times: Vec<f64> = (1..2_000).map(|i| 10.0 * i as f64 / 2_000.0).collect();
+        let mut y = [1.0, 0.0];
+        let mut seen = Vec::new();
+        let steps = integrate_dense(rhs, 0.0, 10.0, &mut y, tol, &times, |t, y| {
+            seen.push((t, y[0], y[1]));
+        })
+        .unwrap();
+        assert_eq!(seen.len(), times.len());
+        let worst = seen
+            .iter()
+            .map(|&(t, a, b)| (a - t.cos()).abs().max((b + t.sin()).abs()))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-7, "worst output error {worst:e}");
+        assert!(steps * 10 < times.len(), "{steps} steps");
+        let mut plain = [1.0, 0.0];
+        integrate(rhs, 0.0, 10.0, &mut plain, tol).unwrap();
+        assert_eq!(y, plain, "outputs do not change the steps");
+        // Backwards, too.
+        let back: Vec<f64> = times.iter().rev().copied().collect();
+        let mut z = y;
+        let mut worst_back: f64 = 0.0;
+        integrate_dense(rhs, 10.0, 0.0, &mut z, tol, &back, |t, y| {
+            worst_back = worst_back.max((y[0] - t.cos()).abs());
+        })
+        .unwrap();
+        assert!(worst_back < 1e-6, "backwards {worst_back:e}");
     }
 
     #[test]
