@@ -5,6 +5,7 @@
 
 use crate::scalar::Real;
 use crate::validation::{Checker, FieldError};
+use smallvec::{smallvec, SmallVec};
 
 /// The two phases of every trajectory: unpowered (tau < 1/2) and powered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -115,22 +116,25 @@ pub enum Var {
 }
 
 /// An affine expression in one node's physical (unscaled) variables.
+/// Its terms are stored inline up to three (almost every nodal row):
+/// verification builds a node's rows at each of 2,000 samples a flight,
+/// and a heap allocation per row was a tenth of its time.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Affine {
-    pub terms: Vec<(Var, f64)>,
+    pub terms: SmallVec<[(Var, f64); 3]>,
     pub constant: f64,
 }
 
 impl Affine {
     pub fn var(v: Var, coeff: f64) -> Self {
         Self {
-            terms: vec![(v, coeff)],
+            terms: smallvec![(v, coeff)],
             constant: 0.0,
         }
     }
     pub fn constant(c: f64) -> Self {
         Self {
-            terms: vec![],
+            terms: SmallVec::new(),
             constant: c,
         }
     }

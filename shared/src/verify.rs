@@ -172,30 +172,18 @@ pub fn verify<M: Model>(
         .min_by(|a, b| (a.tau - ign_tau).abs().total_cmp(&(b.tau - ign_tau).abs()))
         .map(|s| pos.map(|i| s.x[i]))
         .unwrap_or([f64::NAN; 3]);
-    let mut worst: Vec<WorstPath> = Vec::new();
-    let mut nodal: Vec<WorstPath> = Vec::new();
-    let update = |list: &mut Vec<WorstPath>,
-                  name: &str,
-                  unit: &str,
-                  value: f64,
-                  limit: f64,
-                  rel: f64,
-                  t: f64| {
-        if !rel.is_finite() {
+    // Names are the model's static strings until the end: the worst of a
+    // quantity is replaced at many of the 2,000 samples.
+    let mut worst: Vec<Worst> = Vec::new();
+    let mut nodal: Vec<Worst> = Vec::new();
+    let update = |list: &mut Vec<Worst>, found: Worst| {
+        if !found.relative_violation.is_finite() {
             return;
         }
-        let entry = || WorstPath {
-            name: name.into(),
-            unit: unit.into(),
-            value,
-            limit,
-            relative_violation: rel,
-            t_s: t,
-        };
-        match list.iter_mut().find(|w| w.name == name) {
-            Some(w) if rel > w.relative_violation => *w = entry(),
+        match list.iter_mut().find(|w| w.name == found.name) {
+            Some(w) if found.relative_violation > w.relative_violation => *w = found,
             Some(_) => {}
-            None => list.push(entry()),
+            None => list.push(found),
         }
     };
     for s in &samples {
@@ -214,15 +202,15 @@ pub fn verify<M: Model>(
                 limit,
                 bound,
             };
-            update(
-                &mut worst,
+            let found = Worst {
                 name,
                 unit,
                 value,
                 limit,
-                pv.relative_violation(),
-                s.t,
-            );
+                relative_violation: pv.relative_violation(),
+                t_s: s.t,
+            };
+            update(&mut worst, found);
         }
         // Nodal constraints of the nearest node of the sample's own phase:
         // a sample at the end of the aerodynamic phase (engine still off)
@@ -239,7 +227,15 @@ pub fn verify<M: Model>(
             }
             let v = con.violation(&s.x, &s.u);
             let rel = v / con.magnitude(&s.x, &s.u).max(f64::MIN_POSITIVE);
-            update(&mut nodal, con.name(), "physical", v, 0.0, rel, s.t);
+            let found = Worst {
+                name: con.name(),
+                unit: "physical",
+                value: v,
+                limit: 0.0,
+                relative_violation: rel,
+                t_s: s.t,
+            };
+            update(&mut nodal, found);
         }
     }
     Ok((
@@ -250,11 +246,34 @@ pub fn verify<M: Model>(
             final_other_max: other,
             final_state: last.x.clone(),
             ignition_point: ignition,
-            worst,
-            nodal_worst: nodal,
+            worst: worst.into_iter().map(Worst::into_report).collect(),
+            nodal_worst: nodal.into_iter().map(Worst::into_report).collect(),
         },
         samples,
     ))
+}
+
+/// A [`WorstPath`] while the samples are read.
+struct Worst {
+    name: &'static str,
+    unit: &'static str,
+    value: f64,
+    limit: f64,
+    relative_violation: f64,
+    t_s: f64,
+}
+
+impl Worst {
+    fn into_report(self) -> WorstPath {
+        WorstPath {
+            name: self.name.into(),
+            unit: self.unit.into(),
+            value: self.value,
+            limit: self.limit,
+            relative_violation: self.relative_violation,
+            t_s: self.t_s,
+        }
+    }
 }
 
 /// The integrator tolerance of a verification at relative tolerance `rtol`.
