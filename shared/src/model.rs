@@ -117,8 +117,9 @@ pub enum Var {
 
 /// An affine expression in one node's physical (unscaled) variables.
 /// Its terms are stored inline up to three (almost every nodal row):
-/// verification builds a node's rows at each of 2,000 samples a flight,
-/// and a heap allocation per row was a tenth of its time.
+/// verification builds a node's rows at every sample of a flight, and a
+/// heap allocation per row was a large part of its time (BENCHMARKS.md,
+/// "A cheaper certification").
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Affine {
     pub terms: SmallVec<[(Var, f64); 3]>,
