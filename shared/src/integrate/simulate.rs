@@ -58,6 +58,10 @@ pub fn simulate<M: Model>(
     });
     let mut ctcs = vec![0.0; d.nc];
     let mut u = vec![0.0; d.nu];
+    // Output points inside a segment, in its normalized time.
+    let interior: Vec<f64> = (1..samples_per_segment)
+        .map(|s| s as f64 / samples_per_segment as f64)
+        .collect();
     for k in 0..nodes - 1 {
         let phase = segment_phase(k, nodes);
         let sigma = match phase {
@@ -68,9 +72,6 @@ pub fn simulate<M: Model>(
         // Integrate in lambda in [0, 1] across the segment, physical time
         // t = t_k + sigma * dtau * lambda; the outputs inside it come from
         // the steps' continuous extension, the node from the steps.
-        let interior: Vec<f64> = (1..samples_per_segment)
-            .map(|s| s as f64 / samples_per_segment as f64)
-            .collect();
         let t_k = t;
         let sample = |lam: f64, x: &[f64]| Sample {
             tau: (k as f64 + lam) * dtau,
@@ -81,7 +82,7 @@ pub fn simulate<M: Model>(
                 .collect(),
             phase,
         };
-        let mut inside = Vec::with_capacity(interior.len());
+        let first = out.len();
         integrate_dense(
             |lam, y, dy| {
                 for j in 0..d.nu {
@@ -97,14 +98,15 @@ pub fn simulate<M: Model>(
             &mut x,
             tol,
             &interior,
-            |lam, y| inside.push(sample(lam, y)),
+            |lam, y| out.push(sample(lam, y)),
         )?;
         if x.iter().any(|v| !v.is_finite())
-            || inside.iter().any(|s| s.x.iter().any(|v| !v.is_finite()))
+            || out[first..]
+                .iter()
+                .any(|s| s.x.iter().any(|v| !v.is_finite()))
         {
             return Err(IntegrationError::NonFinite { t });
         }
-        out.extend(inside);
         out.push(sample(1.0, &x));
         t += sigma * dtau;
     }
