@@ -42,7 +42,14 @@ const UNCOMPARED_KEYS: &[&str] = &[
 ];
 /// CSV columns holding wall times, and the build a point records (it names
 /// the commit).
-const UNCOMPARED_COLUMNS: &[&str] = &["wall_s", "solve_s", "build"];
+const UNCOMPARED_COLUMNS: &[&str] = &[
+    "wall_s",
+    "solve_s",
+    "linearize_s",
+    "assemble_s",
+    "conic_s",
+    "build",
+];
 
 fn golden_dir(case: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -339,9 +346,43 @@ fn reach_lander_matches_the_golden_output() {
     args.extend(["--lookahead", "1"]);
     ignition(&args, &dir);
     check_against_golden("reach", &dir.join("out"));
+    check_task_times(&dir.join("out/tasks.csv"));
     let verified = ignition(&["verify", "out"], &dir);
     assert!(verified.contains("every check passed"), "{verified}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The time columns golden runs do not compare: every task's SCP steps
+/// took time, and together no more than the task.
+fn check_task_times(tasks: &Path) {
+    let text = std::fs::read_to_string(tasks).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let [iterations, wall, linearize, assemble, conic] = [
+        "scp_iterations",
+        "wall_s",
+        "linearize_s",
+        "assemble_s",
+        "conic_s",
+    ]
+    .map(column);
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let value = |k: usize| f[k].parse::<f64>().unwrap();
+        let steps = [linearize, assemble, conic].map(value);
+        if value(iterations) > 0.0 {
+            assert!(
+                steps.iter().all(|&s| s > 0.0),
+                "a step took no time: {line}"
+            );
+        }
+        // `wall_s` is rounded to 0.1 ms, the steps to 1 us.
+        assert!(
+            steps.iter().sum::<f64>() <= value(wall) + 1e-4,
+            "the steps take longer than the task: {line}"
+        );
+    }
 }
 
 /// `demo` through the real service with one worker thread: the same report

@@ -315,4 +315,51 @@ mod tests {
             assert_eq!(err(Trajectory::blend(&[(&ta, 0.5), (&coarse, 0.5)])), "blend");
         });
     }
+
+    /// A certificate crosses the wire (worker to server, server to
+    /// bundle) as JSON; every float must come back bit for bit, or the
+    /// trajectory `ignition verify` re-flies is not the one that was
+    /// certified. The values cover every exponent, subnormals included.
+    #[test]
+    fn a_certificate_crosses_json_bit_for_bit() {
+        let mission = Mission::new(&Scenario::bundled("kerbin-rtls").unwrap()).unwrap();
+        let mut t = with_model!(&mission.vehicle, m => {
+            let nodes = mission.certificate_shape().nodes;
+            let it = guess::zero_control(m, nodes, mission.dilation_guess, 4);
+            iterate_to_trajectory(m, &it, mission.n_thrust())
+        });
+        // SplitMix64: every bit pattern alike, so every exponent is drawn.
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut draw = || loop {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            let x = f64::from_bits(z ^ (z >> 31));
+            if x.is_finite() {
+                return x;
+            }
+        };
+        for row in t.states.iter_mut().chain(&mut t.thrust).chain(&mut t.fins) {
+            row.iter_mut().for_each(|v| *v = draw());
+        }
+        // Values of a trajectory's own scale, 17 significant digits.
+        for (k, v) in t.x0.iter_mut().enumerate() {
+            *v = (draw().abs().fract() - 0.5) * 10f64.powi(k as i32 - 3);
+        }
+        let floats = |t: &Trajectory| -> Vec<u64> {
+            t.states
+                .iter()
+                .chain(&t.thrust)
+                .chain(&t.fins)
+                .flatten()
+                .chain(&t.x0)
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        let back: Trajectory = serde_json::from_str(&serde_json::to_string(&t).unwrap()).unwrap();
+        let (sent, got) = (floats(&t), floats(&back));
+        let changed = sent.iter().zip(&got).filter(|(a, b)| a != b).count();
+        assert_eq!(changed, 0, "{changed} of {} floats changed", sent.len());
+    }
 }

@@ -24,9 +24,12 @@ pub const POINTS_COLUMNS: &str = "pid,x_m,y_m,z_m,on_hull,warm_pid,worker_id,bui
 /// (every result locally, every accepted result in the service).
 pub const VOLUME_COLUMNS: &str = "tasks_finished,points,volume_m3,gap,wall_s";
 /// Header of `tasks.csv`: one row per solved task, accepted or not (only
-/// where the driver saw every task: the local engine).
-pub const TASKS_COLUMNS: &str =
-    "task,kind,outcome,pid,warm_pid,dir_x,dir_y,dir_z,x_m,y_m,z_m,scp_iterations,wall_s,message";
+/// where the driver saw every task: the local engine). `scp_iterations`
+/// counts every convex subproblem solved, rejected steps included;
+/// `linearize_s`, `assemble_s` and `conic_s` split the SCP's time by step
+/// (summed over its iterations), and what they leave of `wall_s` is
+/// mostly the re-integration check.
+pub const TASKS_COLUMNS: &str = "task,kind,outcome,pid,warm_pid,dir_x,dir_y,dir_z,x_m,y_m,z_m,scp_iterations,wall_s,linearize_s,assemble_s,conic_s,message";
 
 /// A certified ignition point.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -116,6 +119,10 @@ pub struct ReportTask {
     pub point: Option<[f64; 3]>,
     pub scp_iterations: usize,
     pub wall_s: f64,
+    /// The SCP's time by step, s (see [`crate::wire::SolveStats`]).
+    pub linearize_s: f64,
+    pub assemble_s: f64,
+    pub conic_s: f64,
     pub message: Option<String>,
 }
 
@@ -285,6 +292,9 @@ impl ReachReport {
                 point: r.point,
                 scp_iterations: r.scp_iterations,
                 wall_s: r.wall_s,
+                linearize_s: r.linearize_s,
+                assemble_s: r.assemble_s,
+                conic_s: r.conic_s,
                 message: r.message.clone(),
             })
             .collect();
@@ -383,7 +393,7 @@ impl ReachReport {
             let p = xyz(t.point);
             let _ = writeln!(
                 out,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{:.4},{:.6},{:.6},{:.6},{}",
                 t.task,
                 t.kind,
                 t.outcome,
@@ -397,6 +407,9 @@ impl ReachReport {
                 p[2],
                 t.scp_iterations,
                 t.wall_s,
+                t.linearize_s,
+                t.assemble_s,
+                t.conic_s,
                 csv_text(t.message.as_deref().unwrap_or(""))
             );
         }
