@@ -617,8 +617,16 @@ async fn claim_in(
     Ok(claimed)
 }
 
+/// A stored point's certificate.
+#[derive(FromRow)]
+struct StoredCertificate {
+    pid: i64,
+    trajectory: String,
+}
+
 /// The warm start of a task that blends certificates (`blend`, its
-/// stored `[pid, weight]` pairs), from the job's stored points.
+/// stored `[pid, weight]` pairs), from the job's stored points, read in
+/// one query.
 async fn blended_warm_start(
     conn: &mut SqliteConnection,
     task_id: i64,
@@ -626,20 +634,25 @@ async fn blended_warm_start(
     blend: &str,
 ) -> ApiResult<Trajectory> {
     let parts: Vec<(i64, f64)> = serde_json::from_str(blend)?;
+    let mut query = sqlx::QueryBuilder::new("SELECT pid, trajectory FROM points WHERE job_id = ");
+    query.push_bind(job_id).push(" AND pid IN (");
+    let mut pids = query.separated(", ");
+    for &(pid, _) in &parts {
+        pids.push_bind(pid);
+    }
+    query.push(")");
+    let rows: Vec<StoredCertificate> = query.build_query_as().fetch_all(&mut *conn).await?;
     let mut certificates = Vec::with_capacity(parts.len());
     for &(pid, weight) in &parts {
-        let text: Option<String> =
-            sqlx::query_scalar("SELECT trajectory FROM points WHERE job_id = ? AND pid = ?")
-                .bind(job_id)
-                .bind(pid)
-                .fetch_optional(&mut *conn)
-                .await?;
-        let Some(text) = text else {
+        let Some(stored) = rows.iter().find(|r| r.pid == pid) else {
             return Err(ApiError::Internal(anyhow::anyhow!(
                 "task {task_id} warm-starts from missing point {pid}"
             )));
         };
-        certificates.push((serde_json::from_str::<Trajectory>(&text)?, weight));
+        certificates.push((
+            serde_json::from_str::<Trajectory>(&stored.trajectory)?,
+            weight,
+        ));
     }
     let parts: Vec<(&Trajectory, f64)> = certificates.iter().map(|(t, w)| (t, *w)).collect();
     Trajectory::blend(&parts)

@@ -108,6 +108,93 @@ async fn hull_reads_follow_each_result_and_survive_a_restart() {
     .await;
 }
 
+/// A ray that enters the hull starts where it leaves it: the server
+/// blends the exit facet's stored certificates (`tasks.warm_blend`) into
+/// the warm start it hands out. The test certificates are affine in their
+/// points, so a right blend is the certificate of a point on the ray, past
+/// its origin, that no stored point has; parts read for the wrong points
+/// would blend to a point off the ray. The random sampler draws a hull
+/// vertex and a direction; jobs of successive seeds run until one draws a
+/// direction into the hull.
+#[tokio::test]
+async fn a_ray_across_the_hull_is_warm_started_from_the_exit_facets_blend() {
+    bounded(120, async {
+        let app = spawn_app("blend").await;
+        let c = &app.api;
+        // The centre, then a regular tetrahedron around it: the face
+        // opposite vertex v lies on -v . x = 1.
+        let points = [
+            [0.0, 0.0, 0.0],
+            [1.0, 1.0, 1.0],
+            [1.0, -1.0, -1.0],
+            [-1.0, 1.0, -1.0],
+            [-1.0, -1.0, 1.0],
+        ];
+        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        for seed in 1..=400 {
+            let id = c.submit(random(6, seed)).await;
+            for p in points {
+                let t = c.claim("w1", 1).await;
+                c.result(&t[0], &accepted(p)).await.ok();
+            }
+            let t = c.claim("w1", 1).await;
+            assert_eq!(t.len(), 1);
+            let t = &t[0];
+            let TaskSpec::Ray { origin, direction } = t.task.spec else {
+                panic!("a ray: {t:?}")
+            };
+            assert!(
+                points.contains(&origin),
+                "origin {origin:?}: a stored point"
+            );
+            let start = t.task.warm_start.as_ref().expect("a warm start");
+            if *start == trajectory(origin) {
+                // It leaves at its origin: the origin's own certificate.
+                assert_eq!(
+                    c.delete(&format!("/v1/jobs/{id}")).await,
+                    StatusCode::NO_CONTENT
+                );
+                continue;
+            }
+            let q = start.ignition_point;
+            let want = trajectory(q);
+            for (a, b) in start
+                .states
+                .iter()
+                .flatten()
+                .zip(want.states.iter().flatten())
+            {
+                assert!(
+                    (a - b).abs() < 1e-9,
+                    "warm start {start:?} against {want:?}"
+                );
+            }
+            let along = dot(direction, std::array::from_fn(|a| q[a] - origin[a]));
+            assert!(along > 1e-3, "{q:?} is past the origin {origin:?}");
+            for a in 0..3 {
+                let off = q[a] - origin[a] - along * direction[a];
+                assert!(off.abs() < 1e-9, "{q:?} is off the ray from {origin:?}");
+            }
+            for v in &points[1..] {
+                assert!(-dot(*v, q) <= 1.0 + 1e-9, "{q:?} is outside the hull");
+            }
+            for p in points {
+                let d = (0..3).map(|a| (q[a] - p[a]).powi(2)).sum::<f64>().sqrt();
+                assert!(
+                    d > 1e-3,
+                    "the exit point {q:?} is the stored {p:?}: no blend"
+                );
+            }
+            let ack = c.result(t, &accepted(q.map(|x| 1.5 * x))).await.ok();
+            assert_eq!(ack.job_status, JobStatus::Done);
+            println!("seed {seed}: a ray from {origin:?} leaves the hull at {q:?}");
+            return;
+        }
+        panic!("no seed drew a ray into the hull");
+    })
+    .await;
+}
+
 #[tokio::test]
 async fn job_runs_to_done_with_exact_hull_points_and_history() {
     bounded(60, async {
