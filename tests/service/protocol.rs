@@ -170,7 +170,7 @@ async fn a_ray_across_the_hull_is_warm_started_from_the_exit_facets_blend() {
                 );
             }
             let along = dot(direction, std::array::from_fn(|a| q[a] - origin[a]));
-            assert!(along > 1e-3, "{q:?} is past the origin {origin:?}");
+            assert!(along > 1e-3, "{q:?} is not past the origin {origin:?}");
             for a in 0..3 {
                 let off = q[a] - origin[a] - along * direction[a];
                 assert!(off.abs() < 1e-9, "{q:?} is off the ray from {origin:?}");
